@@ -140,7 +140,8 @@ def axis_bound_table(a_max, g, alpha_x, alpha_z, zdd_min, acc0, jerks, out):
     if z0 < zdd_min:
         return -1
     room = a_max * a_max - x0 * x0 - y0 * y0
-    z_start = min(max(z0, 0.0), np.sqrt(max(room, 0.0)) - g)
+    # Never below z0'' (a0 <= a_max guarantees that up to rounding).
+    z_start = max(min(max(z0, 0.0), np.sqrt(max(room, 0.0)) - g), z0)
     if z_start < 0.0 or room < 0.0:
         return -2
     ramp = max((x0 - x_max) / jerks[0], (y0 - y_max) / jerks[1], (z_start - z_max) / jerks[2], 0.0)

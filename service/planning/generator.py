@@ -32,8 +32,8 @@ import numpy as np
 from numba import njit
 
 from .axis import AccelBound, AxisProfile, _solve_one, sample_segments
-from .decoupling import (AxisLimits, DecouplingParams, InitialStateError, JerkBound, VehicleLimits,
-                         axis_bound_table, check_initial_state, jerk_limit)
+from .decoupling import (AxisLimits, DecouplingParams, JerkBound, VehicleLimits, axis_bound_table,
+                         check_initial_state, decouple, jerk_limit)
 
 _RTOL = 1e-14
 
@@ -121,7 +121,8 @@ class Plan:
 
     def segments(self) -> list[tuple[float, float, np.ndarray]]:
         """Constant-jerk pieces of the whole plan: (start, end, world jerk), merged over axes."""
-        cuts = sorted({0.0, self.duration, *(t for ax in self.axes for t in ax.switch_times())})
+        cuts = sorted({0.0, self.duration, *(ax.tf for ax in self.axes),
+                       *(t for ax in self.axes for t in ax.switch_times())})
         R = self.rotation()
         out = []
         for t0, t1 in zip(cuts[:-1], cuts[1:]):
@@ -268,9 +269,11 @@ class Generator:
 
     def plan_fixed(self, initial: InitialState, target, params: DecouplingParams,
                    frame_yaw: float = 0.0, jerk_scale: float = 1.0) -> Plan:
-        """The minimal implementation of Sec. 8.2: one plan with fixed decoupling parameters."""
+        """The minimal implementation of Sec. 8.2: one plan with fixed decoupling parameters
+        (zdd_min lowered to the initial z'' where condition (35) requires it)."""
         target = np.asarray(target, dtype=float)
         check_initial_state(self.limits, initial.acc)
+        params = replace(params, zdd_min=min(params.zdd_min, float(initial.acc[2])))
         jerks = np.full(3, self._base_jerk(params.zdd_min) * jerk_scale)
         return self._build(initial, target, _Candidate(frame_yaw, params, jerks, math.nan, 1))
 
@@ -382,15 +385,70 @@ class Generator:
         return replace(best, evaluations=evals)
 
     def _build(self, initial: InitialState, target: np.ndarray, cand: "_Candidate") -> Plan:
-        from .decoupling import decouple
-        from .axis import AxisProblem, solve
-
         rel, vel, acc = self._frame_problem(initial, target, cand.frame_yaw)
-        axis_limits = decouple(self.limits, cand.params, acc, cand.jerks)
-        axes = tuple(solve(AxisProblem(rel[i], vel[i], acc[i], lim.jerk, lim.lower, lim.upper))
-                     for i, lim in enumerate(axis_limits))
-        return Plan(target, cand.frame_yaw, axes, axis_limits, cand.params, self.limits,
-                    self.settings.jerk_bound)
+        lim, p = self.limits, cand.params
+        table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
+        jerks = np.asarray(cand.jerks, dtype=float)
+        if _durations(lim.a_max, lim.g, p.alpha_x, p.alpha_z, p.zdd_min, rel, vel, acc, jerks,
+                      table, dur, jrk, tf) != 0:
+            decouple(lim, p, acc, jerks)  # raises the error that names the violated bound
+        axes = tuple(AxisProfile(float(rel[i]), float(vel[i]), float(acc[i]), int(np.sign(jrk[i, 0])),
+                                 tuple(dur[i].tolist()), tuple(jrk[i].tolist())) for i in range(3))
+        axis_limits = tuple(AxisLimits(float(jerks[i]), AccelBound(*table[i, 0:3].tolist()),
+                                       AccelBound(*table[i, 3:6].tolist())) for i in range(3))
+        return Plan(target, cand.frame_yaw, axes, axis_limits, p, lim, self.settings.jerk_bound)
+
+
+def warm_up() -> None:
+    """Load the compiled solver (from numba's on-disk cache) before anything is timed."""
+    Generator().plan(InitialState(np.zeros(3)), np.array([1.0, 0.0, 0.0]))
+
+
+@dataclass(frozen=True)
+class BatchPlans:
+    """Durations of n plans from a batch; ``axis_durations`` is (n, 3), ``params`` (n, 3) holds
+    (alpha_x, alpha_z, zdd_min) per plan; nan marks an initial state that admits no plan."""
+
+    durations: np.ndarray
+    axis_durations: np.ndarray
+    params: np.ndarray
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _batch(a_max, g, rel, vel, acc, alpha_x, alpha_z, zdd_min, jerk, optimize, eps, out_tf, out_par):
+    table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
+    jerks = np.full(3, jerk)
+    for i in range(rel.shape[0]):
+        ax, az = alpha_x, alpha_z
+        if optimize:
+            slot = np.array([np.inf, alpha_x, alpha_z])
+            _optimize_alpha(a_max, g, zdd_min, rel[i], vel[i], acc[i], jerks, eps, slot)
+            ax, az = slot[1], slot[2]
+        code = _durations(a_max, g, ax, az, zdd_min, rel[i], vel[i], acc[i], jerks, table, dur, jrk, tf)
+        for k in range(3):
+            out_tf[i, k] = tf[k] if code == 0 else np.nan
+        out_par[i, 0], out_par[i, 1], out_par[i, 2] = ax, az, zdd_min
+
+
+def plan_batch(generator: Generator, pos, vel, acc, target, optimize_alpha: bool = False,
+               frame_yaw: float = 0.0) -> BatchPlans:
+    """Plan from n initial states (arrays (n, 3), z-up world) to one target, at compiled speed.
+
+    Uses the generator's fixed zdd_min and alphas; ``optimize_alpha`` runs the nested bisections
+    of Sec. 6.1 per state. Build any single plan in full with ``generator.plan_fixed``.
+    """
+    lim, s = generator.limits, generator.settings
+    pos, vel, acc = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (pos, vel, acc))
+    c, sn = math.cos(frame_yaw), math.sin(frame_yaw)
+    to_frame = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])
+    rel = (pos - np.asarray(target, dtype=float)) @ to_frame.T
+    zdd_min = generator._default_zdd_min(0.0)
+    out_tf = np.empty((rel.shape[0], 3))
+    out_par = np.empty((rel.shape[0], 3))
+    _batch(lim.a_max, lim.g, np.ascontiguousarray(rel), np.ascontiguousarray(vel @ to_frame.T),
+           np.ascontiguousarray(acc @ to_frame.T), s.alpha_x, s.alpha_z, zdd_min,
+           generator._base_jerk(zdd_min), optimize_alpha, s.eps, out_tf, out_par)
+    return BatchPlans(out_tf.max(axis=1), out_tf, out_par)
 
 
 @dataclass(frozen=True)

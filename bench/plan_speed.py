@@ -1,0 +1,88 @@
+"""Planner speed on this machine: medians and p99 over random initial states (Paper II Sec. 8.2).
+
+    python bench/plan_speed.py [--n 2000] [--json]
+
+Targets (issue "Foundation"): minimal 3-D plan < 50 us, full optimisation < 5 ms. The thesis
+reports 24.6 us for the minimal plan in compiled code on a 2011 laptop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from service.planning.axis import AccelBound, AxisProblem, solve  # noqa: E402
+from service.planning.decoupling import DecouplingParams, VehicleLimits  # noqa: E402
+from service.planning.generator import (Generator, InitialState, PlannerSettings, plan_batch,  # noqa: E402
+                                        warm_up)
+
+
+def random_states(rng, n, limits):
+    out = []
+    while len(out) < n:
+        thrust = rng.uniform(limits.a_min + 1, limits.a_max - 1)
+        tilt = rng.uniform(0, math.radians(40))
+        h = rng.uniform(-math.pi, math.pi)
+        f = thrust * np.array([math.sin(tilt) * math.cos(h), math.sin(tilt) * math.sin(h), math.cos(tilt)])
+        out.append(InitialState(rng.uniform(-10, 10, 3), rng.uniform(-6, 6, 3), f - [0, 0, limits.g]))
+    return out
+
+
+def timed(fn, items):
+    times = []
+    for item in items:
+        t0 = time.perf_counter()
+        fn(item)
+        times.append(time.perf_counter() - t0)
+    us = np.array(times) * 1e6
+    return {"median": float(np.median(us)), "p99": float(np.percentile(us, 99))}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--n", type=int, default=2000)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    warm_up()
+    rng = np.random.default_rng(0)
+    limits = VehicleLimits()
+    states = random_states(rng, args.n, limits)
+    axis_problems = [AxisProblem(s.pos[0], s.vel[0], 0.0, 30.0, AccelBound.constant(-8.0),
+                                 AccelBound.constant(8.0)) for s in states]
+    gen_fixed = Generator(limits, PlannerSettings(optimize="none", frame_yaw=0.0))
+    params = DecouplingParams(1 / math.sqrt(2), 0.5, -4.4)
+    gen_full = Generator(limits, PlannerSettings())
+    target = np.zeros(3)
+    res = {
+        "axis_solve_us": timed(solve, axis_problems),
+        "plan_minimal_us": timed(lambda s: gen_fixed.plan_fixed(s, target, params), states),
+        "plan_full_us": timed(lambda s: gen_full.plan(s, target), states[: max(args.n // 4, 50)]),
+    }
+    pos = np.array([s.pos for s in states])
+    vel = np.array([s.vel for s in states])
+    acc = np.array([s.acc for s in states])
+    plan_batch(gen_fixed, pos[:2], vel[:2], acc[:2], target)  # compile outside the timing
+    t0 = time.perf_counter()
+    for _ in range(5):
+        plan_batch(gen_fixed, pos, vel, acc, target)
+    res["batch_plans_per_s"] = 5 * len(states) / (time.perf_counter() - t0)
+    if args.json:
+        print(json.dumps(res))
+        return
+    for key in ("axis_solve_us", "plan_minimal_us", "plan_full_us"):
+        print(f"{key:16s} median {res[key]['median']:9.1f} us   p99 {res[key]['p99']:9.1f} us")
+    print(f"batch_plans_per_s {res['batch_plans_per_s']:.0f} (minimal plans, compiled loop)")
+    print(f"ratios: minimal/50us target = {res['plan_minimal_us']['median'] / 50:.2f}, "
+          f"full/5ms target = {res['plan_full_us']['median'] / 5000:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,60 @@
+"""Plots of plans (matplotlib, headless)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from protocol.frames import zup_to_ned  # noqa: E402
+
+
+def plot_plan(plan, path: str) -> None:
+    """Position, velocity, thrust and body rates of one plan, NED."""
+    from service.planning.inputs import plan_inputs
+
+    t = np.linspace(0.0, plan.duration, 400)
+    pos, vel, _, _ = plan.sample(t)
+    inputs = plan_inputs(plan, t)
+    fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+    for k, name in enumerate("NED"):
+        axes[0].plot(t, zup_to_ned(pos)[:, k], label=name)
+        axes[1].plot(t, zup_to_ned(vel)[:, k], label=name)
+    axes[0].set_ylabel("position [m]")
+    axes[1].set_ylabel("velocity [m/s]")
+    axes[2].plot(t, inputs.thrust)
+    axes[2].axhline(plan.limits.a_max, ls="--", c="gray")
+    axes[2].axhline(plan.limits.a_min, ls="--", c="gray")
+    axes[2].set_ylabel("thrust [m/s^2]")
+    axes[3].plot(t, np.linalg.norm(inputs.rates[:, :2], axis=1), label="|(p, q)|")
+    axes[3].axhline(plan.limits.omega_xy_max, ls="--", c="gray", label="limit")
+    axes[3].set_ylabel("body rate [rad/s]")
+    axes[3].set_xlabel("t [s]")
+    for ax in (axes[0], axes[1], axes[3]):
+        ax.legend(loc="best")
+    fig.suptitle(f"plan: {plan.duration:.3f} s, jerk bound {plan.jerk_bound.value}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_plans(plans: list[tuple[str, object]], path: str) -> None:
+    """Side views (north vs up) of several plans, with snapshots every 0.1 s as in Paper II Figs. 4, 6."""
+    fig, ax = plt.subplots(figsize=(9, 6))
+    for label, plan in plans:
+        t = np.linspace(0.0, plan.duration, 300)
+        pos, _, _, _ = plan.sample(t)
+        ax.plot(pos[:, 0], pos[:, 2], label=f"{label}: {plan.duration:.2f} s")
+        snap = np.arange(0.0, plan.duration, 0.1)
+        ps, _, _, _ = plan.sample(snap)
+        ax.plot(ps[:, 0], ps[:, 2], ".", ms=3, c=ax.lines[-1].get_color())
+    ax.set_xlabel("north [m]")
+    ax.set_ylabel("up [m]")
+    ax.legend(fontsize=8)
+    ax.set_title("Paper II Sec. 8.1 maneuvers")
+    ax.grid(True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

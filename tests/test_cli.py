@@ -1,0 +1,50 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "service.cli", *args], capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_plan_json_contract():
+    r = run("plan", "--to", "3,-2,-1", "--from", "-3,2,-5", "--vel=1,-2,0.5", "--samples", "0.1",
+            "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    for key in ("duration", "alpha_x", "alpha_z", "zdd_min", "jerk_max", "frame_yaw_deg", "feasible",
+                "max_body_rate", "thrust_min", "thrust_max", "axes", "compute_us", "samples"):
+        assert key in out
+    assert out["feasible"] is True
+    s = out["samples"]
+    assert s["t"][0] == 0.0 and s["t"][-1] == pytest.approx(out["duration"])
+    assert np.allclose(s["pos_ned"][0], [-3, 2, -5]) and np.allclose(s["pos_ned"][-1], [3, -2, -1])
+    assert np.allclose(s["vel_ned"][0], [1, -2, 0.5])
+    for name in "xyz":
+        ax = out["axes"][name]
+        assert all(0 < t < ax["duration"] for t in ax["switch_times"])
+    # Hover start: thrust g pointing up, i.e. NED acceleration zero and level attitude.
+    assert np.allclose(s["q_ned_frd"][0], [1, 0, 0, 0], atol=1e-12)
+
+
+def test_thesis_example_from_the_cli():
+    r = run("plan", "--to", "8,0,-8", "--jerk-bound", "paper", "--frame-yaw", "0", "--json")
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["duration"] == pytest.approx(2.78, rel=0.02)
+
+
+@pytest.mark.parametrize("args, word", [
+    (("--to", "1,2"), "--to"),
+    (("--to", "1,0,0", "--a-min", "25"), "a_min"),
+    (("--to", "1,0,0", "--omega-max", "-1"), "--omega-max"),
+    (("--to", "inf,0,0"), "--to"),
+    (("--to", "1,0,0", "--acc", "0,0,-30"), "thrust"),
+])
+def test_errors_exit_non_zero_with_one_line(args, word):
+    r = run("plan", *args)
+    assert r.returncode != 0
+    assert word in r.stderr.strip().splitlines()[-1]

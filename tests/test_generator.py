@@ -1,0 +1,147 @@
+"""The 3-D generator: Paper II Sec. 8.1 numbers, jerk-bound modes, frame yaw, anytime, properties."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings, strategies as st
+
+from service.planning.decoupling import InitialStateError, JerkBound, VehicleLimits
+from service.planning.generator import Generator, InitialState, PlannerSettings, plan_batch
+from service.planning.inputs import verify
+
+REST = InitialState(np.zeros(3))
+# Targets in the z-up world (north-west-up): 8 m north + 8 m up; 10 m along the north-east
+# diagonal (east is -y); 10 m north.
+MANEUVERS = {"8N8U": (8.0, 0.0, 8.0), "10NE": (10 / math.sqrt(2), -10 / math.sqrt(2), 0.0),
+             "10N": (10.0, 0.0, 0.0)}
+
+
+def plan(target, **kw):
+    return Generator(VehicleLimits(), PlannerSettings(**kw)).plan(REST, np.array(target))
+
+
+@pytest.mark.parametrize("name, expected", [("8N8U", 2.78), ("10NE", 2.01), ("10N", 2.25)])
+def test_reproduces_paper_ii_section_8_1(name, expected):
+    # Thesis settings: a_max 20, a_min 1, omega 10 rad/s, a0 = g, eps 1e-3, zdd_min grid 0.25.
+    # The thesis quotes 2 decimals; 2 % covers that rounding and the grid/bisection tolerance.
+    p = plan(MANEUVERS[name], jerk_bound="paper", frame_yaw=0.0)
+    assert p.duration == pytest.approx(expected, rel=0.02)
+    assert verify(p).feasible
+
+
+@pytest.mark.parametrize("name", MANEUVERS)
+def test_each_jerk_mode_is_faster_than_the_one_before_and_still_feasible(name):
+    durations = []
+    for mode in ("paper", "tight", "verified"):
+        p = plan(MANEUVERS[name], jerk_bound=mode, frame_yaw=0.0)
+        verdict = verify(p)
+        assert verdict.feasible, verdict.reasons
+        durations.append(p.duration)
+    assert durations[0] > durations[1] > durations[2]
+
+
+def test_auto_frame_yaw_makes_north_as_fast_as_the_diagonal():
+    diagonal = plan(MANEUVERS["10NE"], jerk_bound="paper", frame_yaw=0.0).duration
+    north_axis = plan(MANEUVERS["10N"], jerk_bound="paper", frame_yaw=0.0).duration
+    north_auto = plan(MANEUVERS["10N"], jerk_bound="paper")
+    assert north_axis > diagonal * 1.05
+    assert north_auto.duration == pytest.approx(diagonal, rel=1e-6)
+    assert verify(north_auto).feasible
+    end, _, _, _ = north_auto.sample([north_auto.duration])
+    assert np.allclose(end[0], MANEUVERS["10N"], atol=1e-9)
+
+
+def test_every_direction_is_as_fast_as_the_best_one():
+    durations = []
+    for heading in np.linspace(0, 2 * math.pi, 13):
+        target = 6.0 * np.array([math.cos(heading), math.sin(heading), 0.0])
+        durations.append(plan(target).duration)
+    assert max(durations) == pytest.approx(min(durations), rel=1e-6)
+
+
+def test_anytime_returns_a_feasible_plan_even_with_no_time():
+    gen = Generator(VehicleLimits(), PlannerSettings())
+    rushed = gen.plan(REST, np.array(MANEUVERS["8N8U"]), deadline_s=0.0)
+    full = gen.plan(REST, np.array(MANEUVERS["8N8U"]))
+    assert verify(rushed).feasible
+    assert full.duration <= rushed.duration
+
+
+def test_optimisation_beats_fixed_parameters():
+    fixed = plan(MANEUVERS["8N8U"], optimize="none")
+    alpha = plan(MANEUVERS["8N8U"], optimize="alpha")
+    full = plan(MANEUVERS["8N8U"], optimize="full")
+    assert full.duration <= alpha.duration <= fixed.duration
+    assert full.duration < fixed.duration
+
+
+def test_violated_initial_attitude_is_recovered_by_lowering_zdd_min():
+    # z'' = -6 is below the default fixed zdd_min (a_min - g) / 2 = -4.4: condition (35) fails.
+    state = InitialState(np.zeros(3), np.zeros(3), np.array([3.0, 0.0, -6.0]))
+    p = Generator(VehicleLimits(), PlannerSettings(optimize="none")).plan(state, np.array([2.0, 0, 0]))
+    assert p.params.zdd_min <= -6.0
+    assert verify(p).feasible
+
+
+@pytest.mark.parametrize("acc, message", [
+    ((0.0, 0.0, 15.0), "outside \\[a_min"),
+    ((9.0, 0.0, -9.5), "below a_min - g"),
+    ((17.95, 0.0, -8.54), "no vertical thrust margin"),
+])
+def test_unreachable_initial_state_is_a_clear_error(acc, message):
+    with pytest.raises(InitialStateError, match=message):
+        Generator().plan(InitialState(np.zeros(3), np.zeros(3), np.array(acc)), np.ones(3))
+
+
+def test_bad_target_is_an_error():
+    with pytest.raises(ValueError, match="target"):
+        Generator().plan(REST, np.array([np.nan, 0, 0]))
+
+
+@st.composite
+def initial_states(draw):
+    limits = VehicleLimits()
+    pos = np.array([draw(st.floats(-10, 10)) for _ in range(3)])
+    vel = np.array([draw(st.floats(-6, 6)) for _ in range(3)])
+    thrust = draw(st.floats(limits.a_min + 0.5, limits.a_max))
+    # tilt up to the zdd_min limit: vertical thrust component >= a_min.
+    max_tilt = math.acos(min(1.0, limits.a_min / thrust))
+    tilt = draw(st.floats(0, max_tilt * 0.999))
+    heading = draw(st.floats(-math.pi, math.pi))
+    f = thrust * np.array([math.sin(tilt) * math.cos(heading), math.sin(tilt) * math.sin(heading),
+                           math.cos(tilt)])
+    return InitialState(pos, vel, f - np.array([0, 0, limits.g]))
+
+
+def has_vertical_margin(state, limits=VehicleLimits()):
+    """False for the documented limitation: descending thrust (z'' < 0) with a horizontal
+    acceleration above sqrt(a_max^2 - g^2), where the vertical bound cannot start at >= 0."""
+    horizontal = math.hypot(state.acc[0], state.acc[1])
+    return state.acc[2] >= 0 or horizontal**2 + limits.g**2 <= limits.a_max**2
+
+
+@settings(max_examples=400, deadline=None)
+@given(state=initial_states(), mode=st.sampled_from(["tight", "paper"]),
+       optimize=st.sampled_from(["full", "alpha", "none"]))
+def test_every_plan_from_random_states_is_feasible_and_ends_at_rest(state, mode, optimize):
+    assume(has_vertical_margin(state))
+    p = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode, optimize=optimize)).plan(
+        state, np.zeros(3))
+    verdict = verify(p)
+    assert verdict.feasible, verdict.reasons
+    assert verdict.end_position_error < 1e-6
+
+
+def test_batch_matches_single_plans():
+    rng = np.random.default_rng(5)
+    gen = Generator(VehicleLimits(), PlannerSettings(optimize="none", frame_yaw=0.0))
+    pos, vel = rng.uniform(-5, 5, (50, 3)), rng.uniform(-2, 2, (50, 3))
+    acc = np.zeros((50, 3))
+    target = np.array([1.0, 2.0, 3.0])
+    batch = plan_batch(gen, pos, vel, acc, target)
+    for i in range(0, 50, 7):
+        single = gen.plan(InitialState(pos[i], vel[i], acc[i]), target)
+        assert batch.durations[i] == pytest.approx(single.duration, rel=1e-12)
+    optimized = plan_batch(gen, pos, vel, acc, target, optimize_alpha=True)
+    assert np.all(optimized.durations <= batch.durations * (1 + 1e-12))
