@@ -1,0 +1,72 @@
+"""On-board body-rate loop and mixer, like an autopilot's rate controller (PX4 rate_control).
+
+Pure and steppable: ``RateController.update`` takes measured and commanded body rates (FRD, rad/s)
+and a commanded mass-normalised collective thrust, and returns per-rotor thrusts (N) after
+allocation and saturation. The loop asks for the angular acceleration (w_cmd - w) / tau, so with
+fast motors the closed rate loop is first order with time constant ``tau`` (Paper II footnote 5:
+about 20 ms).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """Quadrotor in X configuration, body FRD; rotor k at 45 + 90 k degrees, alternating spin."""
+
+    mass: float = 0.5
+    arm: float = 0.175  #: centre to rotor [m]: 35 cm between opposite rotors
+    inertia: tuple[float, float, float] = (2.5e-3, 2.5e-3, 4.5e-3)
+    rotor_thrust_max: float = 2.5  #: [N]; 4 rotors: a_max = 20 m/s^2 at 0.5 kg
+    rotor_thrust_min: float = 0.125  #: [N]; a_min = 1 m/s^2
+    torque_coeff: float = 0.016  #: rotor drag torque per thrust [m]
+
+    def positions(self) -> np.ndarray:
+        ang = np.radians([45.0, 135.0, 225.0, 315.0])
+        return self.arm * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+
+    def spins(self) -> np.ndarray:
+        return np.array([1.0, -1.0, 1.0, -1.0])
+
+    def allocation(self) -> np.ndarray:
+        """[collective thrust, tau_x, tau_y, tau_z] = A @ rotor thrusts (thrust along -z_FRD)."""
+        pos = self.positions()
+        return np.vstack([np.ones(4), -pos[:, 1], pos[:, 0], self.spins() * self.torque_coeff])
+
+    @property
+    def a_max(self) -> float:
+        return 4 * self.rotor_thrust_max / self.mass
+
+    @property
+    def a_min(self) -> float:
+        return 4 * self.rotor_thrust_min / self.mass
+
+
+@dataclass
+class RateController:
+    airframe: Airframe
+    tau: float = 0.02  #: closed rate-loop time constant [s]
+
+    def __post_init__(self) -> None:
+        self._mix = np.linalg.inv(self.airframe.allocation())
+        self._inertia = np.array(self.airframe.inertia)
+
+    def update(self, rates: np.ndarray, rates_cmd: np.ndarray, accel_cmd: float) -> np.ndarray:
+        """Per-rotor thrust commands [N] for the commanded rates and mass-normalised thrust."""
+        af = self.airframe
+        torque = self._inertia * (rates_cmd - rates) / self.tau + np.cross(rates, self._inertia * rates)
+        collective = float(np.clip(accel_cmd, af.a_min, af.a_max)) * af.mass
+        thrusts = self._mix @ np.concatenate([[collective], torque])
+        lo, hi = af.rotor_thrust_min, af.rotor_thrust_max
+        if thrusts.min() < lo or thrusts.max() > hi:
+            # Keep the collective thrust; scale the torque part down until it fits (attitude first).
+            base = np.full(4, collective / 4)
+            diff = thrusts - base
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = np.where(diff > 0, (hi - base) / diff, np.where(diff < 0, (lo - base) / diff, np.inf))
+            thrusts = base + diff * float(np.clip(room.min(), 0.0, 1.0))
+        return np.clip(thrusts, lo, hi)
