@@ -1,0 +1,145 @@
+"""The SITL's MAVLink endpoint, driven with pymavlink over real UDP sockets on loopback."""
+
+import math
+import socket
+import time
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.vehicle import VehicleConfig
+from tests.sitl_helpers import running_sitl
+
+HOVER = 9.81 / 20.0
+
+
+@pytest.fixture
+def sitl():
+    with running_sitl() as vehicle:
+        ports = vehicle.config.ports()
+        conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['offboard_remote']}",
+                                          source_system=245, source_component=190)
+        hb = conn.wait_heartbeat(timeout=5)
+        assert hb is not None
+        yield vehicle, conn
+        conn.close()
+
+
+def command(conn, cmd, *params, timeout=2.0):
+    params = list(params) + [0.0] * (7 - len(params))
+    conn.mav.command_long_send(1, 1, cmd, 0, *params)
+    deadline = time.time() + timeout
+    conn.seen = []
+    while time.time() < deadline:
+        msg = conn.recv_match(blocking=True, timeout=0.2)
+        if msg is None:
+            continue
+        conn.seen.append(msg.get_type())
+        if msg.get_type() == "COMMAND_ACK" and msg.command == cmd:
+            return msg
+    raise AssertionError(f"no COMMAND_ACK for {cmd}")
+
+
+def stream_setpoints(conn, seconds, thrust=HOVER, hz=50.0, rates=(0.0, 0.0, 0.0)):
+    for _ in range(int(seconds * hz)):
+        conn.mav.set_attitude_target_send(0, 1, 1, 128, [1, 0, 0, 0], *rates, thrust)
+        time.sleep(1.0 / hz)
+
+
+def latest(conn, mtype, timeout=1.0):
+    msg = conn.recv_match(type=mtype, blocking=True, timeout=timeout)
+    assert msg is not None, mtype
+    while True:
+        newer = conn.recv_match(type=mtype, blocking=False)
+        if newer is None:
+            return msg
+        msg = newer
+
+
+def test_heartbeat_and_streams_look_like_px4(sitl):
+    _, conn = sitl
+    hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
+    assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.type == mavlink.MAV_TYPE_QUADROTOR
+    assert hb.get_srcComponent() == 1 and not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    t0 = time.time()
+    n = 0
+    while time.time() - t0 < 1.0:
+        if conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.1) is not None:
+            n += 1
+    assert 40 <= n <= 60
+    for mtype in ("ATTITUDE_QUATERNION", "ODOMETRY", "EXTENDED_SYS_STATE", "SYS_STATUS"):
+        assert conn.recv_match(type=mtype, blocking=True, timeout=2) is not None
+    assert latest(conn, "EXTENDED_SYS_STATE").landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+
+
+def test_arm_offboard_handshake_climb_and_offboard_loss(sitl):
+    vehicle, conn = sitl
+    assert command(conn, 400, 1).result == mavlink.MAV_RESULT_ACCEPTED
+    # OFFBOARD is refused until setpoints have streamed for more than 1 s.
+    assert command(conn, 176, 1, 6).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    stream_setpoints(conn, 1.3)
+    assert command(conn, 176, 1, 6).result == mavlink.MAV_RESULT_ACCEPTED
+    hb = latest(conn, "HEARTBEAT", timeout=2)
+    assert (hb.custom_mode >> 16) & 0xFF == 6 and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    z0 = latest(conn, "LOCAL_POSITION_NED").z
+    stream_setpoints(conn, 1.5, thrust=0.6)
+    z1 = latest(conn, "LOCAL_POSITION_NED").z
+    assert z1 < z0 - 0.3  # NED: climbing is z decreasing
+    # Stop streaming: after the 1 s loss timeout the vehicle leaves OFFBOARD for HOLD.
+    t_stop = time.time()
+    while True:
+        hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
+        if (hb.custom_mode >> 16) & 0xFF == 4:
+            break
+        assert time.time() - t_stop < 3.0, "still OFFBOARD 3 s after the stream stopped"
+    assert (hb.custom_mode >> 24) & 0xFF == 3  # AUTO.LOITER (HOLD)
+    assert time.time() - t_stop > 0.9  # not before the 1 s loss timeout
+    assert vehicle.stats.get("offboard_loss") == 1
+    assert command(conn, 400, 0).result == mavlink.MAV_RESULT_DENIED  # in flight
+    assert command(conn, 176, 1, 4, 6).result == mavlink.MAV_RESULT_ACCEPTED  # LAND
+
+
+def test_requests_and_intervals(sitl):
+    _, conn = sitl
+    assert command(conn, 512, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION).result == 0
+    assert "AUTOPILOT_VERSION" in conn.seen
+    assert command(conn, 512, mavlink.MAVLINK_MSG_ID_HOME_POSITION).result == 0
+    assert command(conn, 511, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e6 / 100).result == 0
+    latest(conn, "LOCAL_POSITION_NED")
+    t0, n = time.time(), 0
+    while time.time() - t0 < 1.0:
+        if conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.1) is not None:
+            n += 1
+    assert 80 <= n <= 120
+    assert command(conn, 511, 9999, 1e5).result == mavlink.MAV_RESULT_UNSUPPORTED
+    assert command(conn, 31000).result == mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def test_bad_input_is_counted_never_fatal(sitl):
+    vehicle, conn = sitl
+    ports = vehicle.config.ports()
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    target = ("127.0.0.1", ports["offboard_local"])
+    raw.sendto(b"\x00garbage\xff" * 10, target)
+    frame = bytearray(conn.mav.set_attitude_target_encode(0, 1, 1, 128, [1, 0, 0, 0], 0, 0, 0, 0.5)
+                      .pack(conn.mav))
+    frame[-1] ^= 0xFF  # break the CRC
+    raw.sendto(bytes(frame), target)
+    raw.sendto(bytes(frame[:7]), target)  # truncated
+    conn.mav.set_attitude_target_send(0, 7, 1, 128, [1, 0, 0, 0], 0, 0, 0, 0.5)  # other vehicle
+    conn.mav.set_attitude_target_send(0, 1, 1, 128, [1, 0, 0, 0], math.nan, 0, 0, 0.5)
+    conn.mav.set_attitude_target_send(0, 1, 1, 128, [1, 0, 0, 0], 0, 0, 0, 1.5)
+    time.sleep(0.3)
+    assert vehicle.stats.get("bad_crc_or_garbage", 0) >= 1
+    assert vehicle.stats.get("other_sysid") == 1
+    assert vehicle.stats.get("setpoint_out_of_range") == 2
+    assert conn.recv_match(type="HEARTBEAT", blocking=True, timeout=2) is not None
+    raw.close()
+
+
+def test_instance_offsets_ports_and_sysid_like_px4():
+    cfg = VehicleConfig(instance=2)
+    assert cfg.ports() == {"offboard_local": 14582, "offboard_remote": 14542, "gcs_local": 18572,
+                           "gcs_remote": 14552}
+    assert cfg.system_id == 3
