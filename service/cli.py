@@ -100,6 +100,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="skylap", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     add_plan_arguments(sub.add_parser("plan", help="plan one maneuver (Paper II)"))
+    sitl = sub.add_parser("sitl", help="run the built-in simulated vehicle (PX4-like MAVLink)")
+    sitl.add_argument("--config", default=None, help="TOML file: [vehicle] and [plant] tables")
+    sitl.add_argument("--speed", type=_positive("--speed"), default=None, help="real-time factor")
+    sitl.add_argument("--seed", type=int, default=None)
+    sitl.add_argument("--instance", type=int, default=None, help="PX4-style port/sysid offset")
+    sitl.add_argument("--host", default=None, help="address to bind and send to (127.0.0.1)")
     demo = sub.add_parser("demo", help="showcase: plan the thesis maneuvers and plot them")
     demo.add_argument("--plot", default="skylap-demo.png")
     return parser
@@ -202,12 +208,65 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def sitl_config(args):
+    """VehicleConfig from the TOML file (if any) with command-line overrides."""
+    import dataclasses
+    import tomllib
+
+    from sitl.plant import PlantConfig
+    from sitl.vehicle import VehicleConfig
+
+    data = {}
+    if args.config:
+        try:
+            with open(args.config, "rb") as fh:
+                data = tomllib.load(fh)
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise CliError(f"--config {args.config}: {exc}") from None
+    vehicle, plant = dict(data.get("vehicle", {})), dict(data.get("plant", {}))
+    for name, table, cls in (("vehicle", vehicle, VehicleConfig), ("plant", plant, PlantConfig)):
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(table) - known
+        if unknown:
+            raise CliError(f"--config: unknown [{name}] keys {sorted(unknown)}")
+    for key in ("speed", "seed", "instance", "host"):
+        if getattr(args, key) is not None:
+            vehicle[key] = getattr(args, key)
+    if "wind" in plant:
+        plant["wind"] = tuple(plant["wind"])
+    try:
+        return VehicleConfig(**vehicle, plant=PlantConfig(**plant))
+    except TypeError as exc:
+        raise CliError(f"--config: {exc}") from None
+
+
+def cmd_sitl(args) -> int:
+    import asyncio
+    import logging
+    import signal
+
+    from sitl.vehicle import SimVehicle
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    vehicle = SimVehicle(sitl_config(args))
+
+    async def run():
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, vehicle.stop)
+        await vehicle.run()
+
+    asyncio.run(run())
+    print(vehicle.report())
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = _join_negative_vectors(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return {"plan": cmd_plan, "demo": cmd_demo}[args.command](args)
+        return {"plan": cmd_plan, "demo": cmd_demo, "sitl": cmd_sitl}[args.command](args)
     except (ValueError, CliError) as exc:
         print(f"skylap {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -202,17 +202,16 @@ class SimVehicle:
 
     def _on_command(self, link: _Link, msg) -> None:
         cmd = msg.command
-        result = mavlink.MAV_RESULT_ACCEPTED
-        if not all(math.isfinite(p) for p in (msg.param1, msg.param2, msg.param3)):
-            result = mavlink.MAV_RESULT_DENIED
-        elif cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            result = self._arm(msg.param1 >= 0.5, int(msg.param2) == 21196)
+        # MAVSDK sends NaN for unused parameters; read them as 0.
+        p1, p2, p3 = (v if math.isfinite(v) else 0.0 for v in (msg.param1, msg.param2, msg.param3))
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            result = self._arm(p1 >= 0.5, int(p2) == 21196)
         elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
-            result = self._set_mode(int(msg.param1), int(msg.param2), int(msg.param3))
+            result = self._set_mode(int(p1), int(p2), int(p3))
         elif cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
-            result = self._request_message(link, int(msg.param1))
+            result = self._request_message(link, int(p1))
         elif cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            result = self._set_interval(int(msg.param1), msg.param2)
+            result = self._set_interval(int(p1), p2)
         else:
             result = mavlink.MAV_RESULT_UNSUPPORTED
             self.count("unknown_commands")

@@ -48,3 +48,14 @@ def test_errors_exit_non_zero_with_one_line(args, word):
     r = run("plan", *args)
     assert r.returncode != 0
     assert word in r.stderr.strip().splitlines()[-1]
+
+
+def test_sitl_rejects_a_bad_config_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[plant]\nbogus = 1\n")
+    r = run("sitl", "--config", str(bad))
+    assert r.returncode == 2 and "bogus" in r.stderr
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[plant\n")
+    r = run("sitl", "--config", str(broken))
+    assert r.returncode == 2 and "--config" in r.stderr

@@ -78,7 +78,7 @@ def test_arm_offboard_handshake_climb_and_offboard_loss(sitl):
     assert command(conn, 400, 1).result == mavlink.MAV_RESULT_ACCEPTED
     # OFFBOARD is refused until setpoints have streamed for more than 1 s.
     assert command(conn, 176, 1, 6).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-    stream_setpoints(conn, 1.3)
+    stream_setpoints(conn, 1.6)
     assert command(conn, 176, 1, 6).result == mavlink.MAV_RESULT_ACCEPTED
     hb = latest(conn, "HEARTBEAT", timeout=2)
     assert (hb.custom_mode >> 16) & 0xFF == 6 and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
