@@ -405,6 +405,12 @@ class SimVehicle:
         try:
             while not self._stop.is_set():
                 target = sim0 + (time.monotonic() - wall0) * cfg.speed
+                if target - self.sim_time > 0.1:
+                    # Too slow for real time (a loaded machine): slip the clock rather than
+                    # starve the links, and say so in the statistics.
+                    self.count("realtime_overruns")
+                    sim0 += target - self.sim_time - 0.02
+                    target = self.sim_time + 0.02
                 while self.sim_time < target - 1e-9:
                     self.step(self.plant.config.dt)
                     for method, args in self._telemetry():

@@ -26,11 +26,20 @@ def sitl():
         conn.close()
 
 
-def command(conn, cmd, *params, timeout=2.0):
+def command(conn, cmd, *params, timeout=2.0, attempts=3):
+    """Send COMMAND_LONG and wait for its ACK, resending like MAVSDK does."""
     params = list(params) + [0.0] * (7 - len(params))
-    conn.mav.command_long_send(1, 1, cmd, 0, *params)
-    deadline = time.time() + timeout
     conn.seen = []
+    for attempt in range(attempts):
+        conn.mav.command_long_send(1, 1, cmd, attempt, *params)
+        ack = _wait_ack(conn, cmd, timeout)
+        if ack is not None:
+            return ack
+    raise AssertionError(f"no COMMAND_ACK for {cmd}")
+
+
+def _wait_ack(conn, cmd, timeout):
+    deadline = time.time() + timeout
     while time.time() < deadline:
         msg = conn.recv_match(blocking=True, timeout=0.2)
         if msg is None:
@@ -38,7 +47,7 @@ def command(conn, cmd, *params, timeout=2.0):
         conn.seen.append(msg.get_type())
         if msg.get_type() == "COMMAND_ACK" and msg.command == cmd:
             return msg
-    raise AssertionError(f"no COMMAND_ACK for {cmd}")
+    return None
 
 
 def stream_setpoints(conn, seconds, thrust=HOVER, hz=50.0, rates=(0.0, 0.0, 0.0)):
