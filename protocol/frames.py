@@ -61,7 +61,9 @@ def rot_to_quat(R) -> np.ndarray:
     return q if q[0] >= 0 else -q
 
 
-def yaw_of(R) -> float:
-    """Heading of the body x axis projected on the horizontal plane (radians about world z)."""
-    R = np.asarray(R, dtype=float)
-    return float(np.arctan2(R[1, 0], R[0, 0]))
+def quat_multiply(a, b) -> np.ndarray:
+    """Hamilton product a * b of quaternions (w, x, y, z)."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])

@@ -267,7 +267,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return {"plan": cmd_plan, "demo": cmd_demo, "sitl": cmd_sitl}[args.command](args)
-    except (ValueError, CliError) as exc:
+    except ValueError as exc:  # CliError included
         print(f"skylap {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from protocol.frames import quat_multiply, quat_to_rot
+
 from .ratecontrol import Airframe, RateController
 
 GRAVITY = 9.81
@@ -54,20 +56,6 @@ class PlantState:
     time: float = 0.0
 
 
-def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-
-
-def quat_rotation(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
 class Plant:
     """Steppable vehicle: ``step(duration, rates_cmd, accel_cmd)`` in fast time."""
 
@@ -91,7 +79,7 @@ class Plant:
 
     @property
     def rotation(self) -> np.ndarray:
-        return quat_rotation(self.state.quat)
+        return quat_to_rot(self.state.quat)
 
     def specific_force(self) -> float:
         """Actual mass-normalised collective thrust [m/s^2]."""
@@ -118,7 +106,7 @@ class Plant:
         else:
             s.rotor_thrust = target
         wrench = self._alloc @ s.rotor_thrust
-        R = quat_rotation(s.quat)
+        R = quat_to_rot(s.quat)
         body_z = R[:, 2]
         force = -wrench[0] * body_z + af.mass * GRAVITY * np.array([0.0, 0.0, 1.0])
         if c.gust_std > 0:

@@ -19,7 +19,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from .plant import GRAVITY, Plant, PlantConfig, PlantState, quat_rotation
+from protocol.frames import quat_to_rot
+
+from .plant import GRAVITY, Plant, PlantConfig, PlantState
 
 log = logging.getLogger("skylap.sitl")
 
@@ -61,11 +63,13 @@ class VehicleConfig:
     plant: PlantConfig = field(default_factory=PlantConfig)
 
     def ports(self) -> dict[str, int]:
-        i = self.instance
-        return {"offboard_local": self.offboard_local_port or 14580 + i,
-                "offboard_remote": self.offboard_remote_port or 14540 + i,
-                "gcs_local": self.gcs_local_port or 18570 + i,
-                "gcs_remote": self.gcs_remote_port or 14550 + i}
+        def port(given: int | None, px4_base: int) -> int:
+            return px4_base + self.instance if given is None else given
+
+        return {"offboard_local": port(self.offboard_local_port, 14580),
+                "offboard_remote": port(self.offboard_remote_port, 14540),
+                "gcs_local": port(self.gcs_local_port, 18570),
+                "gcs_remote": port(self.gcs_remote_port, 14550)}
 
     @property
     def system_id(self) -> int:
@@ -291,7 +295,7 @@ class SimVehicle:
         force = acc - np.array([0.0, 0.0, GRAVITY])  # specific force wanted, NED
         thrust = float(np.linalg.norm(force))
         z_des = -force / thrust
-        R = quat_rotation(s.quat)
+        R = quat_to_rot(s.quat)
         rates = 6.0 * (R.T @ np.cross(R[:, 2], z_des))
         rates[2] = 0.0
         return rates, thrust
@@ -357,7 +361,7 @@ class SimVehicle:
         est = self.estimate()
         ms = int(now * 1000) & 0xFFFFFFFF
         q, r = est.quat, est.rates
-        R = quat_rotation(q)
+        R = quat_to_rot(q)
         roll = math.atan2(R[2, 1], R[2, 2])
         pitch = -math.asin(max(-1.0, min(1.0, R[2, 0])))
         yaw = math.atan2(R[1, 0], R[0, 0])

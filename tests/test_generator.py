@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from service.planning.decoupling import InitialStateError, JerkBound, VehicleLimits
+from service.planning.decoupling import InitialStateError, VehicleLimits
 from service.planning.generator import Generator, InitialState, PlannerSettings, plan_batch
 from service.planning.inputs import verify
 

@@ -2,6 +2,7 @@
 
 import math
 import socket
+import threading
 import time
 
 import pytest
@@ -50,10 +51,52 @@ def _wait_ack(conn, cmd, timeout):
     return None
 
 
-def stream_setpoints(conn, seconds, thrust=HOVER, hz=50.0, rates=(0.0, 0.0, 0.0)):
-    for _ in range(int(seconds * hz)):
-        conn.mav.set_attitude_target_send(0, 1, 1, 128, [1, 0, 0, 0], *rates, thrust)
-        time.sleep(1.0 / hz)
+class SetpointStream:
+    """Streams SET_ATTITUDE_TARGET at ``hz`` from its own socket in a background thread, as an
+    offboard client (MAVSDK, the daemon) does while it waits for ACKs."""
+
+    def __init__(self, vehicle_port, thrust=HOVER, hz=50.0):
+        self.thrust, self.hz = thrust, hz
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.mav = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
+        self.target = ("127.0.0.1", vehicle_port)
+        self.running = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self):
+        while self.running.is_set():
+            msg = self.mav.set_attitude_target_encode(0, 1, 1, 128, [1, 0, 0, 0], 0, 0, 0, self.thrust)
+            self.sock.sendto(msg.pack(self.mav), self.target)
+            time.sleep(1.0 / self.hz)
+
+    def __enter__(self):
+        self.running.set()
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.running.clear()
+        self.thread.join()
+        self.sock.close()
+
+
+def heartbeat_with_main_mode(conn, main_mode, timeout):
+    """The first heartbeat reporting ``main_mode``; heartbeats buffered before the change are skipped."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=1.5)
+        if hb is not None and (hb.custom_mode >> 16) & 0xFF == main_mode:
+            return hb
+    raise AssertionError(f"no heartbeat in main mode {main_mode} within {timeout} s")
+
+
+def wait_for(predicate, timeout):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return False
 
 
 def latest(conn, mtype, timeout=1.0):
@@ -85,25 +128,25 @@ def test_heartbeat_and_streams_look_like_px4(sitl):
 def test_arm_offboard_handshake_climb_and_offboard_loss(sitl):
     vehicle, conn = sitl
     assert command(conn, 400, 1).result == mavlink.MAV_RESULT_ACCEPTED
-    # OFFBOARD is refused until setpoints have streamed for more than 1 s.
+    # OFFBOARD is refused until setpoints have streamed for more than 1 s (of the vehicle's clock).
     assert command(conn, 176, 1, 6).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-    stream_setpoints(conn, 1.6)
-    assert command(conn, 176, 1, 6).result == mavlink.MAV_RESULT_ACCEPTED
-    hb = latest(conn, "HEARTBEAT", timeout=2)
-    assert (hb.custom_mode >> 16) & 0xFF == 6 and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-    z0 = latest(conn, "LOCAL_POSITION_NED").z
-    stream_setpoints(conn, 1.5, thrust=0.6)
-    z1 = latest(conn, "LOCAL_POSITION_NED").z
-    assert z1 < z0 - 0.3  # NED: climbing is z decreasing
-    # Stop streaming: after the 1 s loss timeout the vehicle leaves OFFBOARD for HOLD.
-    t_stop = time.time()
-    while True:
-        hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
-        if (hb.custom_mode >> 16) & 0xFF == 4:
-            break
-        assert time.time() - t_stop < 3.0, "still OFFBOARD 3 s after the stream stopped"
+    with SetpointStream(vehicle.config.ports()["offboard_local"]) as stream:
+        started = vehicle.sim_time
+        assert wait_for(lambda: vehicle.sim_time - started > 1.3, timeout=10)
+        assert command(conn, 176, 1, 6).result == mavlink.MAV_RESULT_ACCEPTED
+        hb = heartbeat_with_main_mode(conn, 6, timeout=3)
+        assert hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        z0 = latest(conn, "LOCAL_POSITION_NED").z
+        stream.thrust = 0.6
+        climb_start = vehicle.sim_time
+        assert wait_for(lambda: vehicle.sim_time - climb_start > 1.5, timeout=10)
+        z1 = latest(conn, "LOCAL_POSITION_NED").z
+        assert z1 < z0 - 0.3  # NED: climbing is z decreasing
+    # The stream stopped: after the 1 s loss timeout the vehicle leaves OFFBOARD for HOLD.
+    t_stop = vehicle.sim_time
+    hb = heartbeat_with_main_mode(conn, 4, timeout=3)
     assert (hb.custom_mode >> 24) & 0xFF == 3  # AUTO.LOITER (HOLD)
-    assert time.time() - t_stop > 0.9  # not before the 1 s loss timeout
+    assert vehicle.sim_time - t_stop > 0.9  # not before the 1 s loss timeout
     assert vehicle.stats.get("offboard_loss") == 1
     assert command(conn, 400, 0).result == mavlink.MAV_RESULT_DENIED  # in flight
     assert command(conn, 176, 1, 4, 6).result == mavlink.MAV_RESULT_ACCEPTED  # LAND

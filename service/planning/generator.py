@@ -31,7 +31,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numba import njit
 
-from .axis import AccelBound, AxisProfile, _solve_one, sample_segments
+from .axis import AccelBound, AxisProfile, _solve_one
 from .decoupling import (AxisLimits, DecouplingParams, JerkBound, VehicleLimits, axis_bound_table,
                          check_initial_state, decouple, jerk_limit)
 
@@ -151,32 +151,21 @@ def _durations(a_max, g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, table,
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _lower_bound(a_max, g, zdd_min, rel, vel, acc, jerks):
-    """Largest per-axis duration with each axis given the whole thrust budget, or -1 when that
-    configuration needs an initial ramp (then it is no valid bound and the point is not pruned)."""
-    table = np.empty((3, 6))
-    dur = np.empty((3, 7))
-    jrk = np.empty((3, 7))
-    tf = np.empty(3)
-    full_z = 1.0 - 1e-9
-    code = axis_bound_table(a_max, g, 0.5, full_z, zdd_min, acc, jerks, table)
-    if code != 0:
-        return -1.0
+    """Largest per-axis duration with each axis given the whole thrust budget (x, y: alpha_z -> 0;
+    z: alpha_z -> 1), or -1 where that needs an initial ramp or violates condition (35): then it
+    is no valid bound and the point is not pruned."""
     h = np.sqrt(a_max * a_max - g * g)
-    z_top = table[2, 4]
+    z_top = a_max - g
+    if acc[2] < zdd_min or acc[2] > z_top or abs(acc[0]) > h or abs(acc[1]) > h:
+        return -1.0
+    dur = np.empty(7)
+    jrk = np.empty(7)
+    longest = 0.0
     for i in range(3):
-        steady = h if i < 2 else z_top
-        if i < 2:
-            table[i, 1] = -steady
-        table[i, 4] = steady
-        table[i, 2] = 0.0
-        table[i, 5] = 0.0
-        if (i < 2 and abs(acc[i]) > steady) or (i == 2 and acc[2] > steady):
-            return -1.0
-    for i in range(3):
-        _solve_one(rel[i], vel[i], acc[i], jerks[i], table[i, 0], table[i, 1], table[i, 2],
-                   table[i, 3], table[i, 4], table[i, 5], _RTOL, dur[i], jrk[i])
-        tf[i] = dur[i].sum()
-    return tf.max()
+        lo, hi = (-h, h) if i < 2 else (zdd_min, z_top)
+        _solve_one(rel[i], vel[i], acc[i], jerks[i], lo, lo, 0.0, hi, hi, 0.0, _RTOL, dur, jrk)
+        longest = max(longest, dur.sum())
+    return longest
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -145,14 +145,15 @@ def plan_inputs(plan: Plan, t, heading: float | None = None, attitude0: np.ndarr
     R = tilt_attitude(fb0[0]) if attitude0 is None else np.asarray(attitude0, dtype=float)
     fine = np.unique(np.concatenate([np.arange(0.0, t.max() + step, step), t]))
     _, fb_fine, _ = _thrust_direction(plan, fine)
-    wanted = set(np.searchsorted(fine, t))
-    attitudes = {}
+    at_sample = np.searchsorted(fine, t)  # sorted: fills Rs in order as the integration passes
+    Rs = np.empty((len(t), 3, 3))
+    j = 0
     for k in range(len(fine)):
         if k > 0:
             R = _rotation_between(fb_fine[k - 1], fb_fine[k]) @ R
-        if k in wanted:
-            attitudes[k] = R
-    Rs = np.array([attitudes[k] for k in np.searchsorted(fine, t)])
+        while j < len(t) and at_sample[j] == k:
+            Rs[j] = R
+            j += 1
     omega_world = np.cross(fbar, fbar_dot)
     rates = np.einsum("nji,nj->ni", Rs, omega_world)
     return Inputs(t, thrust, rates, Rs)
