@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from protocol.frames import quat_to_rot
+from protocol.frames import quat_multiply, quat_to_rot
 
 from .plant import GRAVITY, Plant, PlantConfig, PlantState
 
@@ -346,8 +346,8 @@ class SimVehicle:
         noise = self._rng.standard_normal(9)
         pos = st.pos + cfg.pos_noise * noise[:3]
         vel = st.vel + cfg.vel_noise * noise[3:6]
-        half = 0.5 * cfg.att_noise * noise[6:9]
-        q = st.quat + 0.5 * np.array([-half @ st.quat[1:], *(st.quat[0] * half)])
+        # A small body-frame rotation with angle att_noise * noise per axis.
+        q = quat_multiply(st.quat, np.concatenate([[1.0], 0.5 * cfg.att_noise * noise[6:9]]))
         return PlantState(pos, vel, q / np.linalg.norm(q), st.rates.copy(), st.rotor_thrust,
                           st.landed, st.time)
 

@@ -5,11 +5,12 @@ import socket
 import threading
 import time
 
+import numpy as np
 import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.vehicle import VehicleConfig
+from sitl.vehicle import SimVehicle, VehicleConfig
 from tests.sitl_helpers import running_sitl
 
 HOVER = 9.81 / 20.0
@@ -195,3 +196,15 @@ def test_instance_offsets_ports_and_sysid_like_px4():
     assert cfg.ports() == {"offboard_local": 14582, "offboard_remote": 14542, "gcs_local": 18572,
                            "gcs_remote": 14552}
     assert cfg.system_id == 3
+
+
+def test_estimate_noise_has_the_configured_spread():
+    vehicle = SimVehicle(VehicleConfig(pos_noise=0.01, vel_noise=0.02, att_noise=0.005, seed=3))
+    vehicle.step(0.05)  # level and at rest on the ground
+    est = [vehicle.estimate() for _ in range(4000)]
+    pos = np.array([e.pos for e in est])
+    vel = np.array([e.vel for e in est])
+    angles = 2 * np.array([e.quat[1:] * np.sign(e.quat[0]) for e in est])  # small-angle rotation
+    assert pos.std(axis=0) == pytest.approx([0.01] * 3, rel=0.1)
+    assert vel.std(axis=0) == pytest.approx([0.02] * 3, rel=0.1)
+    assert angles.std(axis=0) == pytest.approx([0.005] * 3, rel=0.1)
