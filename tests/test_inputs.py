@@ -30,24 +30,32 @@ def test_thrust_and_attitude_follow_the_trajectory():
     assert np.allclose(inputs.rates[:, 2], 0.0, atol=1e-12)
 
 
-def test_integrated_rates_reproduce_the_attitude():
-    # Integrate R' = R [w]x with the returned body rates: the body z axis must follow f_bar.
-    p = moving_plan()
-    dt = 1e-3
-    t = np.arange(0, p.duration, dt)
-    inputs = plan_inputs(p, t)
-    R = inputs.attitude[0]
-    for k in range(len(t) - 1):
-        w = inputs.rates[k]
+def integrate_attitude(R, rates, dt):
+    """R' = R [w]x (Paper II, Eq. (7)) with the given body rates, second order per step."""
+    for w in rates[:-1]:
         W = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
         R = R @ (np.eye(3) + W * dt + W @ W * dt**2 / 2)
+    return R
+
+
+def test_integrated_rates_reproduce_the_attitude():
+    # Integrating the returned body rates must carry the body z axis along f_bar.
+    p = moving_plan()
+    dt = 1e-3
+    inputs = plan_inputs(p, np.arange(0, p.duration, dt))
+    R = integrate_attitude(inputs.attitude[0], inputs.rates, dt)
     assert np.allclose(R[:, 2], inputs.attitude[-1][:, 2], atol=1e-2)
 
 
-def test_heading_hold_keeps_the_heading():
+def test_heading_hold_rates_reproduce_the_held_attitude():
+    # With a held heading wz is nonzero; integrating all three rates must give the whole
+    # attitude, body x axis included, and the heading of every attitude is the held one.
     p = moving_plan()
-    t = np.linspace(0, p.duration, 50)
-    inputs = plan_inputs(p, t, heading=0.7)
+    dt = 1e-3
+    inputs = plan_inputs(p, np.arange(0, p.duration, dt), heading=0.7)
+    assert np.abs(inputs.rates[:, 2]).max() > 0.05
+    R = integrate_attitude(inputs.attitude[0], inputs.rates, dt)
+    assert np.allclose(R, inputs.attitude[-1], atol=1e-2)
     y_b = inputs.attitude[:, :, 1]
     assert np.allclose(y_b @ np.array([math.cos(0.7), math.sin(0.7), 0]), 0, atol=1e-12)
 
