@@ -181,6 +181,11 @@ class SimVehicle:
                 or np.any(np.abs(rates) > MAX_BODY_RATE) or not 0.0 <= msg.thrust <= 1.0:
             self.count("setpoint_out_of_range")
             return
+        self.accept_setpoint(rates, msg.thrust)
+
+    def accept_setpoint(self, rates_frd: np.ndarray, thrust: float) -> None:
+        """A valid rate setpoint (FRD rad/s, normalised thrust) arriving now: it may be lost, and
+        acts after the command latency. The fast-time harness feeds setpoints in here."""
         if self._rng.random() < self.config.packet_loss:
             self.count("setpoint_dropped")
             return
@@ -189,8 +194,8 @@ class SimVehicle:
         self._setpoint_times.append(now)
         while self._setpoint_times and now - self._setpoint_times[0] > 2.0:
             self._setpoint_times.popleft()
-        self._pending.append((now + self.config.command_latency, rates,
-                              msg.thrust * self.config.thrust_at_full))
+        self._pending.append((now + self.config.command_latency, np.asarray(rates_frd, dtype=float),
+                              thrust * self.config.thrust_at_full))
 
     def _stream_ready(self) -> bool:
         """Setpoints at > 2 Hz for > 1 s (PX4's condition for entering OFFBOARD)."""

@@ -1,0 +1,393 @@
+"""FlightCore: the replanning feedback law as a pure, synchronous ``step(estimate, t)``.
+
+Paper II Sec. 7 uses the generator as an implicit feedback law: every tick it plans from the
+current state to the target and applies the plan's first interval. On a vehicle with latency and
+actuator lags (this SITL: 30 ms of link latency, 20 ms rate loop, 25 ms motors) applying the
+plan's inputs at t = 0+ settles into a limit cycle near the target, so the law here has three parts,
+all configurable in :class:`CoreConfig`:
+
+1. **Projection** (the thesis' observer, Paper II Sec. 9): the estimate describes the vehicle
+   ``latency`` seconds ago, and a command sent now acts only after the latency and the actuator
+   lags. The estimate is carried forward over ``latency + lag`` with the commands already sent,
+   modelling the lags as a delay. The plan starts from the projected state with a0 = the thrust
+   last commanded (Eq. (35)).
+2. **Look-ahead command**: with a0 = the last command the plan's thrust at t = 0+ *is* the last
+   command, so sampling there never corrects anything. The command is built from the next
+   ``horizon`` seconds of the plan instead: the thrust at the horizon's midpoint and the body rates
+   that turn the thrust axis onto the plan's thrust direction at the horizon.
+3. **Terminal controller**: within ``capture_radius`` and ``capture_speed`` of the target, the
+   last plan is frozen and a linear controller with integral action tracks it (its acceleration
+   as feed-forward, on the projected state), then holds the target where it ends. It releases
+   when the error grows past twice those bounds or the target changes. A time-optimal law is
+   bang-bang by nature and chatters at rest; the linear law does not, and tracking the frozen plan
+   keeps the arrival as fast as the plan.
+
+Heading: body rate wz holds the commanded heading (proportional, limited to omega_z_max).
+
+Failsafes (defined safe behaviour, with the reason in :attr:`Output.failsafe`): a missing, stale
+or non-finite estimate, or a plan that fails the verifier, commands level attitude at hover
+thrust (from the last good attitude, or zero rates if none); the shell requests HOLD/LAND when a
+failsafe lasts longer than its grace period. Frames are the planning frames: z-up world (NWU) and
+FLU body (:mod:`protocol.frames` converts at the boundary).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from protocol.frames import ned_to_zup, quat_to_rot, rot_ned_to_zup
+
+from .planning.decoupling import InitialStateError, VehicleLimits
+from .planning.generator import Generator, InitialState, Plan, PlannerSettings, warm_up
+from .planning.inputs import verify
+
+log = logging.getLogger("skylap.core")
+
+_E3 = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A state estimate, z-up world / FLU body, stamped with the local receive time [s]."""
+
+    time: float
+    pos: np.ndarray
+    vel: np.ndarray
+    attitude: np.ndarray  #: rotation body FLU -> world z-up
+
+    @classmethod
+    def from_ned(cls, time: float, pos_ned, vel_ned, quat_ned_frd) -> "Estimate":
+        """From MAVLink's frames: local NED position/velocity, quaternion body FRD -> NED."""
+        q = np.asarray(quat_ned_frd, dtype=float)
+        R = rot_ned_to_zup(quat_to_rot(q)) if np.all(np.isfinite(q)) and np.any(q) \
+            else np.full((3, 3), np.nan)
+        return cls(time, ned_to_zup(pos_ned), ned_to_zup(vel_ned), R)
+
+    def finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.pos)) and np.all(np.isfinite(self.vel))
+                    and np.all(np.isfinite(self.attitude)))
+
+
+@dataclass(frozen=True)
+class RateThrustCommand:
+    """Body rates FLU [rad/s] and mass-normalised collective thrust [m/s^2]."""
+
+    rates: np.ndarray
+    thrust: float
+
+
+@dataclass(frozen=True)
+class Geofence:
+    """An axis-aligned box in the z-up world frame; targets outside it are rejected."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def contains(self, point: np.ndarray) -> bool:
+        return bool(np.all(point >= self.lower) and np.all(point <= self.upper))
+
+
+class GeofenceError(ValueError):
+    """A target outside the geofence."""
+
+
+@dataclass(frozen=True)
+class CoreConfig:
+    """The feedback law's settings; the defaults fly the built-in SITL (see the module docstring)."""
+
+    limits: VehicleLimits = field(default_factory=lambda: VehicleLimits(
+        a_min=1.5, a_max=18.0, omega_xy_max=8.0, omega_z_max=3.0))  #: margins below the airframe's
+    planner: PlannerSettings = field(default_factory=PlannerSettings)
+    plan_deadline: float = 0.002  #: anytime optimisation budget per tick [s]
+    latency: float = 0.03  #: estimate age + command delay [s]; overestimating is harmless
+    lag: float = 0.045  #: actuator lags, modelled as a delay [s] (rate loop + motors)
+    horizon: float = 0.08  #: look-ahead over which a command is built [s]
+    projection_step: float = 0.005  #: integration step of the projection [s]
+    capture_radius: float = 0.15  #: terminal controller engages within this [m] ...
+    capture_speed: float = 0.2  #: ... and this [m/s]
+    terminal_natural_freq: float = 2.5  #: [rad/s]
+    terminal_damping: float = 0.9
+    terminal_integral: float = 1.5  #: integral gain [1/s^3]
+    integral_limit: float = 1.0  #: |integral term| bound [m/s^2]
+    attitude_gain: float = 8.0  #: thrust-axis alignment gain [1/s]
+    heading_gain: float = 2.0  #: [1/s]
+    stale_after: float = 0.2  #: an estimate older than this [s] triggers the failsafe
+    verify_plans: bool = True  #: run the rigorous verifier on every plan
+
+    def __post_init__(self) -> None:
+        for name in ("plan_deadline", "horizon", "projection_step", "capture_radius",
+                     "capture_speed", "terminal_natural_freq", "terminal_damping",
+                     "attitude_gain", "heading_gain", "stale_after"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value}")
+        for name in ("latency", "lag", "terminal_integral", "integral_limit"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value}")
+
+
+@dataclass(frozen=True)
+class Output:
+    """One tick: the command and what produced it."""
+
+    command: RateThrustCommand
+    mode: str  #: "plan", "terminal" or "failsafe"
+    plan: Plan | None = None  #: the plan made this tick (mode "plan")
+    failsafe: str | None = None  #: the reason, in mode "failsafe"
+    projected: InitialState | None = None
+
+
+def _hat(w: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def _rotate_by(R: np.ndarray, body_rates: np.ndarray, dt: float) -> np.ndarray:
+    """R exp(hat(w) dt): constant body rates for dt (Rodrigues)."""
+    angle = float(np.linalg.norm(body_rates)) * dt
+    if angle < 1e-12:
+        return R
+    K = _hat(body_rates / np.linalg.norm(body_rates))
+    return R @ (np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K))
+
+
+def heading_of(R: np.ndarray) -> float:
+    """Heading [rad] of the body x axis in the z-up world (counter-clockwise from north)."""
+    return math.atan2(R[1, 0], R[0, 0])
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+class FlightCore:
+    """The feedback law. Inputs: estimates, the time, targets; output: one command per tick.
+
+    No I/O and no clock of its own: the daemon passes monotonic time, the fast-time harness the
+    simulation time, and both get the same behaviour.
+    """
+
+    def __init__(self, config: CoreConfig | None = None, geofence: Geofence | None = None):
+        self.config = config or CoreConfig()
+        self.geofence = geofence
+        self.generator = Generator(self.config.limits, self.config.planner)
+        warm_up()  # load the compiled planner now, not inside the first tick's deadline
+        self.target: np.ndarray | None = None
+        self.heading: float | None = None
+        self.mission: list[np.ndarray] = []
+        self.switch_radius = 1.0
+        self._sent: deque[tuple[float, RateThrustCommand]] = deque()
+        self._plan: Plan | None = None
+        self._plan_start = 0.0  #: the time ``t + lag`` of the tick that made ``_plan``
+        self._terminal = False
+        self._integral = np.zeros(3)
+        self._last_time: float | None = None
+        self._last_attitude: np.ndarray | None = None
+
+    # -- targets ------------------------------------------------------------------------------
+
+    def set_target(self, target, heading: float | None = None) -> None:
+        """Fly to ``target`` (z-up world) and hold there; the next tick replans to it."""
+        self.set_mission([target], heading=heading)
+
+    def set_mission(self, waypoints, switch_radius: float = 1.0, heading: float | None = None) -> None:
+        """Fly ``waypoints`` in turn, switching to the next within ``switch_radius`` [m]."""
+        points = [np.asarray(w, dtype=float) for w in waypoints]
+        if not points:
+            raise ValueError("a mission needs at least one waypoint")
+        for p in points:
+            if p.shape != (3,) or not np.all(np.isfinite(p)):
+                raise ValueError(f"a target must be 3 finite numbers, got {p}")
+            if self.geofence is not None and not self.geofence.contains(p):
+                raise GeofenceError(f"target {p.round(3).tolist()} (z-up) is outside the geofence "
+                                    f"{self.geofence.lower.tolist()}..{self.geofence.upper.tolist()}")
+        if not (math.isfinite(switch_radius) and switch_radius > 0):
+            raise ValueError(f"switch radius must be > 0, got {switch_radius}")
+        if heading is not None and not math.isfinite(heading):
+            raise ValueError(f"heading must be finite, got {heading}")
+        self.mission, self.switch_radius = points[1:], switch_radius
+        self._retarget(points[0])
+        if heading is not None:
+            self.heading = heading
+
+    @property
+    def waypoints_left(self) -> int:
+        return len(self.mission)
+
+    def _retarget(self, target: np.ndarray) -> None:
+        self.target = target
+        self._terminal = False
+        self._integral = np.zeros(3)
+        self._plan = None
+
+    # -- the law ------------------------------------------------------------------------------
+
+    def hover_command(self) -> RateThrustCommand:
+        """Level attitude at hover thrust, from the last good attitude (zero rates if none)."""
+        rates = np.zeros(3)
+        if self._last_attitude is not None:
+            R = self._last_attitude
+            rates = self._align(R, _E3)
+            rates[2] = 0.0
+        return RateThrustCommand(rates, self.config.limits.g)
+
+    def step(self, estimate: Estimate | None, t: float) -> Output:
+        """One tick at time ``t``: the command to send now."""
+        cfg = self.config
+        reason = None
+        if estimate is None:
+            reason = "no estimate"
+        elif not estimate.finite():
+            reason = "non-finite estimate"
+        elif t - estimate.time > cfg.stale_after:
+            reason = f"estimate stale ({t - estimate.time:.3f} s old)"
+        elif self.target is None:
+            reason = "no target"
+        if reason is not None:
+            return self._record(t, Output(self.hover_command(), "failsafe", failsafe=reason))
+        self._last_attitude = estimate.attitude
+        if self.heading is None:
+            self.heading = heading_of(estimate.attitude)
+        state, R = self._project(estimate, t)
+        self._advance_mission(state)
+        err, vel = state.pos - self.target, state.vel
+        if self._terminal:
+            if np.linalg.norm(err) > 2 * cfg.capture_radius or np.linalg.norm(vel) > 2 * cfg.capture_speed:
+                self._terminal = False
+        elif (np.linalg.norm(err) < cfg.capture_radius and np.linalg.norm(vel) < cfg.capture_speed
+              and self._plan is not None):
+            self._terminal, self._integral = True, np.zeros(3)
+        dt = 0.0 if self._last_time is None else min(t - self._last_time, 0.1)
+        self._last_time = t
+        if self._terminal:
+            return self._record(t, Output(self._terminal_command(state, t, R, dt), "terminal",
+                                          projected=state))
+        try:
+            plan = self._replan(state, t)
+        except (InitialStateError, ValueError) as exc:
+            log.warning("replanning failed: %s", exc)
+            return self._record(t, Output(self.hover_command(), "failsafe",
+                                          failsafe=f"replanning failed: {exc}"))
+        if plan is None:
+            return self._record(t, Output(self.hover_command(), "failsafe",
+                                          failsafe="plan failed verification"))
+        return self._record(t, Output(self._plan_command(plan, R), "plan", plan=plan,
+                                      projected=state))
+
+    # -- parts ----------------------------------------------------------------------------------
+
+    def _record(self, t: float, out: Output) -> Output:
+        cmd = out.command
+        limits = self.config.limits
+        rates = np.clip(cmd.rates, -limits.omega_xy_max, limits.omega_xy_max)
+        rates[2] = float(np.clip(cmd.rates[2], -limits.omega_z_max, limits.omega_z_max))
+        cmd = RateThrustCommand(rates, float(np.clip(cmd.thrust, limits.a_min, limits.a_max)))
+        self._sent.append((t, cmd))
+        keep = self.config.latency + self.config.lag + 1.0
+        while len(self._sent) > 1 and self._sent[1][0] < t - keep:
+            self._sent.popleft()
+        return Output(cmd, out.mode, out.plan, out.failsafe, out.projected)
+
+    def _command_at(self, s: float) -> RateThrustCommand | None:
+        """The command in force at send time ``s`` (None before the first)."""
+        found = None
+        for sent, cmd in self._sent:
+            if sent > s:
+                break
+            found = cmd
+        return found
+
+    def _project(self, est: Estimate, t: float) -> tuple[InitialState, np.ndarray]:
+        """Carry the estimate from (receive time - latency) to (t + lag) with the sent commands.
+
+        On a time axis shifted by the command delay, a command sent at s acts at s + lag and the
+        estimate describes time ``est.time - latency``; the new command acts at ``t + lag``.
+        """
+        cfg = self.config
+        g = cfg.limits.g
+        start, end = est.time - cfg.latency, t + cfg.lag
+        pos, vel, R = est.pos.astype(float), est.vel.astype(float), est.attitude
+        steps = max(1, int(math.ceil((end - start) / cfg.projection_step)))
+        h = (end - start) / steps
+        last = self._sent[-1][1] if self._sent else None
+        for k in range(steps):
+            cmd = self._command_at(start + (k + 0.5) * h - cfg.lag)
+            if cmd is None:
+                continue  # before the first command: the vehicle was left to itself; assume at rest
+            R_mid = _rotate_by(R, cmd.rates, h / 2)
+            acc = R_mid @ _E3 * cmd.thrust - g * _E3
+            pos = pos + vel * h + 0.5 * acc * h * h
+            vel = vel + acc * h
+            R = _rotate_by(R, cmd.rates, h)
+        acc0 = np.zeros(3) if last is None else R @ _E3 * last.thrust - g * _E3
+        return InitialState(pos, vel, acc0), R
+
+    def _advance_mission(self, state: InitialState) -> None:
+        if self.mission and np.linalg.norm(state.pos - self.target) < self.switch_radius:
+            log.info("waypoint %s reached within %.2f m: next", self.target.round(2).tolist(),
+                     self.switch_radius)
+            self._retarget(self.mission.pop(0))
+
+    def _replan(self, state: InitialState, t: float) -> Plan | None:
+        try:
+            plan = self.generator.plan(state, self.target, deadline_s=self.config.plan_deadline,
+                                       warm_start=self._plan)
+        except InitialStateError:
+            # The projected thrust is outside what a plan may start from (e.g. tilted beyond the
+            # zdd_min range): start from the closest admissible acceleration, rest.
+            state = InitialState(state.pos, state.vel, np.zeros(3))
+            plan = self.generator.plan(state, self.target, deadline_s=self.config.plan_deadline)
+        if self.config.verify_plans and not verify(plan).feasible:
+            log.error("plan failed verification: %s", verify(plan))
+            return None
+        self._plan, self._plan_start = plan, t + self.config.lag
+        return plan
+
+    def _align(self, R: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """Body rates turning the thrust axis onto ``direction`` at ``attitude_gain``."""
+        z = R[:, 2]
+        axis = np.cross(z, direction)
+        s, c = np.linalg.norm(axis), float(z @ direction)
+        world = np.zeros(3) if s < 1e-12 else axis / s * math.atan2(s, c)
+        return R.T @ world * self.config.attitude_gain
+
+    def _heading_rate(self, R: np.ndarray) -> float:
+        return self.config.heading_gain * _wrap(self.heading - heading_of(R))
+
+    def _plan_command(self, plan: Plan, R: np.ndarray) -> RateThrustCommand:
+        _, _, acc, _ = plan.sample([self.config.horizon / 2, self.config.horizon])
+        return self._look_ahead(R, acc[0], acc[1])
+
+    def _look_ahead(self, R: np.ndarray, acc_mid: np.ndarray, acc_end: np.ndarray) -> RateThrustCommand:
+        """Thrust at the horizon's midpoint; body rates turning the thrust axis onto the thrust
+        direction at the horizon's end within the horizon; wz holds the heading."""
+        cfg = self.config
+        f_mid, f_end = acc_mid + cfg.limits.g * _E3, acc_end + cfg.limits.g * _E3
+        direction = f_end / np.linalg.norm(f_end)
+        z = R[:, 2]
+        axis = np.cross(z, direction)
+        s, c = np.linalg.norm(axis), float(z @ direction)
+        world = np.zeros(3) if s < 1e-12 else axis / s * math.atan2(s, c) / cfg.horizon
+        rates = R.T @ world
+        rates[2] = self._heading_rate(R)
+        return RateThrustCommand(rates, float(np.linalg.norm(f_mid)))
+
+    def _terminal_command(self, state: InitialState, t: float, R: np.ndarray,
+                          dt: float) -> RateThrustCommand:
+        """Track the frozen plan (rest at the target once it ends): PID on the projected state
+        plus the plan's acceleration over the look-ahead horizon as feed-forward."""
+        cfg = self.config
+        wn, zeta = cfg.terminal_natural_freq, cfg.terminal_damping
+        tau = t + cfg.lag - self._plan_start
+        times = np.clip([tau, tau + cfg.horizon / 2, tau + cfg.horizon], 0.0, self._plan.duration)
+        p_ref, v_ref, a_ref, _ = self._plan.sample(times)
+        err, verr = state.pos - p_ref[0], state.vel - v_ref[0]
+        self._integral = np.clip(self._integral + cfg.terminal_integral * err * dt,
+                                 -cfg.integral_limit, cfg.integral_limit)
+        feedback = -wn * wn * err - 2 * zeta * wn * verr - self._integral
+        return self._look_ahead(R, a_ref[1] + feedback, a_ref[2] + feedback)

@@ -1,0 +1,83 @@
+"""Fast-time harness: the SITL vehicle and a :class:`service.core.FlightCore`, no sockets.
+
+The vehicle is the same :class:`sitl.vehicle.SimVehicle` the UDP endpoint runs, with its link
+effects (estimate latency and noise, command latency, packet loss), stepped in 1 ms steps; the
+core ticks at ``rate_hz`` on the simulation clock and receives estimates at the vehicle's
+telemetry rate, exactly as the daemon would, only many times faster than real time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from protocol.frames import flu_to_frd
+from service.core import Estimate, FlightCore, Output
+
+from .plant import Plant
+from .vehicle import MAIN_OFFBOARD, SimVehicle, VehicleConfig
+
+
+@dataclass
+class FlightLog:
+    """Per-tick samples: time, true NED position/velocity, command (FLU rates, m/s^2), mode."""
+
+    t: list[float] = field(default_factory=list)
+    pos_ned: list[np.ndarray] = field(default_factory=list)
+    vel_ned: list[np.ndarray] = field(default_factory=list)
+    rates: list[np.ndarray] = field(default_factory=list)
+    thrust: list[float] = field(default_factory=list)
+    mode: list[str] = field(default_factory=list)
+    plans: list[tuple[float, object]] = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {"t": np.array(self.t), "pos_ned": np.array(self.pos_ned),
+                "vel_ned": np.array(self.vel_ned), "rates": np.array(self.rates),
+                "thrust": np.array(self.thrust), "mode": np.array(self.mode)}
+
+
+def hovering_vehicle(config: VehicleConfig | None = None, pos_ned=(0.0, 0.0, -5.0)) -> SimVehicle:
+    """A SITL vehicle airborne at ``pos_ned``, armed and in OFFBOARD."""
+    vehicle = SimVehicle(config)
+    vehicle.plant = Plant.hovering(vehicle.config.plant, pos_ned)
+    vehicle.armed = True
+    vehicle.main_mode, vehicle.sub_mode = MAIN_OFFBOARD, 0
+    return vehicle
+
+
+def fly(core: FlightCore, vehicle: SimVehicle, duration: float, rate_hz: float = 100.0,
+        log: FlightLog | None = None,
+        on_tick: Callable[[float, Output], bool] | None = None) -> FlightLog:
+    """Run ``duration`` seconds of simulated flight; ``on_tick(t, output)`` returning True stops."""
+    log = log if log is not None else FlightLog()
+    cfg = vehicle.config
+    dt = vehicle.plant.config.dt
+    tick_every = max(1, round(1.0 / (rate_hz * dt)))
+    estimate_every = max(1, round(1.0 / (cfg.telemetry_hz * dt)))
+    estimate: Estimate | None = None
+    steps = int(round(duration / dt))
+    for k in range(steps):
+        now = vehicle.sim_time
+        if k % estimate_every == 0:
+            est = vehicle.estimate()
+            estimate = Estimate.from_ned(now, est.pos, est.vel, est.quat)
+        if k % tick_every == 0:
+            out = core.step(estimate, now)
+            cmd = out.command
+            vehicle.accept_setpoint(flu_to_frd(cmd.rates),
+                                    float(np.clip(cmd.thrust / cfg.thrust_at_full, 0.0, 1.0)))
+            s = vehicle.plant.state
+            log.t.append(now)
+            log.pos_ned.append(s.pos.copy())
+            log.vel_ned.append(s.vel.copy())
+            log.rates.append(cmd.rates.copy())
+            log.thrust.append(cmd.thrust)
+            log.mode.append(out.mode)
+            if out.plan is not None and (not log.plans or now - log.plans[-1][0] >= 0.25):
+                log.plans.append((now, out.plan))
+            if on_tick is not None and on_tick(now, out):
+                break
+        vehicle.step(dt)
+    return log
