@@ -33,9 +33,9 @@ FLU body (:mod:`protocol.frames` converts at the boundary).
 
 from __future__ import annotations
 
+import bisect
 import logging
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -103,7 +103,7 @@ class CoreConfig:
     limits: VehicleLimits = field(default_factory=lambda: VehicleLimits(
         a_min=1.5, a_max=18.0, omega_xy_max=8.0, omega_z_max=3.0))  #: margins below the airframe's
     planner: PlannerSettings = field(default_factory=PlannerSettings)
-    plan_deadline: float = 0.002  #: anytime optimisation budget per tick [s]
+    plan_deadline: float = 0.001  #: anytime optimisation budget per tick [s]
     latency: float = 0.03  #: estimate age + command delay [s]; overestimating is harmless
     lag: float = 0.045  #: actuator lags, modelled as a delay [s] (rate loop + motors)
     horizon: float = 0.08  #: look-ahead over which a command is built [s]
@@ -143,16 +143,15 @@ class Output:
     projected: InitialState | None = None
 
 
-def _hat(w: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-
-
 def _rotate_by(R: np.ndarray, body_rates: np.ndarray, dt: float) -> np.ndarray:
     """R exp(hat(w) dt): constant body rates for dt (Rodrigues)."""
-    angle = float(np.linalg.norm(body_rates)) * dt
+    wx, wy, wz = body_rates
+    norm = math.sqrt(wx * wx + wy * wy + wz * wz)
+    angle = norm * dt
     if angle < 1e-12:
         return R
-    K = _hat(body_rates / np.linalg.norm(body_rates))
+    kx, ky, kz = wx / norm, wy / norm, wz / norm
+    K = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
     return R @ (np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K))
 
 
@@ -181,7 +180,8 @@ class FlightCore:
         self.heading: float | None = None
         self.mission: list[np.ndarray] = []
         self.switch_radius = 1.0
-        self._sent: deque[tuple[float, RateThrustCommand]] = deque()
+        self._sent_times: list[float] = []  #: send times of recent commands, ascending
+        self._sent_cmds: list[RateThrustCommand] = []
         self._plan: Plan | None = None
         self._plan_start = 0.0  #: the time ``t + lag`` of the tick that made ``_plan``
         self._terminal = False
@@ -287,44 +287,42 @@ class FlightCore:
         rates = np.clip(cmd.rates, -limits.omega_xy_max, limits.omega_xy_max)
         rates[2] = float(np.clip(cmd.rates[2], -limits.omega_z_max, limits.omega_z_max))
         cmd = RateThrustCommand(rates, float(np.clip(cmd.thrust, limits.a_min, limits.a_max)))
-        self._sent.append((t, cmd))
-        keep = self.config.latency + self.config.lag + 1.0
-        while len(self._sent) > 1 and self._sent[1][0] < t - keep:
-            self._sent.popleft()
+        self._sent_times.append(t)
+        self._sent_cmds.append(cmd)
+        if len(self._sent_times) > 400:  # keep what the projection can reach back to
+            keep = bisect.bisect_left(self._sent_times, t - self.config.stale_after
+                                      - self.config.latency - self.config.lag) - 1
+            if keep > 0:
+                del self._sent_times[:keep], self._sent_cmds[:keep]
         return Output(cmd, out.mode, out.plan, out.failsafe, out.projected)
-
-    def _command_at(self, s: float) -> RateThrustCommand | None:
-        """The command in force at send time ``s`` (None before the first)."""
-        found = None
-        for sent, cmd in self._sent:
-            if sent > s:
-                break
-            found = cmd
-        return found
 
     def _project(self, est: Estimate, t: float) -> tuple[InitialState, np.ndarray]:
         """Carry the estimate from (receive time - latency) to (t + lag) with the sent commands.
 
-        On a time axis shifted by the command delay, a command sent at s acts at s + lag and the
-        estimate describes time ``est.time - latency``; the new command acts at ``t + lag``.
+        On a time axis shifted by the command delay, a command sent at s acts from s + lag until
+        the next one, the estimate describes time ``est.time - latency``, and the command sent now
+        acts from ``t + lag``. Before the first command the vehicle is taken to be at rest.
         """
         cfg = self.config
         g = cfg.limits.g
         start, end = est.time - cfg.latency, t + cfg.lag
         pos, vel, R = est.pos.astype(float), est.vel.astype(float), est.attitude
-        steps = max(1, int(math.ceil((end - start) / cfg.projection_step)))
-        h = (end - start) / steps
-        last = self._sent[-1][1] if self._sent else None
-        for k in range(steps):
-            cmd = self._command_at(start + (k + 0.5) * h - cfg.lag)
-            if cmd is None:
-                continue  # before the first command: the vehicle was left to itself; assume at rest
-            R_mid = _rotate_by(R, cmd.rates, h / 2)
-            acc = R_mid @ _E3 * cmd.thrust - g * _E3
-            pos = pos + vel * h + 0.5 * acc * h * h
-            vel = vel + acc * h
-            R = _rotate_by(R, cmd.rates, h)
-        acc0 = np.zeros(3) if last is None else R @ _E3 * last.thrust - g * _E3
+        times = self._sent_times
+        k = bisect.bisect_right(times, start - cfg.lag) - 1  # the command in force at ``start``
+        u = start
+        while u < end - 1e-12:
+            piece_end = end if k + 1 >= len(times) else min(end, times[k + 1] + cfg.lag)
+            if k >= 0:
+                cmd = self._sent_cmds[k]
+                steps = max(1, int(math.ceil((piece_end - u) / cfg.projection_step)))
+                h = (piece_end - u) / steps
+                for _ in range(steps):
+                    acc = _rotate_by(R, cmd.rates, h / 2)[:, 2] * cmd.thrust - g * _E3
+                    pos = pos + vel * h + 0.5 * acc * h * h
+                    vel = vel + acc * h
+                    R = _rotate_by(R, cmd.rates, h)
+            u, k = piece_end, k + 1
+        acc0 = R[:, 2] * self._sent_cmds[-1].thrust - g * _E3 if self._sent_cmds else np.zeros(3)
         return InitialState(pos, vel, acc0), R
 
     def _advance_mission(self, state: InitialState) -> None:

@@ -123,14 +123,11 @@ class Plan:
         """Constant-jerk pieces of the whole plan: (start, end, world jerk), merged over axes."""
         cuts = sorted({0.0, self.duration, *(ax.tf for ax in self.axes),
                        *(t for ax in self.axes for t in ax.switch_times())})
-        R = self.rotation()
-        out = []
-        for t0, t1 in zip(cuts[:-1], cuts[1:]):
-            if t1 - t0 <= 0.0:
-                continue
-            _, _, _, j = self.sample_frame([(t0 + t1) / 2])
-            out.append((t0, t1, R @ j[0]))
-        return out
+        pieces = [(t0, t1) for t0, t1 in zip(cuts[:-1], cuts[1:]) if t1 > t0]
+        if not pieces:
+            return []
+        _, _, _, jerks = self.sample([(t0 + t1) / 2 for t0, t1 in pieces])
+        return [(t0, t1, j) for (t0, t1), j in zip(pieces, jerks)]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -45,21 +45,21 @@ class Verdict:
 def verify(plan: Plan, rtol: float = 1e-9, end_tol: float = 1e-6) -> Verdict:
     """Check thrust in [a_min, a_max] and body rate <= omega_xy_max on every piece, and rest at the end."""
     lim = plan.limits
-    g = np.array([0.0, 0.0, lim.g])
-    thrust_min, thrust_max, rate_max = np.inf, 0.0, 0.0
-    for t0, t1, jerk in plan.segments():
-        _, _, acc, _ = plan.sample([t0])
-        f0 = acc[0] + g
-        d = t1 - t0
-        jj = float(jerk @ jerk)
-        tau = 0.0 if jj == 0.0 else float(np.clip(-(f0 @ jerk) / jj, 0.0, d))
-        f_min = float(np.linalg.norm(f0 + jerk * tau))
-        f_max = max(float(np.linalg.norm(f0)), float(np.linalg.norm(f0 + jerk * d)))
-        thrust_min, thrust_max = min(thrust_min, f_min), max(thrust_max, f_max)
-        if f_min > 0:
-            rate_max = max(rate_max, float(np.linalg.norm(np.cross(f0, jerk))) / f_min**2)
-        else:
-            rate_max = np.inf
+    segments = plan.segments()
+    start = np.array([t0 for t0, _, _ in segments])
+    length = np.array([t1 - t0 for t0, t1, _ in segments])
+    jerk = np.array([j for _, _, j in segments]).reshape(-1, 3)
+    f0 = plan.sample(start)[2] + np.array([0.0, 0.0, lim.g])
+    jj = np.sum(jerk * jerk, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = np.where(jj > 0, np.clip(-np.sum(f0 * jerk, axis=1) / jj, 0.0, length), 0.0)
+        f_min = np.linalg.norm(f0 + jerk * tau[:, None], axis=1)
+        f_max = np.maximum(np.linalg.norm(f0, axis=1),
+                           np.linalg.norm(f0 + jerk * length[:, None], axis=1))
+        rates = np.where(f_min > 0, np.linalg.norm(np.cross(f0, jerk), axis=1) / f_min**2, np.inf)
+    thrust_min = float(f_min.min(initial=np.inf))
+    thrust_max = float(f_max.max(initial=0.0))
+    rate_max = float(rates.max(initial=0.0))
     p_end, v_end, a_end, _ = plan.sample([plan.duration])
     end_pos = float(np.linalg.norm(p_end[0] - plan.target))
     end_speed = float(np.linalg.norm(v_end[0]))

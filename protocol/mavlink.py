@@ -1,0 +1,165 @@
+"""The MAVLink message set of the offboard link: connection URLs, decoding, encoding, PX4 modes.
+
+Frames stay MAVLink's here (local NED, body FRD); :mod:`protocol.frames` converts. Datagrams are
+decoded one at a time with the parser reset in between, so a truncated frame never swallows the
+next datagram, and nothing malformed raises: it comes back as ``BAD_DATA``.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from .frames import quat_to_rot
+
+# PX4 main modes (HEARTBEAT custom_mode bits 16-23) and AUTO sub modes (bits 24-31).
+MAIN_MANUAL, MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD = 1, 3, 4, 6
+SUB_LOITER, SUB_LAND = 3, 6
+MODE_NAMES = {(MAIN_MANUAL, 0): "MANUAL", (MAIN_POSCTL, 0): "POSCTL", (MAIN_OFFBOARD, 0): "OFFBOARD",
+              (MAIN_AUTO, SUB_LOITER): "HOLD", (MAIN_AUTO, SUB_LAND): "LAND"}
+RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
+                4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}
+RATES_AND_THRUST = 128  #: SET_ATTITUDE_TARGET type_mask: attitude ignored, rates + thrust used
+COMPONENT_AUTOPILOT = 1
+COMPONENT_ONBOARD_COMPUTER = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """A UDP endpoint: ``udpin`` listens on host:port and replies to the last sender, ``udpout``
+    sends to host:port from an ephemeral port."""
+
+    mode: str
+    host: str
+    port: int
+
+    @classmethod
+    def parse(cls, url: str) -> "Endpoint":
+        """``udpin:HOST:PORT`` / ``udpin://HOST:PORT`` / ``udpout:...`` (``udp`` = ``udpin``)."""
+        text = url.strip()
+        scheme, sep, rest = text.partition(":")
+        rest = rest[2:] if rest.startswith("//") else rest
+        scheme = {"udp": "udpin"}.get(scheme, scheme)
+        host, _, port = rest.rpartition(":")
+        if not sep or scheme not in ("udpin", "udpout") or not port.isdigit() \
+                or not 0 < int(port) < 65536:
+            raise ValueError(f"connection URL must look like udpin:0.0.0.0:14540 or "
+                             f"udpout:127.0.0.1:14580, got {url!r}")
+        return cls(scheme, host or "0.0.0.0", int(port))
+
+
+def custom_mode(main: int, sub: int = 0) -> int:
+    return (main << 16) | (sub << 24)
+
+
+def mode_of(custom: int) -> tuple[int, int]:
+    """(main, sub) PX4 mode from HEARTBEAT.custom_mode."""
+    return (custom >> 16) & 0xFF, (custom >> 24) & 0xFF
+
+
+def mode_name(main: int, sub: int) -> str:
+    return MODE_NAMES.get((main, sub if main == MAIN_AUTO else 0), f"mode {main}/{sub}")
+
+
+class Codec:
+    """Encoder/decoder for one link, identifying as ``system``/``component``."""
+
+    def __init__(self, system: int = 1, component: int = COMPONENT_ONBOARD_COMPUTER):
+        self.mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
+        self.mav.robust_parsing = True
+        self._boot = time.monotonic()
+
+    def decode(self, datagram: bytes) -> list:
+        """Messages in one datagram; malformed frames come back as BAD_DATA, never raise."""
+        self.mav.buf, self.mav.buf_index = bytearray(), 0
+        self.mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        try:
+            return self.mav.parse_buffer(datagram) or []
+        except Exception:  # pymavlink raises on some malformed frames
+            return [mavlink.MAVLink_bad_data(datagram, "unparseable datagram")]
+
+    def _pack(self, msg) -> bytes:
+        return msg.pack(self.mav)
+
+    def time_boot_ms(self) -> int:
+        return int((time.monotonic() - self._boot) * 1000) & 0xFFFFFFFF
+
+    def heartbeat(self) -> bytes:
+        return self._pack(self.mav.heartbeat_encode(
+            mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+            mavlink.MAV_STATE_ACTIVE))
+
+    def rate_setpoint(self, target_system: int, rates_frd, thrust: float) -> bytes:
+        """SET_ATTITUDE_TARGET, type_mask 128: body rates FRD [rad/s], normalised thrust 0..1."""
+        p, q, r = (float(x) for x in rates_frd)
+        thrust = float(thrust)
+        if not all(math.isfinite(v) for v in (p, q, r, thrust)) or not 0.0 <= thrust <= 1.0:
+            raise ValueError(f"setpoint must be finite with thrust in [0, 1], got "
+                             f"rates {rates_frd}, thrust {thrust}")
+        return self._pack(self.mav.set_attitude_target_encode(
+            self.time_boot_ms(), target_system, COMPONENT_AUTOPILOT, RATES_AND_THRUST,
+            [1.0, 0.0, 0.0, 0.0], p, q, r, thrust))
+
+    def command_long(self, target_system: int, command: int, params, confirmation: int = 0) -> bytes:
+        params = list(params) + [0.0] * (7 - len(params))
+        return self._pack(self.mav.command_long_encode(target_system, COMPONENT_AUTOPILOT, command,
+                                                       confirmation, *params))
+
+    def arm(self, target_system: int, arm: bool, confirmation: int = 0) -> bytes:
+        return self.command_long(target_system, mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+                                 [1.0 if arm else 0.0], confirmation)
+
+    def set_mode(self, target_system: int, main: int, sub: int = 0, confirmation: int = 0) -> bytes:
+        return self.command_long(target_system, mavlink.MAV_CMD_DO_SET_MODE,
+                                 [mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub], confirmation)
+
+
+@dataclass(frozen=True)
+class PositionNed:
+    """LOCAL_POSITION_NED or the position part of ODOMETRY: NED metres and m/s."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+
+
+def position_of(msg) -> PositionNed | None:
+    """Position/velocity (NED) from LOCAL_POSITION_NED or ODOMETRY (local NED frame)."""
+    kind = msg.get_type()
+    if kind == "LOCAL_POSITION_NED":
+        return PositionNed(np.array([msg.x, msg.y, msg.z]), np.array([msg.vx, msg.vy, msg.vz]))
+    if kind == "ODOMETRY" and msg.frame_id == mavlink.MAV_FRAME_LOCAL_NED:
+        vel = np.array([msg.vx, msg.vy, msg.vz])
+        if msg.child_frame_id == mavlink.MAV_FRAME_BODY_FRD:
+            vel = quat_to_rot(msg.q) @ vel
+        return PositionNed(np.array([msg.x, msg.y, msg.z]), vel)
+    return None
+
+
+def attitude_of(msg) -> np.ndarray | None:
+    """Quaternion (w, x, y, z), body FRD -> local NED, from ATTITUDE_QUATERNION or ODOMETRY."""
+    kind = msg.get_type()
+    if kind == "ATTITUDE_QUATERNION":
+        return np.array([msg.q1, msg.q2, msg.q3, msg.q4])
+    if kind == "ODOMETRY" and msg.frame_id == mavlink.MAV_FRAME_LOCAL_NED:
+        return np.array(msg.q, dtype=float)
+    return None
+
+
+class TlogWriter:
+    """A MAVLink telemetry log: each message as a big-endian uint64 microsecond UNIX time followed
+    by its raw bytes (the format of MAVProxy / QGroundControl .tlog files)."""
+
+    def __init__(self, path: str):
+        self._file = open(path, "ab")
+
+    def write(self, raw: bytes, when: float | None = None) -> None:
+        stamp = int((time.time() if when is None else when) * 1e6)
+        self._file.write(struct.pack(">Q", stamp) + raw)
+
+    def close(self) -> None:
+        self._file.close()
