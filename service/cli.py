@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from typing import Sequence
 
 import numpy as np
 
-from protocol.frames import ned_to_zup, rot_zup_to_ned, rot_to_quat, zup_to_ned, flu_to_frd
+from protocol.frames import flu_to_frd, ned_to_zup, rot_to_quat, rot_zup_to_ned, zup_to_ned
 
 _VECTOR_OPTIONS = ("--to", "--from", "--vel", "--acc")
 
@@ -106,9 +107,226 @@ def build_parser() -> argparse.ArgumentParser:
     sitl.add_argument("--seed", type=int, default=None)
     sitl.add_argument("--instance", type=int, default=None, help="PX4-style port/sysid offset")
     sitl.add_argument("--host", default=None, help="address to bind and send to (127.0.0.1)")
-    demo = sub.add_parser("demo", help="showcase: plan the thesis maneuvers and plot them")
+    serve = sub.add_parser("serve", help="the companion daemon: fly targets received on zenoh")
+    _add_service_arguments(serve)
+    serve.add_argument("--mission", default=None, metavar="N,E,D;N,E,D",
+                       help="waypoints to fly at start (otherwise wait for zenoh targets)")
+    fly = sub.add_parser("fly", help="fly a mission and report")
+    fly_sub = fly.add_subparsers(dest="mission", required=True)
+    goto = fly_sub.add_parser("goto", help="take off if needed, fly waypoints N,E,D, hold, land")
+    goto.add_argument("waypoints", nargs="*", metavar="N,E,D")
+    _add_service_arguments(goto)
+    goto.add_argument("--hold", type=_positive("--hold"), default=5.0, help="hold time [s]")
+    goto.add_argument("--timeout", type=_positive("--timeout"), default=60.0)
+    goto.add_argument("--no-land", action="store_true", help="hand back in HOLD instead of landing")
+    goto.add_argument("--json", action="store_true", help="last line: JSON summary")
+    monitor = sub.add_parser("monitor", help="show a vehicle's status and plans from zenoh")
+    monitor.add_argument("--vehicle", default="sysid1")
+    monitor.add_argument("--zenoh-connect", action="append", default=None,
+                         help=f"endpoint to connect to (default {DEFAULT_ZENOH})")
+    monitor.add_argument("--zenoh-listen", action="append", default=[])
+    monitor.add_argument("--duration", type=_positive("--duration"), default=None,
+                         help="stop after this many seconds")
+    demo = sub.add_parser("demo", help="showcase: a SITL flight with a target switch, plotted")
     demo.add_argument("--plot", default="skylap-demo.png")
     return parser
+
+
+DEFAULT_ZENOH = "tcp/127.0.0.1:7447"
+
+
+def _add_service_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--connect", default=None, help="MAVLink URL (udpin:0.0.0.0:14540)")
+    p.add_argument("--config", default=None, help="TOML file: [service], [core], [limits] tables")
+    p.add_argument("--rate", type=_positive("--rate"), default=None, help="control rate, 50-100 Hz")
+    p.add_argument("--log-dir", default=None, help="where .tlog and .csv logs go (logs)")
+    p.add_argument("--zenoh-listen", action="append", default=None)
+    p.add_argument("--zenoh-connect", action="append", default=None)
+    p.add_argument("--no-zenoh", action="store_true")
+    p.add_argument("-v", "--verbose", action="store_true")
+
+
+def _load_toml(path: str | None) -> dict:
+    import tomllib
+
+    if not path:
+        return {}
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise CliError(f"--config {path}: {exc}") from None
+
+
+def _table(data: dict, name: str, cls) -> dict:
+    import dataclasses
+
+    table = dict(data.get(name, {}))
+    unknown = set(table) - {f.name for f in dataclasses.fields(cls)}
+    if unknown:
+        raise CliError(f"--config: unknown [{name}] keys {sorted(unknown)}")
+    return table
+
+
+def service_config(args):
+    """ServiceConfig from the TOML file (if any) with command-line overrides."""
+    from service.core import CoreConfig
+    from service.daemon import ServiceConfig
+    from service.planning.decoupling import VehicleLimits
+
+    data = _load_toml(args.config)
+    unknown = set(data) - {"service", "core", "limits"}
+    if unknown:
+        raise CliError(f"--config: unknown tables {sorted(unknown)} (use [service], [core], [limits])")
+    service = _table(data, "service", ServiceConfig)
+    core = _table(data, "core", CoreConfig)
+    limits = _table(data, "limits", VehicleLimits)
+    for key in ("zenoh_listen", "zenoh_connect", "geofence_lower_ned", "geofence_upper_ned"):
+        if key in service:
+            service[key] = tuple(service[key])
+    for key, value in (("connect", args.connect), ("rate_hz", args.rate), ("log_dir", args.log_dir),
+                       ("zenoh_listen", args.zenoh_listen), ("zenoh_connect", args.zenoh_connect)):
+        if value is not None:
+            service[key] = tuple(value) if isinstance(value, list) else value
+    if args.no_zenoh:
+        service["zenoh"] = False
+    try:
+        if limits:
+            core["limits"] = VehicleLimits(**{**VehicleLimits(a_min=1.5, a_max=18.0, omega_xy_max=8.0).__dict__, **limits})
+        return ServiceConfig(**service, core=CoreConfig(**core))
+    except TypeError as exc:
+        raise CliError(f"--config: {exc}") from None
+
+
+def _logging(verbose: bool) -> None:
+    import logging
+
+    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+
+
+async def _with_service(config, body):
+    """Start the daemon, run ``body(service)``, hand back and stop on exit, SIGINT or SIGTERM."""
+    import asyncio
+    import signal
+
+    from service.daemon import Service
+
+    service = Service(config)
+    await service.start()
+    loop = asyncio.get_running_loop()
+    task = asyncio.current_task()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, task.cancel)
+    try:
+        return await body(service)
+    except asyncio.CancelledError:
+        print("skylap: interrupted: handing back", file=sys.stderr)
+        return None
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+        await service.stop()
+
+
+def cmd_fly(args) -> int:
+    import asyncio
+
+    from service.fly import FlySettings, fly_waypoints
+
+    if not args.waypoints:
+        raise CliError("fly goto: give at least one waypoint N,E,D")
+    waypoints = [parse_vector(w, "waypoint") for w in args.waypoints]
+    config = service_config(args)
+    _logging(args.verbose)
+    settings = FlySettings(hold=args.hold, timeout=args.timeout, land=not args.no_land)
+    progress = (lambda text: print(text, file=sys.stderr)) if args.json else print
+
+    async def body(service):
+        await service.wait_vehicle(timeout=15.0)
+        return await fly_waypoints(service, waypoints, settings, progress)
+
+    try:
+        summary = asyncio.run(_with_service(config, body))
+    except RuntimeError as exc:
+        raise CliError(str(exc)) from None
+    if summary is None:
+        return 130
+    if args.json:
+        print(json.dumps(summary))
+    return 0 if summary["reached"] else 1
+
+
+def cmd_serve(args) -> int:
+    import asyncio
+
+    config = service_config(args)
+    _logging(True)
+    mission = None
+    if args.mission:
+        mission = [parse_vector(w, "--mission") for w in args.mission.split(";")]
+
+    async def body(service):
+        if mission is not None:
+            await service.wait_vehicle(timeout=30.0)
+            service.set_mission_ned(mission)
+            await service.engage()
+        await asyncio.Event().wait()  # until SIGINT/SIGTERM
+
+    try:
+        asyncio.run(_with_service(config, body))
+    except RuntimeError as exc:
+        raise CliError(str(exc)) from None
+    return 0
+
+
+def cmd_monitor(args) -> int:
+    import time
+
+    import zenoh
+
+    from protocol import monitor
+
+    connect = args.zenoh_connect or [DEFAULT_ZENOH]
+    session = zenoh.open(zenoh.Config.from_json5(monitor.zenoh_config_json(args.zenoh_listen, connect)))
+    counts = {"plan": 0, "status": 0}
+    last = {}
+
+    def on_sample(sample):
+        topic = str(sample.key_expr).rsplit("/", 1)[-1]
+        try:
+            data = monitor.decode(bytes(sample.payload.to_bytes()))
+        except monitor.PayloadError as exc:
+            print(f"{topic}: bad payload: {exc}")
+            return
+        counts[topic] = counts.get(topic, 0) + 1
+        last[topic] = data
+
+    subs = [session.declare_subscriber(monitor.key(args.vehicle, t), on_sample)
+            for t in ("plan", "status", "learning")]
+    print(f"monitoring skylap/{args.vehicle}/ via {connect} (Ctrl-C to stop)")
+    started = time.monotonic()
+    try:
+        while args.duration is None or time.monotonic() - started < args.duration:
+            time.sleep(1.0)
+            status, plan = last.get("status"), last.get("plan")
+            line = f"{time.monotonic() - started:6.1f} s  plans {counts['plan']:5d}"
+            if plan:
+                line += f"  last plan {plan['duration_s']:.2f} s to {plan['target_ned']}"
+            if status:
+                loop = status["loop"]
+                line += (f"  | {status['vehicle_mode']} {status['core_mode']} "
+                         f"compute p99 {loop['compute_p99_ms']:.2f} ms")
+                if status.get("failsafe"):
+                    line += f"  FAILSAFE {status['failsafe']}"
+            print(line, flush=True)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for sub in subs:
+            sub.undeclare()
+        session.close()
+    return 0
 
 
 def _plan_from_args(args):
@@ -189,23 +407,68 @@ def cmd_plan(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from service.planning.decoupling import VehicleLimits
-    from service.planning.generator import Generator, InitialState, PlannerSettings
-    from service.plots import plot_plans
+    """Start the SITL in-process, fly a showcase with a target switch, plot it."""
+    import asyncio
+    import threading
 
-    print("skylap demo: the Paper II Sec. 8.1 maneuvers (a_max 20, a_min 1, omega 10 rad/s)")
-    plans = []
-    for label, to_ned in (("8 m north + 8 m up", (8, 0, -8)), ("10 m north", (10, 0, 0))):
-        for mode in ("paper", "tight", "verified"):
-            gen = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode))
-            plan = gen.plan(InitialState(np.zeros(3)), ned_to_zup(np.array(to_ned, float)))
-            s = plan_summary(plan)
-            print(f"  {label:20s} {mode:9s} {plan.duration:.3f} s  peak rate "
-                  f"{s['max_body_rate']:.2f} rad/s  feasible {s['feasible']}")
-            plans.append((f"{label}, {mode}", plan))
-    plot_plans(plans, args.plot)
+    from service.daemon import Service, ServiceConfig
+    from service.fly import FlySettings, fly_waypoints
+    from service.plots import plot_flight
+    from sitl.vehicle import SimVehicle, VehicleConfig
+
+    vehicle = SimVehicle(VehicleConfig(offboard_local_port=_free_port(), offboard_remote_port=_free_port(),
+                                       gcs_local_port=_free_port(), gcs_remote_port=_free_port()))
+    sim_loop = asyncio.new_event_loop()
+    thread = threading.Thread(target=sim_loop.run_until_complete, args=(vehicle.run(),), daemon=True)
+    thread.start()
+    config = ServiceConfig(connect=f"udpin:127.0.0.1:{vehicle.config.ports()['offboard_remote']}",
+                           zenoh=False, log_dir=None)
+    track, plans = [], []
+
+    async def run():
+        service = Service(config)
+        await service.start()
+
+        async def record():
+            while True:
+                est, out = service.estimate(), service.last_output
+                if est is not None and service.engaged:
+                    track.append(zup_to_ned(est.pos))
+                if out is not None and out.plan is not None and (
+                        not plans or plans[-1][1] is not out.plan) and len(track) % 25 == 0:
+                    plans.append((len(track), out.plan))
+                await asyncio.sleep(0.02)
+
+        recorder = asyncio.create_task(record())
+        try:
+            await service.wait_vehicle()
+            print("skylap demo: take-off to 5 m")
+            await fly_waypoints(service, [(0, 0, -5)], FlySettings(hold=1.0, land=False), print)
+            print("skylap demo: 8 m north and 3 m up, switching within 1 m to 8 m east, then home")
+            summary = await fly_waypoints(service, [(8, 0, -8), (8, 8, -8), (0, 0, -5)],
+                                          FlySettings(hold=2.0), print)
+        finally:
+            recorder.cancel()
+            await service.stop()
+        return summary
+
+    try:
+        summary = asyncio.run(run())
+    finally:
+        sim_loop.call_soon_threadsafe(vehicle.stop)
+        thread.join(timeout=5)
+    plot_flight(np.array(track), [p for _, p in plans], args.plot)
+    print(f"reached {summary['reached']}, loop {summary['loop']}")
     print(f"plot written to {args.plot}")
-    return 0
+    return 0 if summary["reached"] else 1
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
 
 
 def sitl_config(args):
@@ -261,12 +524,31 @@ def cmd_sitl(args) -> int:
     return 0
 
 
+def _split_waypoints(argv: list[str]) -> tuple[list[str], list[str]]:
+    """``fly goto`` waypoints may start with '-' (argparse would read them as options)."""
+    if argv[:2] != ["fly", "goto"]:
+        return argv, []
+    vector = re.compile(r"^[-+0-9.eE]+,[-+0-9.eE]+,[-+0-9.eE]+$")
+    rest, points = argv[:2], []
+    for i, token in enumerate(argv[2:], start=2):
+        previous = argv[i - 1]
+        if vector.match(token) and not previous.startswith("--mission"):
+            points.append(token)
+        else:
+            rest.append(token)
+    return rest, points
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = _join_negative_vectors(sys.argv[1:] if argv is None else argv)
+    argv, waypoints = _split_waypoints(argv)
     parser = build_parser()
     args = parser.parse_args(argv)
+    if waypoints:
+        args.waypoints = list(args.waypoints) + waypoints
     try:
-        return {"plan": cmd_plan, "demo": cmd_demo, "sitl": cmd_sitl}[args.command](args)
+        return {"plan": cmd_plan, "demo": cmd_demo, "sitl": cmd_sitl, "serve": cmd_serve,
+                "fly": cmd_fly, "monitor": cmd_monitor}[args.command](args)
     except ValueError as exc:  # CliError included
         print(f"skylap {args.command}: error: {exc}", file=sys.stderr)
         return 2

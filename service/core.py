@@ -36,7 +36,7 @@ from __future__ import annotations
 import bisect
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -253,8 +253,8 @@ class FlightCore:
         self._last_attitude = estimate.attitude
         if self.heading is None:
             self.heading = heading_of(estimate.attitude)
+        self._advance_mission(estimate.pos)
         state, R = self._project(estimate, t)
-        self._advance_mission(state)
         err, vel = state.pos - self.target, state.vel
         if self._terminal:
             if np.linalg.norm(err) > 2 * cfg.capture_radius or np.linalg.norm(vel) > 2 * cfg.capture_speed:
@@ -325,8 +325,9 @@ class FlightCore:
         acc0 = R[:, 2] * self._sent_cmds[-1].thrust - g * _E3 if self._sent_cmds else np.zeros(3)
         return InitialState(pos, vel, acc0), R
 
-    def _advance_mission(self, state: InitialState) -> None:
-        if self.mission and np.linalg.norm(state.pos - self.target) < self.switch_radius:
+    def _advance_mission(self, measured: np.ndarray) -> None:
+        """Switch on the measured position, so the radius means what a user expects."""
+        if self.mission and np.linalg.norm(measured - self.target) < self.switch_radius:
             log.info("waypoint %s reached within %.2f m: next", self.target.round(2).tolist(),
                      self.switch_radius)
             self._retarget(self.mission.pop(0))
@@ -340,9 +341,11 @@ class FlightCore:
             # zdd_min range): start from the closest admissible acceleration, rest.
             state = InitialState(state.pos, state.vel, np.zeros(3))
             plan = self.generator.plan(state, self.target, deadline_s=self.config.plan_deadline)
-        if self.config.verify_plans and not verify(plan).feasible:
-            log.error("plan failed verification: %s", verify(plan))
-            return None
+        if self.config.verify_plans:
+            verdict = verify(replace(plan, limits=self.config.limits))  # against *our* limits
+            if not verdict.feasible:
+                log.error("plan failed verification: %s", "; ".join(verdict.reasons))
+                return None
         self._plan, self._plan_start = plan, t + self.config.lag
         return plan
 

@@ -59,12 +59,13 @@ async def fly_waypoints(service: Service, waypoints_ned, settings: FlySettings |
             seen_left = service.core.waypoints_left
             say(f"  switched to waypoint {len(waypoints) - seen_left} of {len(waypoints)}")
         dist = float(np.linalg.norm(pos - goal))
+        to_go = float(np.linalg.norm(est.pos - service.core.target))
         if service.core.waypoints_left == 0 and dist < s.arrive_radius \
                 and np.linalg.norm(vel) < s.arrive_speed:
             arrived_at = time.monotonic()
         elif time.monotonic() - last_said > 1.0:
             last_said = time.monotonic()
-            say(f"  {dist:6.2f} m to go, {np.linalg.norm(vel):4.1f} m/s")
+            say(f"  {to_go:6.2f} m to the current waypoint, {np.linalg.norm(vel):4.1f} m/s")
     summary = {"reached": arrived_at is not None,
                "first_plan_duration_s": service.first_plan_duration,
                "flight_time_s": (arrived_at - service.first_plan_time)

@@ -58,3 +58,26 @@ def plot_plans(plans: list[tuple[str, object]], path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_flight(track_ned: np.ndarray, plans, path: str) -> None:
+    """Flown path (top view and altitude) with some of the plans made along it (Paper II Fig. 7)."""
+    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5))
+    for plan in plans:
+        pos = zup_to_ned(plan.sample(np.linspace(0.0, plan.duration, 60))[0])
+        top.plot(pos[:, 1], pos[:, 0], c="tab:orange", lw=0.8, alpha=0.7)
+        side.plot(pos[:, 0], -pos[:, 2], c="tab:orange", lw=0.8, alpha=0.7)
+    if len(track_ned):
+        top.plot(track_ned[:, 1], track_ned[:, 0], c="tab:blue", lw=1.5, label="flown")
+        side.plot(track_ned[:, 0], -track_ned[:, 2], c="tab:blue", lw=1.5)
+    top.plot([], [], c="tab:orange", lw=0.8, label="planned (every 0.5 s)")
+    top.set_xlabel("east [m]")
+    top.set_ylabel("north [m]")
+    top.set_aspect("equal")
+    top.legend()
+    side.set_xlabel("north [m]")
+    side.set_ylabel("altitude [m]")
+    fig.suptitle("skylap demo: replanning flight in the SITL")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -128,6 +128,7 @@ class SimVehicle:
         self._rates[mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED] = self.config.telemetry_hz
         self._next_send = {mid: 0.0 for mid in self._rates}
         self._landed_since: float | None = None
+        self.position_fault = mavlink.FAILURE_TYPE_OK  #: injected with MAV_CMD_INJECT_FAILURE
         self._stop = asyncio.Event()
         self.links: list[_Link] = []
 
@@ -221,6 +222,8 @@ class SimVehicle:
             result = self._request_message(link, int(p1))
         elif cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             result = self._set_interval(int(p1), p2)
+        elif cmd == mavlink.MAV_CMD_INJECT_FAILURE:
+            result = self._inject_failure(int(p1), int(p2))
         else:
             result = mavlink.MAV_RESULT_UNSUPPORTED
             self.count("unknown_commands")
@@ -272,6 +275,16 @@ class SimVehicle:
             self._next_send[msg_id] = 0.0
         else:
             return mavlink.MAV_RESULT_UNSUPPORTED
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _inject_failure(self, unit: int, kind: int) -> int:
+        """PX4's failure injection for the position estimate (GPS or VIO): OK restores it, OFF
+        stops LOCAL_POSITION_NED and ODOMETRY, GARBAGE fills them with NaN."""
+        if unit not in (mavlink.FAILURE_UNIT_SENSOR_GPS, mavlink.FAILURE_UNIT_SENSOR_VIO) or kind not in (
+                mavlink.FAILURE_TYPE_OK, mavlink.FAILURE_TYPE_OFF, mavlink.FAILURE_TYPE_GARBAGE):
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        self.position_fault = kind
+        log.warning("position estimate failure injected: type %d", kind)
         return mavlink.MAV_RESULT_ACCEPTED
 
     def _set_interval(self, msg_id: int, interval_us: float) -> int:
@@ -364,6 +377,11 @@ class SimVehicle:
         for mid in due:
             self._next_send[mid] = max(self._next_send[mid] + 1.0 / self._rates[mid], now)
         est = self.estimate()
+        if self.position_fault == mavlink.FAILURE_TYPE_OFF:
+            due = [m for m in due if m not in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                                               mavlink.MAVLINK_MSG_ID_ODOMETRY)]
+        elif self.position_fault == mavlink.FAILURE_TYPE_GARBAGE:
+            est.pos, est.vel = np.full(3, np.nan), np.full(3, np.nan)
         ms = int(now * 1000) & 0xFFFFFFFF
         q, r = est.quat, est.rates
         R = quat_to_rot(q)

@@ -1,0 +1,128 @@
+"""FlightCore in fast time against the SITL vehicle (its latency, lags, drag, wind, noise, loss)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from protocol.frames import ned_to_zup
+from service.core import (CoreConfig, Estimate, FlightCore, Geofence, GeofenceError, heading_of)
+from service.planning.decoupling import VehicleLimits
+from service.planning.generator import Generator
+from sitl.fasttime import fly, hovering_vehicle
+from sitl.vehicle import VehicleConfig
+
+TARGET_NED = np.array([10.0, 0.0, -8.0])  # 10 m north, 3 m up from the hover at 5 m
+
+
+def _vehicle(seed):
+    cfg = VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed))
+    return hovering_vehicle(cfg, (0.0, 0.0, -5.0))
+
+
+def _goto(seed, rate_hz=100.0, config=None, duration=8.0):
+    core = FlightCore(config or CoreConfig())
+    core.set_target(ned_to_zup(TARGET_NED))
+    first = []
+    log = fly(core, _vehicle(seed), duration, rate_hz,
+              on_tick=lambda t, out: first.append(out.plan) if out.plan is not None and not first else None)
+    a = log.arrays()
+    err = np.linalg.norm(a["pos_ned"] - TARGET_NED, axis=1)
+    speed = np.linalg.norm(a["vel_ned"], axis=1)
+    arrived = np.flatnonzero((err < 0.1) & (speed < 0.1))
+    return first[0], a, err, speed, (a["t"][arrived[0]] if arrived.size else np.inf)
+
+
+@pytest.mark.parametrize("seed,rate_hz", [(0, 100.0), (1, 100.0), (2, 50.0)])
+def test_goto_from_hover_arrives_fast_and_holds_without_a_limit_cycle(seed, rate_hz):
+    plan, a, err, speed, arrival = _goto(seed, rate_hz)
+    assert arrival <= 1.25 * plan.duration, (arrival, plan.duration)
+    hold = a["t"] >= arrival + 0.5
+    assert a["t"][-1] - arrival - 0.5 >= 5.0
+    assert err[hold].max() < 0.1 and speed[hold].max() < 0.1  # stays arrived
+    assert np.sqrt(np.mean(speed[hold] ** 2)) < 0.05
+    assert np.sqrt(np.mean(np.sum(a["rates"][hold] ** 2, axis=1))) < 1.5
+    assert set(a["mode"][hold]) == {"terminal"}
+
+
+def test_projection_is_what_makes_it_work():
+    """Without projection and look-ahead (latency, lag, horizon ~ 0), the law never settles."""
+    naive = CoreConfig(latency=0.0, lag=0.0, horizon=0.01)
+    _, _, err, speed, arrival = _goto(0, config=naive, duration=5.0)
+    assert arrival == np.inf and err[-100:].max() > 0.3
+
+
+def test_waypoints_switch_within_radius_and_the_last_is_reached():
+    core = FlightCore()
+    waypoints = [ned_to_zup(np.array(w, float)) for w in ((6, 0, -5), (6, 6, -5))]
+    core.set_mission(waypoints, switch_radius=1.0)
+    switched = []
+    log = fly(core, _vehicle(3), 7.0,
+              on_tick=lambda t, out: switched.append(t) if core.waypoints_left == 0 and not switched else None)
+    a = log.arrays()
+    first = np.array([6.0, 0.0, -5.0])
+    k = np.searchsorted(a["t"], switched[0])
+    assert np.linalg.norm(a["pos_ned"][k] - first) < 1.0 + 0.15  # switched near the first (one tick)
+    assert np.linalg.norm(a["pos_ned"][:k] - first, axis=1).min() > 0.5  # without stopping there
+    assert np.linalg.norm(a["pos_ned"][-1] - np.array([6.0, 6.0, -5.0])) < 0.1
+
+
+def test_heading_is_held_at_the_commanded_value():
+    core = FlightCore()
+    core.set_target(ned_to_zup(np.array([3.0, 0.0, -5.0])), heading=np.radians(60))
+    vehicle = _vehicle(4)
+    fly(core, vehicle, 4.0)
+    from protocol.frames import quat_to_rot, rot_ned_to_zup
+    assert heading_of(rot_ned_to_zup(quat_to_rot(vehicle.plant.state.quat))) == pytest.approx(
+        np.radians(60), abs=0.02)
+
+
+def _estimate(t=0.0, pos=(0, 0, 5), vel=(0, 0, 0)):
+    return Estimate(t, np.array(pos, float), np.array(vel, float), np.eye(3))
+
+
+@pytest.mark.parametrize("estimate,reason", [
+    (None, "no estimate"),
+    (_estimate(pos=(np.nan, 0, 5)), "non-finite"),
+    (_estimate(t=-1.0), "stale"),
+])
+def test_bad_estimates_command_level_hover(estimate, reason):
+    core = FlightCore()
+    core.set_target(np.array([1.0, 0.0, 5.0]))
+    core.step(_estimate(t=-0.01, pos=(0.0, 0.0, 5.0)), -0.01)  # a good attitude seen before
+    out = core.step(estimate, 0.0)
+    assert out.mode == "failsafe" and reason in out.failsafe
+    assert out.command.thrust == pytest.approx(core.config.limits.g)
+    np.testing.assert_allclose(out.command.rates, 0.0, atol=1e-12)  # level already: no rotation
+
+
+def test_failsafe_levels_a_tilted_vehicle():
+    core = FlightCore()
+    core.set_target(np.array([1.0, 0.0, 5.0]))
+    c, s = np.cos(0.3), np.sin(0.3)
+    tilted = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])  # pitched about body y
+    core.step(Estimate(0.0, np.zeros(3), np.zeros(3), tilted), 0.0)
+    out = core.step(None, 0.01)
+    assert out.command.rates[1] < 0 and abs(out.command.rates[0]) < 1e-9  # turns back toward level
+
+
+def test_a_plan_failing_verification_is_not_flown():
+    core = FlightCore()
+    core.generator = Generator(VehicleLimits(a_max=40.0, omega_xy_max=30.0))  # beyond the core's limits
+    core.set_target(np.array([10.0, 0.0, 5.0]))
+    out = core.step(_estimate(), 0.0)
+    assert out.mode == "failsafe" and out.failsafe == "plan failed verification"
+
+
+def test_geofence_rejects_targets_outside_and_keeps_the_old_one():
+    core = FlightCore(geofence=Geofence(np.array([-5.0, -5.0, 0.0]), np.array([5.0, 5.0, 10.0])))
+    core.set_target(np.array([1.0, 1.0, 2.0]))
+    with pytest.raises(GeofenceError, match="outside the geofence"):
+        core.set_mission([np.array([2.0, 0.0, 2.0]), np.array([6.0, 0.0, 2.0])])
+    np.testing.assert_allclose(core.target, [1.0, 1.0, 2.0])
+
+
+@pytest.mark.parametrize("bad", [dict(latency=-0.01), dict(horizon=0.0), dict(stale_after=float("nan"))])
+def test_bad_config_is_rejected(bad):
+    with pytest.raises(ValueError):
+        CoreConfig(**bad)
