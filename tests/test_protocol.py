@@ -1,0 +1,119 @@
+"""protocol.mavlink and protocol.monitor: URLs, encoding, robust decoding, tlogs, zenoh payloads."""
+
+import json
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+from protocol import monitor
+from protocol.mavlink import (MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, Codec, Endpoint, TlogWriter,
+                              attitude_of, custom_mode, mode_name, mode_of, position_of)
+
+
+@pytest.mark.parametrize("url,expected", [
+    ("udpin:0.0.0.0:14540", Endpoint("udpin", "0.0.0.0", 14540)),
+    ("udpin://127.0.0.1:14541", Endpoint("udpin", "127.0.0.1", 14541)),
+    ("udp://:14540", Endpoint("udpin", "0.0.0.0", 14540)),
+    ("udpout:127.0.0.1:14580", Endpoint("udpout", "127.0.0.1", 14580)),
+])
+def test_endpoint_urls(url, expected):
+    assert Endpoint.parse(url) == expected
+
+
+@pytest.mark.parametrize("url", ["tcp:1.2.3.4:5", "udpin:host", "udpin:0.0.0.0:99999", "14540"])
+def test_bad_endpoint_urls_are_rejected(url):
+    with pytest.raises(ValueError, match="connection URL"):
+        Endpoint.parse(url)
+
+
+def test_rate_setpoint_round_trips_with_mask_128():
+    raw = Codec(1, 191).rate_setpoint(7, [0.1, -0.2, 0.3], 0.55)
+    (msg,) = Codec(9, 1).decode(raw)
+    assert msg.get_type() == "SET_ATTITUDE_TARGET" and msg.type_mask == 128
+    assert (msg.target_system, msg.target_component) == (7, 1)
+    np.testing.assert_allclose([msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate],
+                               [0.1, -0.2, 0.3], rtol=1e-6)
+    assert msg.thrust == pytest.approx(0.55)
+
+
+@pytest.mark.parametrize("rates,thrust", [([np.nan, 0, 0], 0.5), ([0, 0, 0], 1.5), ([0, 0, 0], -0.1)])
+def test_rate_setpoint_refuses_invalid_values(rates, thrust):
+    with pytest.raises(ValueError):
+        Codec().rate_setpoint(1, rates, thrust)
+
+
+def test_set_mode_and_arm_commands():
+    codec, peer = Codec(), Codec(1, 1)
+    (mode,) = peer.decode(codec.set_mode(1, MAIN_AUTO, SUB_LAND))
+    assert (mode.command, mode.param1, mode.param2, mode.param3) == (176, 1, MAIN_AUTO, SUB_LAND)
+    (arm,) = peer.decode(codec.arm(1, True, confirmation=2))
+    assert (arm.command, arm.param1, arm.confirmation) == (400, 1, 2)
+
+
+def test_decoding_never_raises_and_does_not_carry_garbage_over():
+    codec, sender = Codec(), Codec(1, 1)
+    good = sender.heartbeat()
+    assert [m.get_type() for m in codec.decode(good)] == ["HEARTBEAT"]
+    assert all(m.get_type() == "BAD_DATA" for m in codec.decode(b"\xfd\x09garbage"))
+    corrupted = bytearray(good)
+    corrupted[-1] ^= 0xFF
+    assert all(m.get_type() == "BAD_DATA" for m in codec.decode(bytes(corrupted)))
+    assert [m.get_type() for m in codec.decode(good[:7])] in ([], ["BAD_DATA"])
+    assert [m.get_type() for m in codec.decode(good)] == ["HEARTBEAT"]  # the truncation is forgotten
+
+
+def test_modes_from_custom_mode():
+    assert mode_of(custom_mode(MAIN_OFFBOARD)) == (MAIN_OFFBOARD, 0)
+    assert mode_name(*mode_of(custom_mode(MAIN_AUTO, SUB_LAND))) == "LAND"
+
+
+def test_estimates_from_position_attitude_and_odometry():
+    mav = mavlink.MAVLink(None, 1, 1)
+    lpn = mav.local_position_ned_encode(0, 1, 2, 3, 4, 5, 6)
+    assert position_of(lpn).pos.tolist() == [1, 2, 3] and position_of(lpn).vel.tolist() == [4, 5, 6]
+    att = mav.attitude_quaternion_encode(0, 1, 0, 0, 0, 0, 0, 0)
+    assert attitude_of(att).tolist() == [1, 0, 0, 0] and position_of(att) is None
+    # ODOMETRY with body-frame velocity: yawed 90 degrees, body forward is east.
+    q = [np.sqrt(0.5), 0, 0, np.sqrt(0.5)]
+    odo = mav.odometry_encode(0, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD, 1, 2, 3, q,
+                              2.0, 0, 0, 0, 0, 0, [0.0] * 21, [0.0] * 21, 0, 0, 100)
+    np.testing.assert_allclose(position_of(odo).vel, [0, 2, 0], atol=1e-6)
+    np.testing.assert_allclose(attitude_of(odo), q)
+
+
+def test_tlog_is_readable_by_pymavlink(tmp_path):
+    path = tmp_path / "flight.tlog"
+    writer, codec = TlogWriter(str(path)), Codec(1, 191)
+    writer.write(codec.heartbeat(), when=1000.0)
+    writer.write(codec.rate_setpoint(1, [0, 0, 0.5], 0.5), when=1000.5)
+    writer.close()
+    log = mavutil.mavlink_connection(str(path))
+    first, second = log.recv_match(), log.recv_match()
+    assert first.get_type() == "HEARTBEAT" and second.get_type() == "SET_ATTITUDE_TARGET"
+    assert second._timestamp == pytest.approx(1000.5)
+
+
+def test_monitor_payloads():
+    assert monitor.key("sysid1", "plan") == "skylap/sysid1/plan"
+    with pytest.raises(ValueError):
+        monitor.key("a/b", "plan")
+    data = monitor.decode(monitor.encode("status", {"x": float("nan"), "y": [1.0]}), "status")
+    assert data == {"schema": monitor.SCHEMA, "kind": "status", "x": None, "y": [1.0]}
+    assert monitor.parse_target(monitor.target_payload([[1, 2, -3]], 90.0)) == ([[1.0, 2.0, -3.0]], 90.0)
+    conf = json.loads(monitor.zenoh_config_json(["tcp/127.0.0.1:1"], []))
+    assert conf["scouting"]["multicast"]["enabled"] is False and conf["mode"] == "peer"
+
+
+@pytest.mark.parametrize("payload,message", [
+    (b"not json", "not JSON"),
+    (b'{"schema": 99, "kind": "target", "ned": [1,2,3]}', "schema"),
+    (b'{"schema": 1, "kind": "target", "ned": [1, 2]}', "3 finite"),
+    (b'{"schema": 1, "kind": "target", "ned": [1, 2, NaN]}', "finite"),
+    (b'{"schema": 1, "kind": "target"}', "needs"),
+    (b'{"schema": 1, "kind": "plan", "ned": [1,2,3]}', "expected kind"),
+])
+def test_bad_targets_are_rejected_with_the_reason(payload, message):
+    with pytest.raises(monitor.PayloadError, match=message):
+        monitor.parse_target(payload)

@@ -1,0 +1,235 @@
+"""End to end: the real daemon against the real SITL (a separate process) over UDP, zenoh on loopback."""
+
+import asyncio
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+from protocol import monitor
+from protocol.mavlink import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER, mode_of
+from service.daemon import Service, ServiceConfig
+from service.fly import FlySettings, fly_waypoints
+from tests.sitl_helpers import free_udp_port
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class SitlProcess:
+    """``skylap sitl`` in its own process (its own GIL, like PX4 SITL) on free ports."""
+
+    def __init__(self, tmp_path):
+        self.ports = {k: free_udp_port() for k in ("offboard_local_port", "offboard_remote_port",
+                                                    "gcs_local_port", "gcs_remote_port")}
+        config = tmp_path / "sitl.toml"
+        config.write_text("[vehicle]\n" + "".join(f"{k} = {v}\n" for k, v in self.ports.items()))
+        self.proc = subprocess.Popen([sys.executable, "-m", "service.cli", "sitl", "--config", str(config)],
+                                     cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self.gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.ports['gcs_remote_port']}",
+                                              source_system=255, source_component=190)
+        assert self.gcs.wait_heartbeat(timeout=20) is not None, "SITL did not start"
+
+    @property
+    def connect(self) -> str:
+        return f"udpin:127.0.0.1:{self.ports['offboard_remote_port']}"
+
+    def mode(self, timeout=3.0):
+        hb = self.gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=timeout)
+        return mode_of(hb.custom_mode) if hb is not None else None
+
+    def wait_mode(self, wanted, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.mode() == wanted:
+                return True
+        return False
+
+    def inject_position_failure(self, kind):
+        self.gcs.mav.command_long_send(1, 1, mavlink.MAV_CMD_INJECT_FAILURE, 0,
+                                       mavlink.FAILURE_UNIT_SENSOR_GPS, kind, 0, 0, 0, 0, 0)
+
+    def close(self):
+        self.gcs.close()
+        self.proc.terminate()
+        self.proc.wait(timeout=10)
+
+
+@pytest.fixture
+def sitl(tmp_path):
+    process = SitlProcess(tmp_path)
+    yield process
+    process.close()
+
+
+def _service(sitl, tmp_path, **overrides) -> Service:
+    zport = free_tcp_port()
+    config = ServiceConfig(connect=sitl.connect, log_dir=str(tmp_path / "logs"),
+                           zenoh_listen=(f"tcp/127.0.0.1:{zport}",), **overrides)
+    service = Service(config)
+    service.zenoh_endpoint = f"tcp/127.0.0.1:{zport}"
+    return service
+
+
+def _subscriber(endpoint, topic, sink):
+    import zenoh
+
+    session = zenoh.open(zenoh.Config.from_json5(monitor.zenoh_config_json([], [endpoint])))
+    sub = session.declare_subscriber(monitor.key("sysid1", topic),
+                                     lambda s: sink.append((time.monotonic(), bytes(s.payload.to_bytes()))))
+    return session, sub
+
+
+async def test_goto_from_hover_arrives_holds_and_publishes_plans(sitl, tmp_path):
+    service = _service(sitl, tmp_path)
+    await service.start()
+    plans: list = []
+    session = None
+    try:
+        await service.wait_vehicle()
+        session, _ = _subscriber(service.zenoh_endpoint, "plan", plans)
+        takeoff = await fly_waypoints(service, [(0, 0, -5)], FlySettings(hold=1.0, land=False))
+        assert takeoff["reached"]
+        await asyncio.sleep(1.0)
+        plans.clear()
+        summary = await fly_waypoints(service, [(10, 0, -8)], FlySettings(hold=5.0, land=False))
+    finally:
+        await service.stop()
+        if session is not None:
+            session.close()
+    assert summary["reached"], summary
+    assert summary["final_pos_error_m"] < 0.1 and summary["final_speed_mps"] < 0.1
+    assert summary["flight_time_s"] <= 1.25 * summary["first_plan_duration_s"], summary
+    assert summary["hold"]["rms_speed_mps"] < 0.05 and summary["hold"]["rms_rates_radps"] < 1.5
+    # An independent zenoh subscriber saw valid plans at >= 10 Hz while the service planned.
+    stamps = [t for t, _ in plans]
+    messages = [monitor.decode(p, "plan") for _, p in plans]
+    for m in messages:
+        monitor.check_plan(m)
+    planning = [t for t, m in zip(stamps, messages) if m["target_ned"] == [10.0, 0.0, -8.0]]
+    assert len(planning) >= 10
+    span = summary["flight_time_s"]
+    assert len(planning) / span >= 10.0, (len(planning), span)
+    # Logs: a tlog pymavlink reads, and the numeric log.
+    tlog, numeric = service.log_paths
+    reader = mavutil.mavlink_connection(tlog)
+    kinds = {reader.recv_match().get_type() for _ in range(200)}
+    assert {"SET_ATTITUDE_TARGET", "HEARTBEAT"} <= kinds
+    with open(numeric) as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) > 500 and {r["mode"] for r in rows} >= {"plan", "terminal"}
+
+
+async def test_target_from_zenoh_switched_mid_flight_is_reached(sitl, tmp_path):
+    import zenoh
+
+    service = _service(sitl, tmp_path)
+    await service.start()
+    try:
+        await service.wait_vehicle()
+        await fly_waypoints(service, [(0, 0, -4)], FlySettings(hold=0.5, land=False))
+        session = zenoh.open(zenoh.Config.from_json5(
+            monitor.zenoh_config_json([], [service.zenoh_endpoint])))
+        publisher = session.declare_publisher(monitor.key("sysid1", "target"))
+        await asyncio.sleep(0.5)
+        publisher.put(monitor.target_payload([[6, 0, -4]]))
+        first, second = np.array([6.0, 0, -4]), np.array([6.0, 6.0, -4])
+        switched_at = None
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline:
+            await asyncio.sleep(0.01)
+            pos = -np.array([-1, 1, 1]) * service.estimate().pos  # z-up -> NED
+            if switched_at is None and np.linalg.norm(pos - first) < 1.0:
+                switched_at = pos
+                publisher.put(monitor.target_payload([second.tolist()]))
+            if switched_at is not None and np.linalg.norm(pos - second) < 0.1 \
+                    and np.linalg.norm(service.estimate().vel) < 0.1:
+                break
+        publisher.put(b"{not a target")  # rejected and logged, flight unaffected
+        await asyncio.sleep(0.3)
+        session.close()
+        final = -np.array([-1, 1, 1]) * service.estimate().pos
+    finally:
+        await service.stop()
+    assert switched_at is not None
+    assert np.linalg.norm(final - second) < 0.1
+    assert service.counters.get("targets_rejected") == 1
+
+
+@pytest.mark.parametrize("fault", [mavlink.FAILURE_TYPE_OFF, mavlink.FAILURE_TYPE_GARBAGE])
+async def test_lost_or_nan_estimates_hand_the_vehicle_back_in_hold(sitl, tmp_path, fault):
+    service = _service(sitl, tmp_path, zenoh=False)
+    await service.start()
+    try:
+        await service.wait_vehicle()
+        await fly_waypoints(service, [(0, 0, -3)], FlySettings(hold=0.5, land=False))
+        assert service.engaged
+        sitl.inject_position_failure(fault)
+        deadline = time.monotonic() + 5
+        while service.handed_back is None and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        held = await asyncio.to_thread(sitl.wait_mode, (MAIN_AUTO, SUB_LOITER), 3)
+    finally:
+        await service.stop()
+    assert service.handed_back is not None and "stale" in service.handed_back
+    assert held
+    if fault == mavlink.FAILURE_TYPE_GARBAGE:
+        assert service.counters["estimates_rejected_nonfinite"] > 0
+
+
+def _serve(sitl, tmp_path, zport):
+    return subprocess.Popen(
+        [sys.executable, "-m", "service.cli", "serve", "--connect", sitl.connect, "--mission", "0,0,-3",
+         "--log-dir", str(tmp_path / "logs"), "--zenoh-listen", f"tcp/127.0.0.1:{zport}"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_stopping_the_daemon_hands_back(sitl, tmp_path, sig):
+    """SIGTERM: the daemon asks for HOLD itself. SIGKILL: the SITL's offboard-loss rule does."""
+    proc = _serve(sitl, tmp_path, free_tcp_port())
+    try:
+        assert sitl.wait_mode((MAIN_OFFBOARD, 0), 25), "the daemon never took OFFBOARD"
+        time.sleep(1.0)
+        killed = time.monotonic()
+        proc.send_signal(sig)
+        assert sitl.wait_mode((MAIN_AUTO, SUB_LOITER), 5)
+        elapsed = time.monotonic() - killed
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    output = proc.stdout.read()
+    if sig == signal.SIGTERM:
+        assert proc.returncode == 0 and "handing back (HOLD)" in output and "loop:" in output
+        assert elapsed < 1.0  # before the 1 s loss timeout could act
+    else:
+        assert elapsed >= 0.9  # only the loss rule (COM_OF_LOSS_T = 1 s) switched it
+
+
+def test_fly_goto_cli_json_summary(sitl, tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "service.cli", "fly", "goto", "0,0,-3", "2,-1,-3", "--connect", sitl.connect,
+         "--json", "--hold", "2", "--no-land", "--log-dir", str(tmp_path / "logs"), "--no-zenoh"],
+        cwd=ROOT, capture_output=True, text=True, timeout=90)
+    assert out.returncode == 0, out.stderr[-2000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["reached"] and summary["final_pos_error_m"] < 0.1
+    assert set(summary["loop"]) == {"rate_hz", "period_jitter_p99_ms", "latency_p99_ms",
+                                    "compute_p99_ms", "ticks", "missed_deadlines"}
+    assert summary["loop"]["ticks"] > 100 and summary["first_plan_duration_s"] > 0
+    assert sitl.wait_mode((MAIN_AUTO, SUB_LOITER), 3)  # --no-land: handed back in HOLD
