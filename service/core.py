@@ -143,16 +143,16 @@ class Output:
     projected: InitialState | None = None
 
 
-def _rotate_by(R: np.ndarray, body_rates: np.ndarray, dt: float) -> np.ndarray:
-    """R exp(hat(w) dt): constant body rates for dt (Rodrigues)."""
+def _rotation(body_rates: np.ndarray, dt: float) -> np.ndarray:
+    """exp(hat(w) dt): the body-frame rotation over dt at constant body rates (Rodrigues)."""
     wx, wy, wz = body_rates
     norm = math.sqrt(wx * wx + wy * wy + wz * wz)
     angle = norm * dt
     if angle < 1e-12:
-        return R
+        return np.eye(3)
     kx, ky, kz = wx / norm, wy / norm, wz / norm
     K = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
-    return R @ (np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K))
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
 
 
 def heading_of(R: np.ndarray) -> float:
@@ -316,11 +316,12 @@ class FlightCore:
                 cmd = self._sent_cmds[k]
                 steps = max(1, int(math.ceil((piece_end - u) / cfg.projection_step)))
                 h = (piece_end - u) / steps
+                half, full = _rotation(cmd.rates, h / 2), _rotation(cmd.rates, h)
                 for _ in range(steps):
-                    acc = _rotate_by(R, cmd.rates, h / 2)[:, 2] * cmd.thrust - g * _E3
+                    acc = (R @ half)[:, 2] * cmd.thrust - g * _E3  # at the step's midpoint
                     pos = pos + vel * h + 0.5 * acc * h * h
                     vel = vel + acc * h
-                    R = _rotate_by(R, cmd.rates, h)
+                    R = R @ full
             u, k = piece_end, k + 1
         acc0 = R[:, 2] * self._sent_cmds[-1].thrust - g * _E3 if self._sent_cmds else np.zeros(3)
         return InitialState(pos, vel, acc0), R

@@ -120,24 +120,33 @@ class AxisProfile:
 def sample_segments(p0: float, v0: float, a0: float, segments, t):
     """Exact state of a piecewise-constant-jerk motion at times ``t`` (held at rest beyond its end)."""
     t = np.atleast_1d(np.asarray(t, dtype=float))
-    p = np.empty_like(t)
-    v = np.empty_like(t)
-    a = np.empty_like(t)
-    j = np.zeros_like(t)
-    start, ps, vs, as_ = 0.0, p0, v0, a0
-    done = np.zeros(t.shape, dtype=bool)
-    for d, jk in segments:
-        here = ~done & (t <= start + d)
-        tau = t[here] - start
-        p[here] = ps + vs * tau + as_ * tau**2 / 2 + jk * tau**3 / 6
-        v[here] = vs + as_ * tau + jk * tau**2 / 2
-        a[here] = as_ + jk * tau
-        j[here] = jk
-        done |= here
-        ps, vs, as_ = _advance(ps, vs, as_, jk, d)
-        start += d
-    p[~done], v[~done], a[~done] = ps, vs, as_
-    return p, v, a, j
+    durations = np.array([d for d, _ in segments], dtype=float)
+    jerks = np.array([j for _, j in segments], dtype=float)
+    out = _sample(p0, v0, a0, durations, jerks, t.ravel())
+    return tuple(row.reshape(t.shape) for row in out)
+
+
+@njit(cache=True, nogil=True)
+def _sample(p0, v0, a0, durations, jerks, t):
+    out = np.empty((4, t.size))
+    for i in range(t.size):
+        start, ps, vs, as_, jk = 0.0, p0, v0, a0, 0.0
+        tau = t[i]
+        for k in range(durations.size):
+            d = durations[k]
+            if tau <= start + d:
+                jk = jerks[k]
+                tau -= start
+                break
+            ps, vs, as_ = _advance(ps, vs, as_, jerks[k], d)
+            start += d
+        else:
+            tau, jk = 0.0, 0.0  # beyond the end: at rest where the motion ended
+        out[0, i] = ps + vs * tau + as_ * tau * tau / 2 + jk * tau**3 / 6
+        out[1, i] = vs + as_ * tau + jk * tau * tau / 2
+        out[2, i] = as_ + jk * tau
+        out[3, i] = jk
+    return out
 
 
 @njit(cache=True, nogil=True)
