@@ -110,9 +110,9 @@ class CoreConfig:
     projection_step: float = 0.005  #: integration step of the projection [s]
     capture_radius: float = 0.15  #: terminal controller engages within this [m] ...
     capture_speed: float = 0.2  #: ... and this [m/s]
-    terminal_natural_freq: float = 2.5  #: [rad/s]
+    terminal_natural_freq: float = 4.0  #: [rad/s]
     terminal_damping: float = 0.9
-    terminal_integral: float = 1.5  #: integral gain [1/s^3]
+    terminal_integral: float = 4.0  #: integral gain [1/s^3]
     integral_limit: float = 1.0  #: |integral term| bound [m/s^2]
     attitude_gain: float = 8.0  #: thrust-axis alignment gain [1/s]
     heading_gain: float = 2.0  #: [1/s]

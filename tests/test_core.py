@@ -45,11 +45,14 @@ def test_goto_from_hover_arrives_fast_and_holds_without_a_limit_cycle(seed, rate
     assert set(a["mode"][hold]) == {"terminal"}
 
 
-def test_projection_is_what_makes_it_work():
-    """Without projection and look-ahead (latency, lag, horizon ~ 0), the law never settles."""
-    naive = CoreConfig(latency=0.0, lag=0.0, horizon=0.01)
-    _, _, err, speed, arrival = _goto(0, config=naive, duration=5.0)
-    assert arrival == np.inf and err[-100:].max() > 0.3
+def test_the_plain_replanning_law_limit_cycles():
+    """The issue's observation, reproduced: the plan's inputs at t = 0+ (no projection, no
+    look-ahead, no terminal controller) never settle under this SITL's latency and lags."""
+    naive = CoreConfig(latency=0.0, lag=0.0, horizon=0.01, capture_radius=1e-9, capture_speed=1e-9)
+    _, a, err, speed, arrival = _goto(0, config=naive, duration=6.0)
+    late = a["t"] > 3.0
+    assert arrival == np.inf and speed[late].max() > 0.5
+    assert np.sqrt(np.mean(np.sum(a["rates"][late] ** 2, axis=1))) > 2.0
 
 
 def test_waypoints_switch_within_radius_and_the_last_is_reached():
