@@ -429,14 +429,13 @@ def cmd_demo(args) -> int:
         service = Service(config)
         await service.start()
 
-        async def record():
+        async def record():  # the flown path at 50 Hz, a plan every 0.5 s
             while True:
                 est, out = service.estimate(), service.last_output
                 if est is not None and service.engaged:
                     track.append(zup_to_ned(est.pos))
-                if out is not None and out.plan is not None and (
-                        not plans or plans[-1][1] is not out.plan) and len(track) % 25 == 0:
-                    plans.append((len(track), out.plan))
+                    if out is not None and out.plan is not None and len(track) % 25 == 0:
+                        plans.append(out.plan)
                 await asyncio.sleep(0.02)
 
         recorder = asyncio.create_task(record())
@@ -457,7 +456,7 @@ def cmd_demo(args) -> int:
     finally:
         sim_loop.call_soon_threadsafe(vehicle.stop)
         thread.join(timeout=5)
-    plot_flight(np.array(track), [p for _, p in plans], args.plot)
+    plot_flight(np.array(track), plans, args.plot)
     print(f"reached {summary['reached']}, loop {summary['loop']}")
     print(f"plot written to {args.plot}")
     return 0 if summary["reached"] else 1
