@@ -1,0 +1,235 @@
+"""Learning a periodic mission lap after lap: the lap protocol of Paper IV Sec. 4.2 as a pure core.
+
+:class:`LapRunner` has the same ``step(estimate, t) -> Output`` as :class:`service.core.FlightCore`,
+so the daemon and the fast-time harness run it unchanged. Phases:
+
+1. ``approach``: the replanning core flies to the mission's start and settles there;
+2. ``lead-in``: the reference starts, its speed factor ramping smoothly from 0 to lambda so the
+   vehicle is not handed a velocity step; the tracking controller (Paper IV Eqs. (5)-(9)) follows
+   the set point p*(phase) + u(phase);
+3. ``laps``: each learning iteration settles for ``settle_laps`` laps (the correction has just
+   changed: a non-periodic excitation, step 3 of Sec. 4.2), measures the error over one lap on
+   the estimates, and updates the correction at the lap boundary (Eq. (19)). The first measured
+   lap flies the initial correction (zero, or the saved one). Every ``speed_every`` iterations the
+   speed factor steps up to ``speed_max`` with the prediction of Eqs. (34)-(35);
+4. ``repeatability``: optionally K more laps with frozen corrections, measured (Sec. 4.3);
+5. ``hover``: the replanning core stops and holds the vehicle. A lap whose RMS or peak error exceeds
+   its bound ends learning here too, with the reason in :attr:`LapRunner.aborted`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .control.position import TrackingGains, track
+from .core import CoreConfig, Estimate, FlightCore, Output, RateThrustCommand, heading_of
+from .learning.ilc import FourierILC
+from .missions.periodic import Periodic
+
+log = logging.getLogger("skylap.laps")
+
+
+@dataclass(frozen=True)
+class LapSettings:
+    laps: int = 10  #: learning iterations (measured laps)
+    speed_step: float = 0.0
+    speed_every: int = 5
+    speed_max: float = 1.0
+    settle_laps: int = 1
+    lead_in: float = 3.0  #: [s] of speed ramp from rest
+    repeatability: int = 0  #: K frozen laps measured after learning
+    max_rms: float = 1.5  #: [m] a lap above this stops learning (safe hover)
+    max_peak: float = 3.0  #: [m]
+    learn: bool = True  #: False: fly and measure only (the correction stays as loaded)
+
+    def __post_init__(self) -> None:
+        if self.laps < 0 or self.settle_laps < 0 or self.repeatability < 0 or self.speed_every < 1:
+            raise ValueError("laps, settle_laps, repeatability >= 0 and speed_every >= 1 required")
+        if not (self.lead_in > 0 and self.max_rms > 0 and self.max_peak > 0):
+            raise ValueError("lead_in, max_rms and max_peak must be > 0")
+
+
+@dataclass
+class LapResult:
+    iteration: int  #: learning iteration; -1 for a repeatability lap
+    speed: float
+    rms_m: float
+    peak_m: float
+    phase: np.ndarray = field(repr=False, default=None)
+    error: np.ndarray = field(repr=False, default=None)  #: (n, 3) z-up
+    position: np.ndarray = field(repr=False, default=None)  #: (n, 3) z-up estimates
+    set_point: np.ndarray = field(repr=False, default=None)
+
+
+class LapRunner:
+    def __init__(self, mission: Periodic, ilc: FourierILC, settings: LapSettings | None = None,
+                 gains: TrackingGains | None = None, core_config: CoreConfig | None = None,
+                 on_lap: Callable[[LapResult], None] | None = None):
+        self.mission = mission.scaled(1.0)  # phase runs in nominal time; the speed is ilc.speed
+        self.ilc = ilc
+        self.settings = settings or LapSettings()
+        self.gains = gains or TrackingGains()
+        self.hover = FlightCore(core_config)
+        self.limits = self.hover.config.limits
+        self.on_lap = on_lap
+        self.phase_name = "approach"
+        self.results: list[LapResult] = []
+        self.aborted: str | None = None
+        self.heading: float | None = None
+        self._phase = 0.0  #: reference phase, nominal seconds
+        self._speed_now = 0.0
+        self._last_t = 0.0
+        self._lead_start = 0.0
+        self._settled_since: float | None = None
+        self._lap = 0
+        self._first_lap_at = 0
+        self._iterations_at_speed = 0
+        self._samples: list = []
+        self._last_estimate_time = None
+        self.hover.set_target(self._reference(0.0)[0][0])
+
+    # -- reference ----------------------------------------------------------------------------
+
+    def _reference(self, phase: float):
+        return self.mission.sample([phase])
+
+    @property
+    def done(self) -> bool:
+        return self.phase_name == "hover"
+
+    def _lap_role(self, lap: int) -> str:
+        """What lap number ``lap`` (0-based, counted from the end of the lead-in) is for."""
+        s = self.settings
+        cycle = s.settle_laps + 1
+        learning_laps = s.laps * cycle
+        if lap < learning_laps:
+            return "measure" if lap % cycle == s.settle_laps else "settle"
+        lap -= learning_laps
+        if s.repeatability and lap < s.settle_laps + s.repeatability:
+            return "repeat" if lap >= s.settle_laps else "settle"
+        return "end"
+
+    # -- the core step ------------------------------------------------------------------------
+
+    def step(self, estimate: Estimate | None, t: float) -> Output:
+        if self.phase_name in ("approach", "hover") or estimate is None or not estimate.finite():
+            if self.phase_name == "track" and (estimate is None or not estimate.finite()):
+                self._stop("estimate lost during laps")
+            out = self.hover.step(estimate, t)
+            if self.phase_name == "approach" and out.mode == "terminal" and estimate is not None:
+                self._settled_since = self._settled_since if self._settled_since is not None else t
+                if t - self._settled_since > 1.0:
+                    self._start_laps(estimate, t)
+            elif self.phase_name == "approach":
+                self._settled_since = None
+            return out
+        return self._track(estimate, t)
+
+    def _start_laps(self, estimate: Estimate, t: float) -> None:
+        self.phase_name, self._lead_start, self._last_t = "track", t, t
+        self.heading = heading_of(estimate.attitude)
+        log.info("start of %s laps at speed %.2f", self.mission.name, self.ilc.speed)
+
+    def _stop(self, reason: str | None) -> None:
+        if self.phase_name == "hover":
+            return
+        self.aborted = reason
+        if reason:
+            log.error("learning stopped: %s; holding", reason)
+        self.phase_name = "hover"
+
+    def _track(self, est: Estimate, t: float) -> Output:
+        s = self.settings
+        dt = max(0.0, t - self._last_t)
+        self._last_t = t
+        ramp = min(1.0, (t - self._lead_start) / s.lead_in)
+        smooth = ramp * ramp * (3 - 2 * ramp)
+        self._speed_now = self.ilc.speed * smooth
+        self._phase += self._speed_now * dt
+        set_pos, set_vel, set_acc = self._set_point(self._phase, smooth)
+        rates, thrust = track(self.gains, est.pos, est.vel, est.attitude, set_pos, self.heading,
+                              set_vel, set_acc, (self.limits.a_min, self.limits.a_max))
+        if ramp < 1.0:
+            self._first_lap_at = math.ceil(self._phase / self.mission.nominal_period)
+        else:
+            self._bookkeeping(est, set_pos)
+        out = Output(RateThrustCommand(rates, thrust), "track")
+        return self.hover._record(t, out)  # shared limits and command history
+
+    def _set_point(self, phase: float, scale: float):
+        p, v, a, _ = self.mission.sample([phase])
+        lam = self._speed_now
+        u = self.ilc.correction([phase])[0] * scale
+        return p[0] + u, v[0] * lam, a[0] * lam * lam
+
+    def _bookkeeping(self, est: Estimate, set_pos: np.ndarray) -> None:
+        """Lap boundaries (at the mission's phase 0, counted from the end of the lead-in),
+        measurement, updates, speed steps."""
+        T = self.mission.nominal_period
+        lap = int(self._phase // T) - self._first_lap_at
+        if lap < 0:
+            return
+        if lap != self._lap:
+            self._finish_lap(self._lap_role(self._lap))
+            self._lap = lap
+            if self._lap_role(lap) == "end":
+                self._stop(None)
+        if self.phase_name == "hover":
+            self.hover.set_target(est.pos)
+            return
+        if self._lap_role(lap) in ("measure", "repeat") and est.time != self._last_estimate_time:
+            self._last_estimate_time = est.time
+            ref = self._reference(self._phase)[0][0]
+            self._samples.append((self._phase % T, est.pos - ref, est.pos.copy(), set_pos.copy()))
+
+    def _finish_lap(self, role: str) -> None:
+        if role not in ("measure", "repeat") or not self._samples:
+            self._samples = []
+            return
+        phase = np.array([x[0] for x in self._samples])
+        error = np.array([x[1] for x in self._samples])
+        norms = np.linalg.norm(error, axis=1)
+        result = LapResult(len([r for r in self.results if r.iteration >= 0]) if role == "measure" else -1,
+                           self.ilc.speed, float(np.sqrt(np.mean(norms**2))), float(norms.max()),
+                           phase, error, np.array([x[2] for x in self._samples]),
+                           np.array([x[3] for x in self._samples]))
+        self._samples = []
+        self.results.append(result)
+        if self.on_lap is not None:
+            self.on_lap(result)
+        if result.rms_m > self.settings.max_rms or result.peak_m > self.settings.max_peak:
+            self._stop(f"lap error RMS {result.rms_m:.2f} m / peak {result.peak_m:.2f} m beyond the "
+                       f"bounds {self.settings.max_rms} / {self.settings.max_peak} m")
+            return
+        if role == "measure" and self.settings.learn:
+            self.ilc.update(phase, error)
+            self._iterations_at_speed += 1
+            s = self.settings
+            if s.speed_step > 0 and self._iterations_at_speed >= s.speed_every \
+                    and self.ilc.speed + 1e-9 < s.speed_max:
+                new = min(s.speed_max, round(self.ilc.speed + s.speed_step, 6))
+                log.info("speed %.2f -> %.2f", self.ilc.speed, new)
+                self.ilc.change_speed(new)
+                self._iterations_at_speed = 0
+
+
+def repeatability(results: list[LapResult], period: float, grid: int = 200) -> float:
+    """Paper IV Sec. 4.3: the mean over frozen laps of each lap's RMS deviation from the mean lap,
+    on a common phase grid."""
+    laps = [r for r in results if r.iteration < 0]
+    if len(laps) < 2:
+        return float("nan")
+    phase = np.linspace(0.0, period, grid, endpoint=False)
+    tracks = []
+    for r in laps:
+        order = np.argsort(r.phase)
+        tracks.append(np.stack([np.interp(phase, r.phase[order], r.position[order, i], period=period)
+                                for i in range(3)], axis=1))
+    tracks = np.array(tracks)
+    mean = tracks.mean(axis=0)
+    return float(np.mean([np.sqrt(np.mean(np.sum((tr - mean) ** 2, axis=1))) for tr in tracks]))
