@@ -112,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--mission", default=None, metavar="N,E,D;N,E,D",
                        help="waypoints to fly at start (otherwise wait for zenoh targets)")
     fly = sub.add_parser("fly", help="fly a mission and report")
-    fly_sub = fly.add_subparsers(dest="mission", required=True)
+    fly_sub = fly.add_subparsers(dest="flight", required=True)
     goto = fly_sub.add_parser("goto", help="take off if needed, fly waypoints N,E,D, hold, land")
     goto.add_argument("waypoints", nargs="*", metavar="N,E,D")
     _add_service_arguments(goto)
@@ -120,6 +120,31 @@ def build_parser() -> argparse.ArgumentParser:
     goto.add_argument("--timeout", type=_positive("--timeout"), default=60.0)
     goto.add_argument("--no-land", action="store_true", help="hand back in HOLD instead of landing")
     goto.add_argument("--json", action="store_true", help="last line: JSON summary")
+    lap = fly_sub.add_parser("lap", help="learn a periodic mission lap after lap (Paper IV ILC)")
+    lap.add_argument("mission", choices=["figure8", "circle", "sinusoid"])
+    lap.add_argument("--laps", type=int, default=10, help="learning iterations (measured laps)")
+    lap.add_argument("--speed", type=_positive("--speed"), default=0.7, help="speed factor lambda")
+    lap.add_argument("--speed-step", type=float, default=0.0)
+    lap.add_argument("--speed-every", type=int, default=5)
+    lap.add_argument("--speed-max", type=_positive("--speed-max"), default=1.0)
+    lap.add_argument("--order", type=int, default=10, help="Fourier series order N")
+    lap.add_argument("--model", choices=["simple", "full"], default="full",
+                     help="closed-loop model: simple = Eq. (11), full = with attitude loop, lags, latency")
+    lap.add_argument("--step", default="schedule", help="schedule | constant:MU | mmse")
+    lap.add_argument("--measure-laps", type=int, default=2, help="laps averaged per iteration")
+    lap.add_argument("--repeatability", type=int, default=0, metavar="K",
+                     help="fly K extra laps with frozen corrections and report the repeatability")
+    lap.add_argument("--center", default="0,0,-5", help="mission origin N,E,D (figure8: first obstacle)")
+    lap.add_argument("--store", default="skylap-learning.json", help="learnt coefficients file")
+    lap.add_argument("--no-store", action="store_true", help="neither load nor save coefficients")
+    lap.add_argument("--fresh", action="store_true",
+                     help="start from zero; a corrupt store is moved aside, never overwritten")
+    lap.add_argument("--fast-time", action="store_true", help="in-process plant, no sockets")
+    lap.add_argument("--seed", type=int, default=0, help="SITL seed for --fast-time")
+    lap.add_argument("--plot", default=None, help="write RMS per lap and before/after top view")
+    lap.add_argument("--json", action="store_true", help="last line: JSON summary")
+    lap.add_argument("--no-land", action="store_true")
+    _add_service_arguments(lap)
     monitor = sub.add_parser("monitor", help="show a vehicle's status and plans from zenoh")
     monitor.add_argument("--vehicle", default="sysid1")
     monitor.add_argument("--zenoh-connect", action="append", default=None,
@@ -230,6 +255,128 @@ async def _with_service(config, body):
 
 
 def cmd_fly(args) -> int:
+    if args.flight == "lap":
+        return cmd_fly_lap(args)
+    return cmd_fly_goto(args)
+
+
+def _lap_progress(out, total: int):
+    def show(result) -> None:
+        label = f"lap {result.iteration + 1:3d}/{total}" if result.iteration >= 0 else "frozen lap"
+        bar = "#" * max(1, min(40, int(round(8 * math.log10(max(result.rms_m * 1000, 1.0))))))
+        out(f"{label}  speed {result.speed:.2f}  RMS {result.rms_m * 1000:8.1f} mm  "
+            f"peak {result.peak_m * 1000:8.1f} mm  {bar}")
+    return show
+
+
+def cmd_fly_lap(args) -> int:
+    """Learn a periodic mission: fast time against the in-process SITL, or the real daemon."""
+    import asyncio
+    import os
+    import time as _time
+
+    from service.control.position import TrackingGains
+    from service.laps import LapRunner, LapSettings, LearningSetup, build_learner, repeatability, resume, save
+    from service.learning.store import CorruptStoreError, LearningStore
+
+    for name in ("laps", "order", "speed_every", "measure_laps", "repeatability"):
+        if getattr(args, name) < (1 if name in ("speed_every", "measure_laps") else 0):
+            raise CliError(f"--{name.replace('_', '-')} must be >= {1 if name in ('speed_every', 'measure_laps') else 0}")
+    if args.speed > args.speed_max and args.speed_step > 0:
+        raise CliError("--speed is above --speed-max")
+    setup = LearningSetup(args.mission, args.speed, args.order, args.model, args.step)
+    gains = TrackingGains()
+    center = ned_to_zup(parse_vector(args.center, "--center"))
+    mission, ilc = build_learner(setup, gains, center)
+    out = (lambda text: print(text, file=sys.stderr, flush=True)) if args.json else \
+        (lambda text: print(text, flush=True))
+    store = None if args.no_store else LearningStore(args.store)
+    if store is not None:
+        try:
+            note = None if args.fresh else resume(store, setup, ilc)
+            if args.fresh:
+                store.load()
+        except CorruptStoreError as exc:
+            if not args.fresh:
+                raise CliError(f"{exc}; pass --fresh to move it aside and start from zero") from None
+            aside = f"{args.store}.corrupt-{_time.strftime('%Y%m%d-%H%M%S')}"
+            os.replace(args.store, aside)
+            out(f"corrupt learning file moved to {aside}")
+            note = None
+        out(note or f"learning {args.mission} from zero correction")
+    settings = LapSettings(laps=args.laps, speed_step=args.speed_step, speed_every=args.speed_every,
+                           speed_max=args.speed_max, measure_laps=args.measure_laps,
+                           repeatability=args.repeatability)
+    show = _lap_progress(out, args.laps)
+    publish = []
+
+    def on_lap(result):
+        show(result)
+        if store is not None and result.iteration >= 0:
+            save(store, setup, ilc)
+        for fn in publish:
+            fn(result)
+
+    runner = LapRunner(mission, ilc, settings, gains, on_lap=on_lap)
+    period = mission.nominal_period / args.speed
+    budget = 60.0 + (args.laps * (settings.settle_laps + settings.measure_laps)
+                     + args.repeatability + 3) * period * 1.5
+    out(f"{args.mission}: period {mission.nominal_period:.3f} s at lambda 1, "
+        f"{period:.3f} s at {args.speed:g}; order {args.order}, {args.model} model, step {args.step}")
+    if args.fast_time:
+        import dataclasses
+
+        from sitl.fasttime import fly, hovering_vehicle
+        from sitl.vehicle import VehicleConfig
+
+        config = VehicleConfig(seed=args.seed, plant=dataclasses.replace(VehicleConfig().plant, seed=args.seed))
+        vehicle = hovering_vehicle(config, zup_to_ned(runner.hover.target))
+        fly(runner, vehicle, budget, on_tick=lambda t, o: runner.done)
+    else:
+        from service.fly import fly_laps
+
+        config = service_config(args)
+        _logging(args.verbose)
+
+        async def body(service):
+            await service.wait_vehicle(timeout=15.0)
+            publish.append(lambda r: service.publish("learning", _learning_message(r, ilc)))
+            await fly_laps(service, runner, budget, land=not args.no_land, progress=out)
+
+        try:
+            asyncio.run(_with_service(config, body))
+        except RuntimeError as exc:
+            raise CliError(str(exc)) from None
+    rep = repeatability(runner.results, mission.nominal_period)
+    summary = {"mission": args.mission, "period_s": mission.nominal_period,
+               "laps": [{"speed": r.speed, "rms_m": r.rms_m, "peak_m": r.peak_m}
+                        for r in runner.results if r.iteration >= 0],
+               "aborted": runner.aborted}
+    frozen = [r.rms_m for r in runner.results if r.iteration < 0]
+    if frozen:
+        summary["frozen_laps_rms_m"] = frozen
+        summary["repeatability_rms_m"] = rep
+        out(f"repeatability limit {rep * 1000:.1f} mm; frozen laps RMS mean "
+            f"{np.mean(frozen) * 1000:.1f} mm ({np.mean(frozen) / rep:.2f}x)")
+    if runner.aborted:
+        out(f"learning stopped: {runner.aborted}")
+    if args.plot:
+        from service.plots import plot_learning
+
+        plot_learning(runner.results, mission, ilc, args.plot)
+        out(f"plot written to {args.plot}")
+    if args.json:
+        print(json.dumps(summary))
+    return 1 if runner.aborted else 0
+
+
+def _learning_message(result, ilc) -> dict:
+    return {"iteration": result.iteration, "speed": result.speed, "rms_m": result.rms_m,
+            "peak_m": result.peak_m, "order": ilc.order, "step": ilc.step_size(),
+            "coefficients": {"re": ilc.coefficients.real.tolist(), "im": ilc.coefficients.imag.tolist()}}
+
+
+def cmd_fly_goto(args) -> int:
     import asyncio
 
     from service.fly import FlySettings, fly_waypoints

@@ -135,6 +135,7 @@ class Service:
     def __init__(self, config: ServiceConfig | None = None):
         self.config = config or ServiceConfig()
         self.core = FlightCore(self.config.core, self.config.geofence())
+        self.controller = self.core  #: what the loop steps: the core, or a LapRunner for laps
         self.codec = Codec(self.config.system_id, self.config.component_id)
         self.stats = LoopStats(self.config.rate_hz)
         self.counters: dict[str, int] = {}
@@ -197,7 +198,7 @@ class Service:
         if self._link is not None and self._link.transport is not None:
             self._link.transport.close()
         summary = self.stats.summary()
-        self._publish("status", self._status_body(final=True))
+        self.publish("status", self._status_body(final=True))
         log.info("loop: %s", ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"
                                        for k, v in summary.items()))
         if self.counters:
@@ -240,7 +241,7 @@ class Service:
             self.count("zenoh_errors")
             self._zenoh, self._publishers = None, {}
 
-    def _publish(self, topic: str, body: dict) -> None:
+    def publish(self, topic: str, body: dict) -> None:
         pub = self._publishers.get(topic)
         if pub is None:
             return
@@ -511,7 +512,7 @@ class Service:
             self._publish_periodic(now, None)
             return
         est = self.estimate()
-        out = self.core.step(est, now)
+        out = self.controller.step(est, now)
         thrust = float(np.clip(out.command.thrust / cfg.thrust_at_full, 0.0, 1.0))
         self._send(self.codec.rate_setpoint(self.target_system, flu_to_frd(out.command.rates), thrust))
         done = time.monotonic()
@@ -557,11 +558,11 @@ class Service:
         nxt = self._next_publish
         if out is not None and out.plan is not None and now >= nxt["plan"]:
             nxt["plan"] = now + 1.0 / self.config.plan_publish_hz
-            self._publish("plan", plan_message(out.plan, now))
+            self.publish("plan", plan_message(out.plan, now))
         if out is not None and now >= nxt["state"]:
             nxt["state"] = now + 1.0 / self.config.state_publish_hz
             est = self.estimate()
-            self._publish("state", {
+            self.publish("state", {
                 "t": now, "mode": out.mode,
                 "pos_ned": zup_to_ned(est.pos).tolist() if est else None,
                 "vel_ned": zup_to_ned(est.vel).tolist() if est else None,
@@ -569,7 +570,7 @@ class Service:
                 "thrust": out.command.thrust / self.config.thrust_at_full})
         if now >= nxt["status"]:
             nxt["status"] = now + 1.0
-            self._publish("status", self._status_body())
+            self.publish("status", self._status_body())
 
     def _status_body(self, final: bool = False) -> dict:
         out = self.last_output

@@ -116,3 +116,26 @@ async def _measure_hold(service: Service, goal: np.ndarray, duration: float) -> 
             "final_speed_mps": float(np.mean(speeds[-tail:])) if speeds else float("nan"),
             "hold": {"duration_s": duration, "rms_speed_mps": rms(speeds),
                      "rms_rates_radps": rms(rates), "max_pos_error_m": max(errors, default=math.nan)}}
+
+
+async def fly_laps(service: Service, runner, timeout: float, land: bool = True,
+                   progress: Callable[[str], None] | None = None) -> None:
+    """Engage, hand the loop to a :class:`service.laps.LapRunner` until it is done, then land
+    (or hand back in HOLD)."""
+    say = progress or (lambda text: None)
+    if not service.engaged:
+        await service.engage()
+    service.controller = runner
+    started = time.monotonic()
+    try:
+        while not runner.done and service.engaged and time.monotonic() - started < timeout:
+            await asyncio.sleep(0.05)
+        if not runner.done:
+            reason = service.handed_back or f"laps not finished within {timeout:.0f} s"
+            runner.aborted = runner.aborted or reason
+            say(f"  stopped: {reason}")
+        await asyncio.sleep(1.0)  # let the hover settle before handing back
+    finally:
+        if service.engaged:
+            await service.hand_back("laps complete", "land" if land else "hold")
+        service.controller = service.core

@@ -8,8 +8,9 @@ so the daemon and the fast-time harness run it unchanged. Phases:
    vehicle is not handed a velocity step; the tracking controller (Paper IV Eqs. (5)-(9)) follows
    the set point p*(phase) + u(phase);
 3. ``laps``: each learning iteration settles for ``settle_laps`` laps (the correction has just
-   changed: a non-periodic excitation, step 3 of Sec. 4.2), measures the error over one lap on
-   the estimates, and updates the correction at the lap boundary (Eq. (19)). The first measured
+   changed: a non-periodic excitation, step 3 of Sec. 4.2), measures the error on the estimates
+   over ``measure_laps`` laps (more than one period lowers the coefficient noise, step 1), and
+   updates the correction at the lap boundary (Eq. (19)). The first measured
    lap flies the initial correction (zero, or the saved one). Every ``speed_every`` iterations the
    speed factor steps up to ``speed_max`` with the prediction of Eqs. (34)-(35);
 4. ``repeatability``: optionally K more laps with frozen corrections, measured (Sec. 4.3);
@@ -41,6 +42,7 @@ class LapSettings:
     speed_every: int = 5
     speed_max: float = 1.0
     settle_laps: int = 1
+    measure_laps: int = 2  #: laps averaged per iteration (Sec. 4.2 step 1: less coefficient noise)
     lead_in: float = 3.0  #: [s] of speed ramp from rest
     repeatability: int = 0  #: K frozen laps measured after learning
     max_rms: float = 1.5  #: [m] a lap above this stops learning (safe hover)
@@ -48,8 +50,10 @@ class LapSettings:
     learn: bool = True  #: False: fly and measure only (the correction stays as loaded)
 
     def __post_init__(self) -> None:
-        if self.laps < 0 or self.settle_laps < 0 or self.repeatability < 0 or self.speed_every < 1:
-            raise ValueError("laps, settle_laps, repeatability >= 0 and speed_every >= 1 required")
+        if self.laps < 0 or self.settle_laps < 0 or self.repeatability < 0 or self.speed_every < 1 \
+                or self.measure_laps < 1:
+            raise ValueError("laps, settle_laps, repeatability >= 0, speed_every and measure_laps "
+                             ">= 1 required")
         if not (self.lead_in > 0 and self.max_rms > 0 and self.max_peak > 0):
             raise ValueError("lead_in, max_rms and max_peak must be > 0")
 
@@ -105,10 +109,12 @@ class LapRunner:
     def _lap_role(self, lap: int) -> str:
         """What lap number ``lap`` (0-based, counted from the end of the lead-in) is for."""
         s = self.settings
-        cycle = s.settle_laps + 1
+        cycle = s.settle_laps + s.measure_laps
         learning_laps = s.laps * cycle
         if lap < learning_laps:
-            return "measure" if lap % cycle == s.settle_laps else "settle"
+            if lap % cycle < s.settle_laps:
+                return "settle"
+            return "update" if lap % cycle == cycle - 1 else "measure"
         lap -= learning_laps
         if s.repeatability and lap < s.settle_laps + s.repeatability:
             return "repeat" if lap >= s.settle_laps else "settle"
@@ -182,31 +188,41 @@ class LapRunner:
         if self.phase_name == "hover":
             self.hover.set_target(est.pos)
             return
-        if self._lap_role(lap) in ("measure", "repeat") and est.time != self._last_estimate_time:
+        if self._lap_role(lap) in ("measure", "update", "repeat") and est.time != self._last_estimate_time:
             self._last_estimate_time = est.time
             ref = self._reference(self._phase)[0][0]
             self._samples.append((self._phase % T, est.pos - ref, est.pos.copy(), set_pos.copy()))
 
     def _finish_lap(self, role: str) -> None:
-        if role not in ("measure", "repeat") or not self._samples:
+        """At a lap boundary: a repeatability lap or the last measured lap of an iteration
+        becomes a :class:`LapResult` (and, for the latter, a learning update)."""
+        if role == "measure":
+            return  # keep collecting: the iteration's last measured lap closes it
+        if role not in ("update", "repeat") or not self._samples:
             self._samples = []
             return
         phase = np.array([x[0] for x in self._samples])
         error = np.array([x[1] for x in self._samples])
         norms = np.linalg.norm(error, axis=1)
-        result = LapResult(len([r for r in self.results if r.iteration >= 0]) if role == "measure" else -1,
+        result = LapResult(len([r for r in self.results if r.iteration >= 0]) if role == "update" else -1,
                            self.ilc.speed, float(np.sqrt(np.mean(norms**2))), float(norms.max()),
                            phase, error, np.array([x[2] for x in self._samples]),
                            np.array([x[3] for x in self._samples]))
         self._samples = []
         self.results.append(result)
-        if self.on_lap is not None:
-            self.on_lap(result)
+        try:
+            self._learn(role, result)
+        finally:
+            if self.on_lap is not None:
+                self.on_lap(result)  # after the update, so a saved state includes it
+
+    def _learn(self, role: str, result: LapResult) -> None:
         if result.rms_m > self.settings.max_rms or result.peak_m > self.settings.max_peak:
             self._stop(f"lap error RMS {result.rms_m:.2f} m / peak {result.peak_m:.2f} m beyond the "
                        f"bounds {self.settings.max_rms} / {self.settings.max_peak} m")
             return
-        if role == "measure" and self.settings.learn:
+        phase, error = result.phase, result.error
+        if role == "update" and self.settings.learn:
             self.ilc.update(phase, error)
             self._iterations_at_speed += 1
             s = self.settings
@@ -233,3 +249,71 @@ def repeatability(results: list[LapResult], period: float, grid: int = 200) -> f
     tracks = np.array(tracks)
     mean = tracks.mean(axis=0)
     return float(np.mean([np.sqrt(np.mean(np.sum((tr - mean) ** 2, axis=1))) for tr in tracks]))
+
+
+# -- setting up and persisting a learner ---------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LearningSetup:
+    """What ``skylap fly lap`` builds: mission, closed-loop model and learner settings."""
+
+    mission: str = "figure8"
+    speed: float = 0.7
+    order: int = 10
+    model: str = "full"  #: "simple" (Paper IV Eq. (11)) or "full"
+    step: str = "schedule"
+    latency: float = 0.045  #: loop latency for the full model [s]: link 30 ms + tick and estimate age
+    tau_rate: float = 0.02  #: the autopilot's rate-loop lag [s] (the SITL's rate_tau)
+    tau_motor: float = 0.025
+
+
+def build_learner(setup: LearningSetup, gains: TrackingGains, center) -> tuple[Periodic, FourierILC]:
+    from .learning.ilc import StepSize, full_model, simple_model
+    from .missions.periodic import MISSIONS
+
+    if setup.mission not in MISSIONS:
+        raise ValueError(f"unknown mission {setup.mission!r}; missions: {sorted(MISSIONS)}")
+    mission = MISSIONS[setup.mission]().at(center)
+    if setup.model == "simple":
+        model = simple_model(gains.tau_xy, gains.zeta_xy, gains.tau_z, gains.zeta_z)
+    elif setup.model == "full":
+        model = full_model(gains.tau_xy, gains.zeta_xy, gains.tau_z, gains.zeta_z, gains.tau_rp,
+                           setup.tau_rate, setup.tau_motor, setup.latency)
+    else:
+        raise ValueError(f"--model must be simple or full, got {setup.model!r}")
+    ilc = FourierILC(model, setup.order, mission.nominal_period, step=StepSize.parse(setup.step),
+                     speed=setup.speed)
+    return mission, ilc
+
+
+def learning_key(setup: LearningSetup) -> str:
+    return f"{setup.mission}|order{setup.order}|{setup.model}"
+
+
+def resume(store, setup: LearningSetup, ilc: FourierILC) -> str | None:
+    """Load saved coefficients into ``ilc``: at the requested speed if saved, else predicted from
+    the latest saved speed (Eqs. (34)-(35)). Returns what happened, or None if nothing was saved.
+    A corrupt store raises :class:`~service.learning.store.CorruptStoreError`."""
+    entry = store.get(learning_key(setup))
+    if not entry:
+        return None
+    speeds = entry.get("speeds", {})
+    wanted = f"{setup.speed:.4f}"
+    if wanted in speeds:
+        ilc.restore(speeds[wanted])
+        return f"resumed at speed {setup.speed:g}, iteration {ilc.iteration}"
+    latest = entry.get("latest")
+    if latest not in speeds:
+        return None
+    ilc.restore(speeds[latest])
+    ilc.change_speed(setup.speed)
+    return f"predicted from speed {float(latest):g} for speed {setup.speed:g}"
+
+
+def save(store, setup: LearningSetup, ilc: FourierILC) -> None:
+    entry = store.get(learning_key(setup)) or {"speeds": {}}
+    key = f"{ilc.speed:.4f}"
+    entry["speeds"][key] = ilc.state()
+    entry["latest"] = key
+    store.put(learning_key(setup), entry)

@@ -81,3 +81,44 @@ def plot_flight(track_ned: np.ndarray, plans, path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_learning(results, mission, ilc, path: str) -> None:
+    """RMS error per lap on a log scale (Paper IV Figs. 6-7) and a top view of the first and the
+    last measured lap with the reference and the learnt set point (Fig. 4)."""
+    learnt = [r for r in results if r.iteration >= 0]
+    frozen = [r for r in results if r.iteration < 0]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(13, 5))
+    if learnt:
+        left.semilogy([r.iteration for r in learnt], [r.rms_m for r in learnt], "o-", label="learning")
+        for k, r in enumerate(learnt):
+            if k == 0 or r.speed != learnt[k - 1].speed:
+                left.annotate(f"λ={r.speed:.2f}", (r.iteration, r.rms_m), fontsize=8,
+                              textcoords="offset points", xytext=(0, 8))
+    if frozen:
+        x0 = learnt[-1].iteration + 1 if learnt else 0
+        left.semilogy(range(x0, x0 + len(frozen)), [r.rms_m for r in frozen], "s", c="gray",
+                      label="frozen corrections")
+    left.set_xlabel("iteration")
+    left.set_ylabel("RMS position error [m]")
+    left.grid(True, which="both", alpha=0.3)
+    left.legend()
+    phase = np.linspace(0.0, mission.nominal_period, 400)
+    ref = zup_to_ned(mission.sample(phase)[0])
+    right.plot(ref[:, 1], ref[:, 0], "k:", label="reference")
+    set_point = zup_to_ned(mission.sample(phase)[0] + ilc.correction(phase))
+    right.plot(set_point[:, 1], set_point[:, 0], "--", c="tab:blue", lw=0.8, label="learnt set point")
+    for r, style, label in ((learnt[0] if learnt else None, dict(c="tab:red", lw=2.0), "first lap"),
+                            ((frozen or learnt)[-1] if learnt else None, dict(c="tab:blue", lw=1.0), "last lap")):
+        if r is not None:
+            order = np.argsort(r.phase)
+            pos = zup_to_ned(r.position[order])
+            right.plot(pos[:, 1], pos[:, 0], label=f"{label} (RMS {r.rms_m * 1000:.0f} mm)", **style)
+    right.set_xlabel("east [m]")
+    right.set_ylabel("north [m]")
+    right.set_aspect("equal")
+    right.legend(fontsize=8)
+    fig.suptitle(f"skylap: learning the {mission.name} (order {ilc.order}, {ilc.model.name})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
