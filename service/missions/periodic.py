@@ -13,9 +13,11 @@ constant heading the per-axis rates are at most this norm, so the check is conse
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 G = 9.81
 
@@ -159,12 +161,26 @@ def _fastest_spline(start, end, limits: InputLimits, lo: float = 0.05, hi: float
     bounds everywhere; scanned upward first because feasibility need not be monotone."""
     def feasible(duration):
         _, sample = _spline(start, end, duration)
-        tau = np.linspace(0.0, duration, 600)
+        tau = np.linspace(0.0, duration, 400)
+
+        def extreme(values, fn):
+            """The sampled extreme, refined by a bounded search between its neighbours."""
+            k = int(np.argmax(values))
+            lo, hi = tau[max(k - 1, 0)], tau[min(k + 1, len(tau) - 1)]
+            best = minimize_scalar(lambda x: -fn(x), bounds=(lo, hi), method="bounded",
+                                   options={"xatol": 1e-10})
+            return max(values[k], -best.fun)
+
+        def at(x):
+            _, _, a, j = sample(np.array([x]))
+            return inputs_along(a, j)
+
         _, _, acc, jerk = sample(tau)
         thrust, rate = inputs_along(acc, jerk)
         tol = 1 + 1e-9  # the arcs run at the thrust limit exactly; their ends are shared
-        return thrust.min() * tol >= limits.a_min and thrust.max() <= limits.a_max * tol \
-            and rate.max() <= limits.omega_max * tol
+        return (-extreme(-thrust, lambda x: -at(x)[0][0]) * tol >= limits.a_min
+                and extreme(thrust, lambda x: at(x)[0][0]) <= limits.a_max * tol
+                and extreme(rate, lambda x: at(x)[1][0]) <= limits.omega_max * tol)
 
     t = lo
     while t < hi and not feasible(t):
@@ -181,6 +197,7 @@ def _fastest_spline(start, end, limits: InputLimits, lo: float = 0.05, hi: float
 # -- missions ---------------------------------------------------------------------------------
 
 
+@lru_cache(maxsize=8)  # the design searches spline durations: about a second
 def figure_eight(L: float = 4.0, radius: float = 0.75, limits: InputLimits | None = None) -> Periodic:
     """Paper IV Sec. 4.3: half-circles of radius R_s about (0, 0) and (L, 0), joined by two
     crossing 7th-order splines, each piece as fast as the input limits allow.

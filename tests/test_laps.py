@@ -1,0 +1,79 @@
+"""Learning laps in fast time against the SITL vehicle (drag, motor lag, latency, noise, loss)."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from service.control.position import TrackingGains
+from service.laps import LapRunner, LapSettings, LearningSetup, build_learner, repeatability
+from sitl.fasttime import fly, hovering_vehicle
+from sitl.vehicle import VehicleConfig
+from tests.test_service_e2e import ROOT
+
+
+def _run(setup, settings, seed=0):
+    gains = TrackingGains()
+    mission, ilc = build_learner(setup, gains, np.array([0.0, 0.0, 5.0]))
+    runner = LapRunner(mission, ilc, settings, gains)
+    config = VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed))
+    vehicle = hovering_vehicle(config, (0.0, 0.0, -5.0))
+    laps = settings.laps * (settings.settle_laps + settings.measure_laps) + settings.repeatability + 3
+    fly(runner, vehicle, 15.0 + laps * mission.nominal_period / setup.speed,
+        on_tick=lambda t, out: runner.done)
+    return runner, mission, vehicle
+
+
+def test_figure_eight_at_0_7_learns_to_the_repeatability_limit_without_drift():
+    """Paper IV Sec. 4.3 with the default settings (order 10, full model, schedule (38))."""
+    runner, mission, _ = _run(LearningSetup(), LapSettings(laps=10, repeatability=5))
+    assert runner.aborted is None and runner.done
+    learnt = [r.rms_m for r in runner.results if r.iteration >= 0]
+    frozen = [r.rms_m for r in runner.results if r.iteration < 0]
+    assert len(learnt) == 10 and len(frozen) == 5
+    assert learnt[0] > 1.0  # the first lap flies no correction: about 1.4 m RMS
+    limit = repeatability(runner.results, mission.nominal_period)
+    assert 0.003 < limit < 0.03
+    assert np.mean(frozen) <= 1.5 * limit, (np.mean(frozen), limit)  # after 10 learning laps
+    for i in range(4, 10):  # laps 5..10 against the best lap before each
+        assert learnt[i] <= 1.3 * min(learnt[:i]), (i, learnt)
+
+
+def test_a_lap_beyond_the_error_bound_stops_learning_and_hovers():
+    runner, _, vehicle = _run(LearningSetup(mission="circle", order=3),
+                              LapSettings(laps=3, max_rms=0.5))
+    assert runner.aborted and "beyond the bounds" in runner.aborted
+    assert len(runner.results) == 1 and runner.results[0].rms_m > 0.5
+    fly(runner, vehicle, 4.0)  # the replanning core stops the vehicle and holds it
+    assert runner.done and np.linalg.norm(vehicle.plant.state.vel) < 0.1
+
+
+def test_simple_model_at_order_10_diverges_where_the_full_model_converges():
+    """Paper IV Sec. 4.3: Eq. (11)'s phase error at high harmonics made N = 10 crash; the richer
+    closed loop is the remedy it names. Safety stops the simple run before it crashes."""
+    simple, _, _ = _run(LearningSetup(model="simple"), LapSettings(laps=5))
+    full, _, _ = _run(LearningSetup(model="full"), LapSettings(laps=5))
+    assert simple.aborted is not None
+    assert full.aborted is None and full.results[-1].rms_m < 0.05
+
+
+def test_fly_lap_cli_fast_time_json_and_resume(tmp_path):
+    store = tmp_path / "learning.json"
+    args = [sys.executable, "-m", "service.cli", "fly", "lap", "circle", "--laps", "3", "--order", "4",
+            "--fast-time", "--json", "--store", str(store), "--measure-laps", "1"]
+    first = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr[-2000:]
+    summary = json.loads(first.stdout.strip().splitlines()[-1])
+    rms = [lap["rms_m"] for lap in summary["laps"]]
+    assert len(rms) == 3 and rms[2] < rms[1] < rms[0] and summary["laps"][0]["speed"] == 0.7
+    second = subprocess.run(args[:-4] + ["--laps", "1", "--json", "--store", str(store), "--measure-laps", "1"],
+                            cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert "resumed at speed 0.7, iteration 3" in second.stderr
+    resumed = json.loads(second.stdout.strip().splitlines()[-1])["laps"][0]["rms_m"]
+    assert resumed < 0.5 * rms[0]  # flies the saved correction, not zero
+    store.write_text(store.read_text()[:-30])  # corrupt it
+    third = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert third.returncode == 2 and "--fresh" in third.stderr
