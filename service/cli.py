@@ -134,6 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
     lap.add_argument("--measure-laps", type=int, default=2, help="laps averaged per iteration")
     lap.add_argument("--repeatability", type=int, default=0, metavar="K",
                      help="fly K extra laps with frozen corrections and report the repeatability")
+    lap.add_argument("--max-rms", type=_positive("--max-rms"), default=2.5,
+                     help="a lap with a larger RMS error [m] stops learning and hovers")
+    lap.add_argument("--max-peak", type=_positive("--max-peak"), default=4.0)
     lap.add_argument("--center", default="0,0,-5", help="mission origin N,E,D (figure8: first obstacle)")
     lap.add_argument("--store", default="skylap-learning.json", help="learnt coefficients file")
     lap.add_argument("--no-store", action="store_true", help="neither load nor save coefficients")
@@ -306,7 +309,8 @@ def cmd_fly_lap(args) -> int:
         out(note or f"learning {args.mission} from zero correction")
     settings = LapSettings(laps=args.laps, speed_step=args.speed_step, speed_every=args.speed_every,
                            speed_max=args.speed_max, measure_laps=args.measure_laps,
-                           repeatability=args.repeatability)
+                           repeatability=args.repeatability, max_rms=args.max_rms,
+                           max_peak=args.max_peak)
     show = _lap_progress(out, args.laps)
     publish = []
 

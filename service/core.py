@@ -287,6 +287,12 @@ class FlightCore:
         rates = np.clip(cmd.rates, -limits.omega_xy_max, limits.omega_xy_max)
         rates[2] = float(np.clip(cmd.rates[2], -limits.omega_z_max, limits.omega_z_max))
         cmd = RateThrustCommand(rates, float(np.clip(cmd.thrust, limits.a_min, limits.a_max)))
+        self.remember(t, cmd)
+        return Output(cmd, out.mode, out.plan, out.failsafe, out.projected)
+
+    def remember(self, t: float, cmd: RateThrustCommand) -> None:
+        """Add a command sent at ``t`` to the history the projection integrates (also for
+        commands another controller sent, so a hand-over to this core starts informed)."""
         self._sent_times.append(t)
         self._sent_cmds.append(cmd)
         if len(self._sent_times) > 400:  # keep what the projection can reach back to
@@ -294,7 +300,6 @@ class FlightCore:
                                       - self.config.latency - self.config.lag) - 1
             if keep > 0:
                 del self._sent_times[:keep], self._sent_cmds[:keep]
-        return Output(cmd, out.mode, out.plan, out.failsafe, out.projected)
 
     def _project(self, est: Estimate, t: float) -> tuple[InitialState, np.ndarray]:
         """Carry the estimate from (receive time - latency) to (t + lag) with the sent commands.

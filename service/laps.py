@@ -8,7 +8,8 @@ so the daemon and the fast-time harness run it unchanged. Phases:
    vehicle is not handed a velocity step; the tracking controller (Paper IV Eqs. (5)-(9)) follows
    the set point p*(phase) + u(phase);
 3. ``laps``: each learning iteration settles for ``settle_laps`` laps (the correction has just
-   changed: a non-periodic excitation, step 3 of Sec. 4.2), measures the error on the estimates
+   changed: a non-periodic excitation, step 3 of Sec. 4.2; the new correction is also blended in
+   over ``blend`` seconds rather than stepped, so the set point does not jump), measures the error on the estimates
    over ``measure_laps`` laps (more than one period lowers the coefficient noise, step 1), and
    updates the correction at the lap boundary (Eq. (19)). The first measured
    lap flies the initial correction (zero, or the saved one). Every ``speed_every`` iterations the
@@ -29,6 +30,7 @@ import numpy as np
 
 from .control.position import TrackingGains, track
 from .core import CoreConfig, Estimate, FlightCore, Output, RateThrustCommand, heading_of
+from .learning.fourier import synthesise
 from .learning.ilc import FourierILC
 from .missions.periodic import Periodic
 
@@ -44,9 +46,10 @@ class LapSettings:
     settle_laps: int = 1
     measure_laps: int = 2  #: laps averaged per iteration (Sec. 4.2 step 1: less coefficient noise)
     lead_in: float = 3.0  #: [s] of speed ramp from rest
+    blend: float = 1.0  #: [s] over which a new correction replaces the old one
     repeatability: int = 0  #: K frozen laps measured after learning
-    max_rms: float = 1.5  #: [m] a lap above this stops learning (safe hover)
-    max_peak: float = 3.0  #: [m]
+    max_rms: float = 2.5  #: [m] a lap above this stops learning (safe hover)
+    max_peak: float = 4.0  #: [m]
     learn: bool = True  #: False: fly and measure only (the correction stays as loaded)
 
     def __post_init__(self) -> None:
@@ -54,8 +57,8 @@ class LapSettings:
                 or self.measure_laps < 1:
             raise ValueError("laps, settle_laps, repeatability >= 0, speed_every and measure_laps "
                              ">= 1 required")
-        if not (self.lead_in > 0 and self.max_rms > 0 and self.max_peak > 0):
-            raise ValueError("lead_in, max_rms and max_peak must be > 0")
+        if not (self.lead_in > 0 and self.max_rms > 0 and self.max_peak > 0 and self.blend >= 0):
+            raise ValueError("lead_in, max_rms, max_peak must be > 0 and blend >= 0")
 
 
 @dataclass
@@ -79,7 +82,6 @@ class LapRunner:
         self.settings = settings or LapSettings()
         self.gains = gains or TrackingGains()
         self.hover = FlightCore(core_config)
-        self.limits = self.hover.config.limits
         self.on_lap = on_lap
         self.phase_name = "approach"
         self.results: list[LapResult] = []
@@ -94,6 +96,8 @@ class LapRunner:
         self._first_lap_at = 0
         self._iterations_at_speed = 0
         self._samples: list = []
+        self._previous: np.ndarray | None = None  #: the correction being blended out
+        self._blend_start = 0.0
         self._last_estimate_time = None
         self.hover.set_target(self._reference(0.0)[0][0])
 
@@ -159,19 +163,26 @@ class LapRunner:
         self._phase += self._speed_now * dt
         set_pos, set_vel, set_acc = self._set_point(self._phase, smooth)
         rates, thrust = track(self.gains, est.pos, est.vel, est.attitude, set_pos, self.heading,
-                              set_vel, set_acc, (self.limits.a_min, self.limits.a_max))
+                              set_vel, set_acc)
         if ramp < 1.0:
             self._first_lap_at = math.ceil(self._phase / self.mission.nominal_period)
         else:
             self._bookkeeping(est, set_pos)
-        out = Output(RateThrustCommand(rates, thrust), "track")
-        return self.hover._record(t, out)  # shared limits and command history
+        command = RateThrustCommand(rates, thrust)
+        self.hover.remember(t, command)  # so the hover core can take over at any time
+        return Output(command, "track")
 
     def _set_point(self, phase: float, scale: float):
         p, v, a, _ = self.mission.sample([phase])
         lam = self._speed_now
-        u = self.ilc.correction([phase])[0] * scale
-        return p[0] + u, v[0] * lam, a[0] * lam * lam
+        u = self.ilc.correction([phase])[0]
+        if self._previous is not None:  # blend an update in rather than step the set point
+            weight = min(1.0, (self._last_t - self._blend_start) / self.settings.blend) \
+                if self.settings.blend > 0 else 1.0
+            u = weight * u + (1 - weight) * synthesise(self._previous, [phase], self.ilc.period)[0]
+            if weight >= 1.0:
+                self._previous = None
+        return p[0] + u * scale, v[0] * lam, a[0] * lam * lam
 
     def _bookkeeping(self, est: Estimate, set_pos: np.ndarray) -> None:
         """Lap boundaries (at the mission's phase 0, counted from the end of the lead-in),
@@ -223,6 +234,7 @@ class LapRunner:
             return
         phase, error = result.phase, result.error
         if role == "update" and self.settings.learn:
+            self._previous, self._blend_start = self.ilc.coefficients.copy(), self._last_t
             self.ilc.update(phase, error)
             self._iterations_at_speed += 1
             s = self.settings

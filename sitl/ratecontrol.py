@@ -63,10 +63,13 @@ class RateController:
         thrusts = self._mix @ np.concatenate([[collective], torque])
         lo, hi = af.rotor_thrust_min, af.rotor_thrust_max
         if thrusts.min() < lo or thrusts.max() > hi:
-            # Keep the collective thrust; scale the torque part down until it fits (attitude first).
-            base = np.full(4, collective / 4)
-            diff = thrusts - base
-            with np.errstate(divide="ignore", invalid="ignore"):
-                room = np.where(diff > 0, (hi - base) / diff, np.where(diff < 0, (lo - base) / diff, np.inf))
-            thrusts = base + diff * float(np.clip(room.min(), 0.0, 1.0))
+            # Desaturate like PX4's mixer, attitude first: shift the collective thrust as far as
+            # the rotor range allows to keep the torques, and only scale the torques down when
+            # their spread alone exceeds the range.
+            diff = thrusts - collective / 4
+            spread = float(diff.max() - diff.min())
+            if spread > hi - lo:
+                diff *= (hi - lo) / spread
+            base = float(np.clip(collective / 4, lo - diff.min(), hi - diff.max()))
+            thrusts = base + diff
         return np.clip(thrusts, lo, hi)

@@ -233,3 +233,28 @@ def test_fly_goto_cli_json_summary(sitl, tmp_path):
                                     "compute_p99_ms", "ticks", "missed_deadlines"}
     assert summary["loop"]["ticks"] > 100 and summary["first_plan_duration_s"] > 0
     assert sitl.wait_mode((MAIN_AUTO, SUB_LOITER), 3)  # --no-land: handed back in HOLD
+
+
+def test_fly_lap_over_udp_with_the_daemon_learns(sitl, tmp_path):
+    """The real daemon flies laps against the SITL process; learning messages arrive on zenoh."""
+    zport = free_tcp_port()
+    messages: list = []
+    session, _ = _subscriber(f"tcp/127.0.0.1:{zport}", "learning", messages)
+    try:
+        out = subprocess.run(
+            [sys.executable, "-m", "service.cli", "fly", "lap", "circle", "--laps", "5", "--speed", "0.7",
+             "--order", "4", "--measure-laps", "1", "--connect", sitl.connect, "--json", "--no-store",
+             "--no-land", "--log-dir", str(tmp_path / "logs"), "--zenoh-listen", f"tcp/127.0.0.1:{zport}"],
+            cwd=ROOT, capture_output=True, text=True, timeout=180)
+    finally:
+        session.close()
+    assert out.returncode == 0, out.stderr[-3000:]
+    rms = [lap["rms_m"] for lap in json.loads(out.stdout.strip().splitlines()[-1])["laps"]]
+    assert len(rms) == 5
+    # Falling: each of the first two updates cuts it, and it ends over 20x below the first lap
+    # (later laps sit at the noise floor, about 2 cm, where they scatter).
+    assert rms[1] < 0.2 * rms[0] and rms[2] < rms[1] and max(rms[2:]) < 0.05 * rms[0], rms
+    assert np.polyfit(np.arange(5), np.log(rms), 1)[0] < 0, rms
+    received = [monitor.decode(p, "learning") for _, p in messages]
+    assert [m["iteration"] for m in received] == list(range(5))
+    np.testing.assert_allclose([m["rms_m"] for m in received], rms)

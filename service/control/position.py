@@ -29,16 +29,20 @@ class TrackingGains:
     tau_rp: float = 0.1  #: reduced-attitude loop time constant [s] (Eq. (8))
     heading_gain: float = 2.0  #: [1/s]
     feed_forward: bool = False  #: add the reference's velocity/acceleration (Sec. 2.2 end); off as in the thesis
+    thrust_min: float = 1.0  #: [m/s^2] the airframe's range (the SITL: 1..20), with
+    thrust_max: float = 19.5  #: a little headroom left for attitude control at the top
+    rate_max: float = 10.0  #: [rad/s] body-rate command limit (the airframe's)
 
     def __post_init__(self) -> None:
+        if not 0 < self.thrust_min < 9.81 < self.thrust_max:
+            raise ValueError(f"need 0 < thrust_min < g < thrust_max, got {self.thrust_min}, {self.thrust_max}")
         for name in ("tau_xy", "zeta_xy", "tau_z", "zeta_z", "tau_rp", "heading_gain"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
 
 
 def track(gains: TrackingGains, pos: np.ndarray, vel: np.ndarray, R: np.ndarray,
-          set_pos: np.ndarray, heading: float, set_vel=None, set_acc=None,
-          a_limits: tuple[float, float] = (1.0, 20.0)) -> tuple[np.ndarray, float]:
+          set_pos: np.ndarray, heading: float, set_vel=None, set_acc=None) -> tuple[np.ndarray, float]:
     """Body rates (FLU) and mass-normalised thrust for the set point (Eqs. (5)-(9))."""
     tau = np.array([gains.tau_xy, gains.tau_xy, gains.tau_z])
     zeta = np.array([gains.zeta_xy, gains.zeta_xy, gains.zeta_z])
@@ -48,7 +52,7 @@ def track(gains: TrackingGains, pos: np.ndarray, vel: np.ndarray, R: np.ndarray,
         acc = acc + set_acc
     # Saturation, altitude first: the vertical specific force within the thrust range, the
     # horizontal acceleration within what the remaining thrust allows.
-    a_min, a_max = a_limits
+    a_min, a_max = gains.thrust_min, gains.thrust_max
     fz = min(max(acc[2] + G, a_min), a_max * 0.98)
     horizontal = math.hypot(acc[0], acc[1])
     room = math.sqrt(a_max**2 - fz**2)
@@ -61,6 +65,9 @@ def track(gains: TrackingGains, pos: np.ndarray, vel: np.ndarray, R: np.ndarray,
     R13_dot = (R13_set - R[0, 2]) / gains.tau_rp  # (8)
     R23_dot = (R23_set - R[1, 2]) / gains.tau_rp
     wx, wy = np.array([[R[1, 0], -R[0, 0]], [R[1, 1], -R[0, 1]]]) @ [R13_dot, R23_dot] / R33  # (9)
+    tilt_rate = math.hypot(wx, wy)
+    if tilt_rate > gains.rate_max:  # saturate along the wanted direction, not per axis
+        wx, wy = wx * gains.rate_max / tilt_rate, wy * gains.rate_max / tilt_rate
     yaw = math.atan2(R[1, 0], R[0, 0])
     wz = gains.heading_gain * ((heading - yaw + math.pi) % (2 * math.pi) - math.pi)
-    return np.array([wx, wy, wz]), thrust
+    return np.array([wx, wy, float(np.clip(wz, -gains.rate_max, gains.rate_max))]), thrust

@@ -1,0 +1,102 @@
+"""Learning figures in fast time (the SITL vehicle, all its effects, no sockets).
+
+    python bench/learning.py sweep     # Paper IV Fig. 6: orders 0,1,2,5,8,10 x models, lambda 0.8
+    python bench/learning.py fixed     # Sec. 4.3: figure-eight at 0.7, 10 laps + repeatability, seeds
+    python bench/learning.py speed     # Fig. 7: lambda 1.0 from zero; time scaling from 0.8
+
+Prints per-lap RMS figures and ratios; no pass/fail. ``--workers`` runs configurations in
+parallel processes (default 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+from multiprocessing import Pool
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import numpy as np  # noqa: E402
+
+from service.control.position import TrackingGains  # noqa: E402
+from service.laps import LapRunner, LapSettings, LearningSetup, build_learner, repeatability  # noqa: E402
+from sitl.fasttime import fly, hovering_vehicle  # noqa: E402
+from sitl.vehicle import VehicleConfig  # noqa: E402
+
+
+def run(job: dict) -> dict:
+    setup = LearningSetup(**job["setup"])
+    settings = LapSettings(**job["settings"])
+    gains = TrackingGains()
+    mission, ilc = build_learner(setup, gains, np.array([0.0, 0.0, 5.0]))
+    if job.get("rolloff"):
+        k = np.arange(setup.order + 1)
+        ilc.harmonic_gain = np.minimum(1.0, job["rolloff"] / np.maximum(k, 1))
+    runner = LapRunner(mission, ilc, settings, gains)
+    seed = job.get("seed", 0)
+    config = VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed))
+    vehicle = hovering_vehicle(config, (0.0, 0.0, -5.0))
+    laps = settings.laps * (settings.settle_laps + settings.measure_laps) + settings.repeatability + 3
+    fly(runner, vehicle, 15.0 + laps * mission.nominal_period / min(setup.speed, 1.0) * 1.2,
+        on_tick=lambda t, out: runner.done)
+    learnt = [r for r in runner.results if r.iteration >= 0]
+    frozen = [r.rms_m for r in runner.results if r.iteration < 0]
+    return {"label": job["label"], "rms_mm": [round(r.rms_m * 1000, 1) for r in learnt],
+            "speeds": [r.speed for r in learnt], "frozen_mm": [round(x * 1000, 1) for x in frozen],
+            "repeatability_mm": round(repeatability(runner.results, mission.nominal_period) * 1000, 1),
+            "aborted": runner.aborted}
+
+
+def jobs(kind: str, seeds: int) -> list[dict]:
+    out = []
+    if kind == "sweep":
+        for model in ("simple", "full"):
+            for order in (0, 1, 2, 5, 8, 10):
+                out.append({"label": f"{model} N={order}",
+                            "setup": dict(model=model, order=order, speed=0.8),
+                            "settings": dict(laps=25, measure_laps=1)})
+        out.append({"label": "simple N=10, per-harmonic steps min(1, 5/k)", "rolloff": 5,
+                    "setup": dict(model="simple", order=10, speed=0.8),
+                    "settings": dict(laps=25, measure_laps=1)})
+    elif kind == "fixed":
+        for seed in range(seeds):
+            out.append({"label": f"seed {seed}", "seed": seed, "setup": dict(),
+                        "settings": dict(laps=10, repeatability=5)})
+    elif kind == "speed":
+        out.append({"label": "lambda 1.0 from zero", "setup": dict(speed=1.0, order=5),
+                    "settings": dict(laps=10, measure_laps=1)})
+        out.append({"label": "time scaling 0.8 + 0.05 every 5, N=5", "setup": dict(speed=0.8, order=5),
+                    "settings": dict(laps=40, measure_laps=1, speed_step=0.05, speed_every=5,
+                                     speed_max=1.15, repeatability=5)})
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("kind", choices=["sweep", "fixed", "speed"])
+    parser.add_argument("--seeds", type=int, default=6)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    with Pool(args.workers) as pool:
+        results = pool.map(run, jobs(args.kind, args.seeds))
+    for r in results:
+        if args.json:
+            print(json.dumps(r))
+            continue
+        print(f"{r['label']}: repeatability {r['repeatability_mm']} mm" + (
+            f", frozen laps {r['frozen_mm']} (mean {np.mean(r['frozen_mm']):.1f} mm)" if r["frozen_mm"] else ""))
+        speeds = r["speeds"]
+        line = "  RMS mm: " + " ".join(
+            (f"[{s:.2f}] " if i == 0 or s != speeds[i - 1] else "") + f"{x:g}"
+            for i, (x, s) in enumerate(zip(r["rms_mm"], speeds)))
+        print(line)
+        if r["aborted"]:
+            print(f"  stopped: {r['aborted']}")
+
+
+if __name__ == "__main__":
+    main()
