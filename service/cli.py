@@ -470,6 +470,10 @@ def cmd_monitor(args) -> int:
                          f"compute p99 {loop['compute_p99_ms']:.2f} ms")
                 if status.get("failsafe"):
                     line += f"  FAILSAFE {status['failsafe']}"
+            learning = last.get("learning")
+            if learning:
+                line += (f"  | lap {learning['iteration'] + 1} at {learning['speed']:.2f}: RMS "
+                         f"{learning['rms_m'] * 1000:.1f} mm")
             print(line, flush=True)
     except KeyboardInterrupt:
         pass

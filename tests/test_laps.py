@@ -51,13 +51,17 @@ def test_a_lap_beyond_the_error_bound_stops_learning_and_hovers():
     assert runner.done and np.linalg.norm(vehicle.plant.state.vel) < 0.1
 
 
-def test_simple_model_at_order_10_diverges_where_the_full_model_converges():
-    """Paper IV Sec. 4.3: Eq. (11)'s phase error at high harmonics made N = 10 crash; the richer
-    closed loop is the remedy it names. Safety stops the simple run before it crashes."""
-    simple, _, _ = _run(LearningSetup(model="simple"), LapSettings(laps=5))
-    full, _, _ = _run(LearningSetup(model="full"), LapSettings(laps=5))
-    assert simple.aborted is not None
-    assert full.aborted is None and full.results[-1].rms_m < 0.05
+def test_at_order_10_eq_11_diverges_where_the_full_model_converges():
+    """Paper IV Fig. 6 conditions (lambda 0.8): Eq. (11)'s phase error at high harmonics (past 90
+    degrees, see test_learning) made the thesis' N = 10 run crash; the richer closed loop, the
+    remedy Sec. 2.3 names, converges."""
+    settings = LapSettings(laps=5, measure_laps=1)
+    simple, _, _ = _run(LearningSetup(model="simple", speed=0.8), settings)
+    full, _, _ = _run(LearningSetup(model="full", speed=0.8), settings)
+    rms_simple = [r.rms_m for r in simple.results]
+    rms_full = [r.rms_m for r in full.results]
+    assert rms_simple[-1] > 3 * min(rms_simple), rms_simple  # learning makes it worse
+    assert rms_full[-1] < 0.1 and rms_full[-1] < rms_full[1] < rms_full[0], rms_full
 
 
 def test_fly_lap_cli_fast_time_json_and_resume(tmp_path):

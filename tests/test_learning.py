@@ -178,7 +178,13 @@ def test_step_parsing(text, kind):
     assert StepSize.parse(text).kind == kind
 
 
-@pytest.mark.parametrize("text", ["constant:x", "constant:1.5", "constant:0", "fast"])
+def test_mmse_statistics_from_the_command_line():
+    step = StepSize.parse("mmse:2,0.01,0.1")
+    assert (step.var_d0, step.var_gamma, step.var_n) == (2.0, 0.01, 0.1)
+    np.testing.assert_allclose(step.sequence(3), mmse_steps(2.0, 0.01, 0.1, 3)[0])
+
+
+@pytest.mark.parametrize("text", ["constant:x", "constant:1.5", "constant:0", "fast", "mmse:1,2"])
 def test_bad_steps_are_rejected(text):
     with pytest.raises(ValueError):
         StepSize.parse(text)

@@ -136,13 +136,16 @@ class StepSize:
 
     @classmethod
     def parse(cls, text: str) -> "StepSize":
-        """``schedule``, ``mmse`` or ``constant:0.6``."""
+        """``schedule``, ``constant:0.6``, ``mmse`` or ``mmse:VAR_D0,VAR_GAMMA,VAR_N`` [m^2]."""
         kind, _, value = text.partition(":")
-        if kind == "constant":
-            try:
+        try:
+            if kind == "constant":
                 return cls("constant", float(value))
-            except ValueError:
-                raise ValueError(f"--step constant:VALUE needs a number, got {text!r}") from None
+            if kind == "mmse" and value:
+                var_d0, var_gamma, var_n = (float(v) for v in value.split(","))
+                return cls("mmse", var_d0=var_d0, var_gamma=var_gamma, var_n=var_n)
+        except ValueError:
+            raise ValueError(f"--step {text!r}: expected constant:MU or mmse:VAR_D0,VAR_GAMMA,VAR_N") from None
         return cls(kind)
 
     def sequence(self, iterations: int) -> np.ndarray:
