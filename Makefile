@@ -20,6 +20,7 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/plan_speed.py
+	$(PY) bench/loop.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache
