@@ -140,7 +140,6 @@ class Output:
     mode: str  #: "plan", "terminal" or "failsafe"
     plan: Plan | None = None  #: the plan made this tick (mode "plan")
     failsafe: str | None = None  #: the reason, in mode "failsafe"
-    projected: InitialState | None = None
 
 
 def _rotation(body_rates: np.ndarray, dt: float) -> np.ndarray:
@@ -265,8 +264,7 @@ class FlightCore:
         dt = 0.0 if self._last_time is None else min(t - self._last_time, 0.1)
         self._last_time = t
         if self._terminal:
-            return self._record(t, Output(self._terminal_command(state, t, R, dt), "terminal",
-                                          projected=state))
+            return self._record(t, Output(self._terminal_command(state, t, R, dt), "terminal"))
         try:
             plan = self._replan(state, t)
         except (InitialStateError, ValueError) as exc:
@@ -276,8 +274,7 @@ class FlightCore:
         if plan is None:
             return self._record(t, Output(self.hover_command(), "failsafe",
                                           failsafe="plan failed verification"))
-        return self._record(t, Output(self._plan_command(plan, R), "plan", plan=plan,
-                                      projected=state))
+        return self._record(t, Output(self._plan_command(plan, R), "plan", plan=plan))
 
     # -- parts ----------------------------------------------------------------------------------
 
@@ -288,7 +285,7 @@ class FlightCore:
         rates[2] = float(np.clip(cmd.rates[2], -limits.omega_z_max, limits.omega_z_max))
         cmd = RateThrustCommand(rates, float(np.clip(cmd.thrust, limits.a_min, limits.a_max)))
         self.remember(t, cmd)
-        return Output(cmd, out.mode, out.plan, out.failsafe, out.projected)
+        return Output(cmd, out.mode, out.plan, out.failsafe)
 
     def remember(self, t: float, cmd: RateThrustCommand) -> None:
         """Add a command sent at ``t`` to the history the projection integrates (also for

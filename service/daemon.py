@@ -160,6 +160,7 @@ class Service:
         self._handing_back = False
         self._zenoh = None
         self._publishers: dict[str, object] = {}
+        self._subscriber = None  #: zenoh's target subscriber (kept alive here)
         self._next_publish = {"plan": 0.0, "state": 0.0, "status": 0.0}
         self._tlog: TlogWriter | None = None
         self._csv = None

@@ -50,7 +50,6 @@ class LapSettings:
     repeatability: int = 0  #: K frozen laps measured after learning
     max_rms: float = 2.5  #: [m] a lap above this stops learning (safe hover)
     max_peak: float = 4.0  #: [m]
-    learn: bool = True  #: False: fly and measure only (the correction stays as loaded)
 
     def __post_init__(self) -> None:
         if self.laps < 0 or self.settle_laps < 0 or self.repeatability < 0 or self.speed_every < 1 \
@@ -63,6 +62,8 @@ class LapSettings:
 
 @dataclass
 class LapResult:
+    """One measured iteration (or frozen lap): its error samples and statistics."""
+
     iteration: int  #: learning iteration; -1 for a repeatability lap
     speed: float
     rms_m: float
@@ -70,10 +71,11 @@ class LapResult:
     phase: np.ndarray = field(repr=False, default=None)
     error: np.ndarray = field(repr=False, default=None)  #: (n, 3) z-up
     position: np.ndarray = field(repr=False, default=None)  #: (n, 3) z-up estimates
-    set_point: np.ndarray = field(repr=False, default=None)
 
 
 class LapRunner:
+    """The lap protocol around the tracking controller and a :class:`FourierILC` (module doc)."""
+
     def __init__(self, mission: Periodic, ilc: FourierILC, settings: LapSettings | None = None,
                  gains: TrackingGains | None = None, core_config: CoreConfig | None = None,
                  on_lap: Callable[[LapResult], None] | None = None):
@@ -167,7 +169,7 @@ class LapRunner:
         if ramp < 1.0:
             self._first_lap_at = math.ceil(self._phase / self.mission.nominal_period)
         else:
-            self._bookkeeping(est, set_pos)
+            self._bookkeeping(est)
         command = RateThrustCommand(rates, thrust)
         self.hover.remember(t, command)  # so the hover core can take over at any time
         return Output(command, "track")
@@ -184,7 +186,7 @@ class LapRunner:
                 self._previous = None
         return p[0] + u * scale, v[0] * lam, a[0] * lam * lam
 
-    def _bookkeeping(self, est: Estimate, set_pos: np.ndarray) -> None:
+    def _bookkeeping(self, est: Estimate) -> None:
         """Lap boundaries (at the mission's phase 0, counted from the end of the lead-in),
         measurement, updates, speed steps."""
         T = self.mission.nominal_period
@@ -202,7 +204,7 @@ class LapRunner:
         if self._lap_role(lap) in ("measure", "update", "repeat") and est.time != self._last_estimate_time:
             self._last_estimate_time = est.time
             ref = self._reference(self._phase)[0][0]
-            self._samples.append((self._phase % T, est.pos - ref, est.pos.copy(), set_pos.copy()))
+            self._samples.append((self._phase % T, est.pos - ref, est.pos.copy()))
 
     def _finish_lap(self, role: str) -> None:
         """At a lap boundary: a repeatability lap or the last measured lap of an iteration
@@ -217,8 +219,7 @@ class LapRunner:
         norms = np.linalg.norm(error, axis=1)
         result = LapResult(len([r for r in self.results if r.iteration >= 0]) if role == "update" else -1,
                            self.ilc.speed, float(np.sqrt(np.mean(norms**2))), float(norms.max()),
-                           phase, error, np.array([x[2] for x in self._samples]),
-                           np.array([x[3] for x in self._samples]))
+                           phase, error, np.array([x[2] for x in self._samples]))
         self._samples = []
         self.results.append(result)
         try:
@@ -233,7 +234,7 @@ class LapRunner:
                        f"bounds {self.settings.max_rms} / {self.settings.max_peak} m")
             return
         phase, error = result.phase, result.error
-        if role == "update" and self.settings.learn:
+        if role == "update":
             self._previous, self._blend_start = self.ilc.coefficients.copy(), self._last_t
             self.ilc.update(phase, error)
             self._iterations_at_speed += 1

@@ -6,7 +6,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 
 from service.control.position import TrackingGains
 from service.laps import LapRunner, LapSettings, LearningSetup, build_learner, repeatability

@@ -80,9 +80,7 @@ def _service(sitl, tmp_path, **overrides) -> Service:
     zport = free_tcp_port()
     config = ServiceConfig(connect=sitl.connect, log_dir=str(tmp_path / "logs"),
                            zenoh_listen=(f"tcp/127.0.0.1:{zport}",), **overrides)
-    service = Service(config)
-    service.zenoh_endpoint = f"tcp/127.0.0.1:{zport}"
-    return service
+    return Service(config)
 
 
 def _subscriber(endpoint, topic, sink):
@@ -101,7 +99,7 @@ async def test_goto_from_hover_arrives_holds_and_publishes_plans(sitl, tmp_path)
     session = None
     try:
         await service.wait_vehicle()
-        session, _ = _subscriber(service.zenoh_endpoint, "plan", plans)
+        session, _ = _subscriber(service.config.zenoh_listen[0], "plan", plans)
         takeoff = await fly_waypoints(service, [(0, 0, -5)], FlySettings(hold=1.0, land=False))
         assert takeoff["reached"]
         await asyncio.sleep(1.0)
@@ -143,7 +141,7 @@ async def test_target_from_zenoh_switched_mid_flight_is_reached(sitl, tmp_path):
         await service.wait_vehicle()
         await fly_waypoints(service, [(0, 0, -4)], FlySettings(hold=0.5, land=False))
         session = zenoh.open(zenoh.Config.from_json5(
-            monitor.zenoh_config_json([], [service.zenoh_endpoint])))
+            monitor.zenoh_config_json([], [service.config.zenoh_listen[0]])))
         publisher = session.declare_publisher(monitor.key("sysid1", "target"))
         await asyncio.sleep(0.5)
         publisher.put(monitor.target_payload([[6, 0, -4]]))
@@ -200,7 +198,8 @@ def _serve(sitl, tmp_path, zport):
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_stopping_the_daemon_hands_back(sitl, tmp_path, sig):
-    """SIGTERM: the daemon asks for HOLD itself. SIGKILL: the SITL's offboard-loss rule does."""
+    """SIGTERM: the daemon asks for HOLD itself. SIGKILL: the SITL's offboard-loss rule does.
+    (Modes are read from the 1 Hz heartbeat, so only the SIGKILL case can be timed.)"""
     proc = _serve(sitl, tmp_path, free_tcp_port())
     try:
         assert sitl.wait_mode((MAIN_OFFBOARD, 0), 25), "the daemon never took OFFBOARD"
@@ -215,8 +214,8 @@ def test_stopping_the_daemon_hands_back(sitl, tmp_path, sig):
             proc.kill()
     output = proc.stdout.read()
     if sig == signal.SIGTERM:
-        assert proc.returncode == 0 and "handing back (HOLD)" in output and "loop:" in output
-        assert elapsed < 1.0  # before the 1 s loss timeout could act
+        # The daemon's own request switched it (the vehicle ACKed HOLD), not the loss rule.
+        assert proc.returncode == 0 and "HOLD: ACCEPTED" in output and "loop:" in output
     else:
         assert elapsed >= 0.9  # only the loss rule (COM_OF_LOSS_T = 1 s) switched it
 
