@@ -59,3 +59,25 @@ def test_sitl_rejects_a_bad_config_file(tmp_path):
     broken.write_text("[plant\n")
     r = run("sitl", "--config", str(broken))
     assert r.returncode == 2 and "--config" in r.stderr
+
+
+@pytest.mark.parametrize("toml,word", [
+    ("[service]\nbogus = 1\n", "bogus"),
+    ("[service]\nrate_hz = 200\n", "rate_hz"),
+    ("[service]\nconnect = \"tcp:1:2\"\n", "connection URL"),
+    ("[core]\nlatency = -1\n", "latency"),
+    ("[limits]\na_max = 0.5\n", "a_max"),
+    ("[servce]\n", "unknown tables"),
+    ("[service]\ngeofence_lower_ned = [0, 0, 0]\n", "geofence"),
+])
+def test_service_rejects_bad_config_before_flying(tmp_path, toml, word):
+    bad = tmp_path / "service.toml"
+    bad.write_text(toml)
+    r = run("fly", "goto", "1,0,-2", "--config", str(bad), "--no-zenoh")
+    assert r.returncode == 2, r.stderr
+    assert word in r.stderr.strip().splitlines()[-1]
+
+
+def test_fly_goto_needs_valid_waypoints():
+    r = run("fly", "goto", "1,0", "--no-zenoh")
+    assert r.returncode == 2 and "waypoint" in r.stderr
