@@ -117,3 +117,48 @@ def test_monitor_payloads():
 def test_bad_targets_are_rejected_with_the_reason(payload, message):
     with pytest.raises(monitor.PayloadError, match=message):
         monitor.parse_target(payload)
+
+
+def test_monitor_cli_shows_what_a_vehicle_publishes():
+    """``skylap monitor`` against a real zenoh peer that publishes plan and status messages."""
+    import socket
+    import subprocess
+    import sys
+    import threading
+    import time
+
+    import zenoh
+
+    from tests.test_service_e2e import ROOT
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    endpoint = f"tcp/127.0.0.1:{port}"
+    session = zenoh.open(zenoh.Config.from_json5(monitor.zenoh_config_json([endpoint], [])))
+    plan_pub = session.declare_publisher(monitor.key("sysid7", "plan"))
+    status_pub = session.declare_publisher(monitor.key("sysid7", "status"))
+    stop = threading.Event()
+
+    def publish():
+        while not stop.is_set():
+            plan_pub.put(monitor.encode("plan", {"duration_s": 2.5, "target_ned": [1.0, 2.0, -3.0]}))
+            status_pub.put(monitor.encode("status", {
+                "vehicle_mode": "OFFBOARD", "core_mode": "plan", "failsafe": None,
+                "loop": {"compute_p99_ms": 1.25}}))
+            time.sleep(0.1)
+
+    thread = threading.Thread(target=publish, daemon=True)
+    thread.start()
+    try:
+        out = subprocess.run([sys.executable, "-m", "service.cli", "monitor", "--vehicle", "sysid7",
+                              "--zenoh-connect", endpoint, "--duration", "3"],
+                             cwd=ROOT, capture_output=True, text=True, timeout=30)
+    finally:
+        stop.set()
+        thread.join()
+        session.close()
+    assert out.returncode == 0, out.stderr
+    last = out.stdout.strip().splitlines()[-1]
+    assert "last plan 2.50 s to [1.0, 2.0, -3.0]" in last and "OFFBOARD plan" in last
+    assert int(last.split("plans")[1].split()[0]) >= 10
