@@ -257,3 +257,30 @@ def test_fly_lap_over_udp_with_the_daemon_learns(sitl, tmp_path):
     received = [monitor.decode(p, "learning") for _, p in messages]
     assert [m["iteration"] for m in received] == list(range(5))
     np.testing.assert_allclose([m["rms_m"] for m in received], rms)
+
+
+async def test_daemon_survives_malformed_and_foreign_traffic(sitl, tmp_path):
+    service = _service(sitl, tmp_path, zenoh=False)
+    await service.start()
+    try:
+        await service.wait_vehicle()
+        port = int(sitl.connect.rsplit(":", 1)[1])
+        spoof = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        other = mavlink.MAVLink(None, srcSystem=42, srcComponent=1)
+        nan = float("nan")
+        datagrams = [b"\xfe\x09garbage", b"", bytes(range(256)),
+                     spoof.local_position_ned_encode(0, nan, 0, 0, 0, 0, 0).pack(spoof),
+                     spoof.attitude_quaternion_encode(0, 0, 0, 0, 0, 0, 0, 0).pack(spoof),
+                     other.heartbeat_encode(2, 12, 0, 0, 0).pack(other)]
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for raw in datagrams * 5:
+                s.sendto(raw, ("127.0.0.1", port))
+        await asyncio.sleep(0.5)
+        est = service.estimate()
+        alive = all(not task.done() for task in service._tasks)
+    finally:
+        await service.stop()
+    assert alive and est is not None and est.finite()
+    assert service.counters["bad_data"] >= 5  # at least the five framed-but-broken datagrams
+    assert service.counters["estimates_rejected_nonfinite"] >= 10
+    assert service.counters["other_systems"] >= 5 and service.target_system == 1
