@@ -135,7 +135,9 @@ def position_of(msg) -> PositionNed | None:
     if kind == "ODOMETRY" and msg.frame_id == mavlink.MAV_FRAME_LOCAL_NED:
         vel = np.array([msg.vx, msg.vy, msg.vz])
         if msg.child_frame_id == mavlink.MAV_FRAME_BODY_FRD:
-            vel = quat_to_rot(msg.q) @ vel
+            q = np.asarray(msg.q, dtype=float)
+            degenerate = not (np.all(np.isfinite(q)) and np.linalg.norm(q) > 0.5)
+            vel = np.full(3, np.nan) if degenerate else quat_to_rot(q) @ vel
         return PositionNed(np.array([msg.x, msg.y, msg.z]), vel)
     return None
 

@@ -269,8 +269,13 @@ async def test_daemon_survives_malformed_and_foreign_traffic(sitl, tmp_path):
         other = mavlink.MAVLink(None, srcSystem=42, srcComponent=1)
         nan = float("nan")
         datagrams = [b"\xfe\x09garbage", b"", bytes(range(256)),
-                     spoof.local_position_ned_encode(0, nan, 0, 0, 0, 0, 0).pack(spoof),
-                     spoof.attitude_quaternion_encode(0, 0, 0, 0, 0, 0, 0, 0).pack(spoof),
+                     # The SITL streams ODOMETRY, so that is what the service reads estimates from.
+                     spoof.odometry_encode(0, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
+                                           nan, 0, 0, [1, 0, 0, 0], 0, 0, 0, 0, 0, 0, [nan] * 21,
+                                           [nan] * 21, 0, 0, 100).pack(spoof),
+                     spoof.odometry_encode(0, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
+                                           0, 0, 0, [0, 0, 0, 0], 0, 0, 0, 0, 0, 0, [nan] * 21,
+                                           [nan] * 21, 0, 0, 100).pack(spoof),
                      other.heartbeat_encode(2, 12, 0, 0, 0).pack(other)]
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             for raw in datagrams * 5:
