@@ -16,12 +16,11 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from service.daemon import Service, ServiceConfig  # noqa: E402
 from service.fly import FlySettings, fly_waypoints  # noqa: E402
-from tests.sitl_helpers import free_udp_port  # noqa: E402
+from sitl.vehicle import loopback_ports  # noqa: E402
 
 
 async def run(rate_hz: float, hold: float) -> dict:
-    ports = {k: free_udp_port() for k in ("offboard_local_port", "offboard_remote_port",
-                                          "gcs_local_port", "gcs_remote_port")}
+    ports = loopback_ports()
     with tempfile.TemporaryDirectory() as tmp:
         config = os.path.join(tmp, "sitl.toml")
         with open(config, "w") as fh:

@@ -198,6 +198,8 @@ def _table(data: dict, name: str, cls) -> dict:
 
 def service_config(args):
     """ServiceConfig from the TOML file (if any) with command-line overrides."""
+    import dataclasses
+
     from service.core import CoreConfig
     from service.daemon import ServiceConfig
     from service.planning.decoupling import VehicleLimits
@@ -220,7 +222,7 @@ def service_config(args):
         service["zenoh"] = False
     try:
         if limits:
-            core["limits"] = VehicleLimits(**{**VehicleLimits(a_min=1.5, a_max=18.0, omega_xy_max=8.0).__dict__, **limits})
+            core["limits"] = dataclasses.replace(CoreConfig().limits, **limits)
         return ServiceConfig(**service, core=CoreConfig(**core))
     except TypeError as exc:
         raise CliError(f"--config: {exc}") from None
@@ -282,9 +284,10 @@ def cmd_fly_lap(args) -> int:
     from service.laps import LapRunner, LapSettings, LearningSetup, build_learner, repeatability, resume, save
     from service.learning.store import CorruptStoreError, LearningStore
 
-    for name in ("laps", "order", "speed_every", "measure_laps", "repeatability"):
-        if getattr(args, name) < (1 if name in ("speed_every", "measure_laps") else 0):
-            raise CliError(f"--{name.replace('_', '-')} must be >= {1 if name in ('speed_every', 'measure_laps') else 0}")
+    for name, least in (("laps", 0), ("order", 0), ("speed_every", 1), ("measure_laps", 1),
+                        ("repeatability", 0)):
+        if getattr(args, name) < least:
+            raise CliError(f"--{name.replace('_', '-')} must be >= {least}")
     if args.speed > args.speed_max and args.speed_step > 0:
         raise CliError("--speed is above --speed-max")
     setup = LearningSetup(args.mission, args.speed, args.order, args.model, args.step)
@@ -569,10 +572,9 @@ def cmd_demo(args) -> int:
     from service.daemon import Service, ServiceConfig
     from service.fly import FlySettings, fly_waypoints
     from service.plots import plot_flight
-    from sitl.vehicle import SimVehicle, VehicleConfig
+    from sitl.vehicle import SimVehicle, VehicleConfig, loopback_ports
 
-    vehicle = SimVehicle(VehicleConfig(offboard_local_port=_free_port(), offboard_remote_port=_free_port(),
-                                       gcs_local_port=_free_port(), gcs_remote_port=_free_port()))
+    vehicle = SimVehicle(VehicleConfig(**loopback_ports()))
     sim_loop = asyncio.new_event_loop()
     thread = threading.Thread(target=sim_loop.run_until_complete, args=(vehicle.run(),), daemon=True)
     thread.start()
@@ -615,14 +617,6 @@ def cmd_demo(args) -> int:
     print(f"reached {summary['reached']}, loop {summary['loop']}")
     print(f"plot written to {args.plot}")
     return 0 if summary["reached"] else 1
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def sitl_config(args):

@@ -42,6 +42,7 @@ import numpy as np
 
 from protocol.frames import ned_to_zup, quat_to_rot, rot_ned_to_zup
 
+from .control.position import heading_of, heading_rate
 from .planning.decoupling import InitialStateError, VehicleLimits
 from .planning.generator import Generator, InitialState, Plan, PlannerSettings, warm_up
 from .planning.inputs import verify
@@ -154,13 +155,11 @@ def _rotation(body_rates: np.ndarray, dt: float) -> np.ndarray:
     return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
 
 
-def heading_of(R: np.ndarray) -> float:
-    """Heading [rad] of the body x axis in the z-up world (counter-clockwise from north)."""
-    return math.atan2(R[1, 0], R[0, 0])
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
+def _turn(z: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector z onto ``direction``, as a world rotation vector."""
+    axis = np.cross(z, direction)
+    s, c = np.linalg.norm(axis), float(z @ direction)
+    return np.zeros(3) if s < 1e-12 else axis / s * math.atan2(s, c)
 
 
 class FlightCore:
@@ -230,8 +229,7 @@ class FlightCore:
         """Level attitude at hover thrust, from the last good attitude (zero rates if none)."""
         rates = np.zeros(3)
         if self._last_attitude is not None:
-            R = self._last_attitude
-            rates = self._align(R, _E3)
+            rates = self._align(self._last_attitude, _E3)
             rates[2] = 0.0
         return RateThrustCommand(rates, self.config.limits.g)
 
@@ -354,14 +352,7 @@ class FlightCore:
 
     def _align(self, R: np.ndarray, direction: np.ndarray) -> np.ndarray:
         """Body rates turning the thrust axis onto ``direction`` at ``attitude_gain``."""
-        z = R[:, 2]
-        axis = np.cross(z, direction)
-        s, c = np.linalg.norm(axis), float(z @ direction)
-        world = np.zeros(3) if s < 1e-12 else axis / s * math.atan2(s, c)
-        return R.T @ world * self.config.attitude_gain
-
-    def _heading_rate(self, R: np.ndarray) -> float:
-        return self.config.heading_gain * _wrap(self.heading - heading_of(R))
+        return R.T @ _turn(R[:, 2], direction) * self.config.attitude_gain
 
     def _plan_command(self, plan: Plan, R: np.ndarray) -> RateThrustCommand:
         _, _, acc, _ = plan.sample([self.config.horizon / 2, self.config.horizon])
@@ -372,13 +363,8 @@ class FlightCore:
         direction at the horizon's end within the horizon; wz holds the heading."""
         cfg = self.config
         f_mid, f_end = acc_mid + cfg.limits.g * _E3, acc_end + cfg.limits.g * _E3
-        direction = f_end / np.linalg.norm(f_end)
-        z = R[:, 2]
-        axis = np.cross(z, direction)
-        s, c = np.linalg.norm(axis), float(z @ direction)
-        world = np.zeros(3) if s < 1e-12 else axis / s * math.atan2(s, c) / cfg.horizon
-        rates = R.T @ world
-        rates[2] = self._heading_rate(R)
+        rates = R.T @ _turn(R[:, 2], f_end / np.linalg.norm(f_end)) / cfg.horizon
+        rates[2] = heading_rate(self.config.heading_gain, self.heading, R)
         return RateThrustCommand(rates, float(np.linalg.norm(f_mid)))
 
     def _terminal_command(self, state: InitialState, t: float, R: np.ndarray,

@@ -36,7 +36,8 @@ from protocol.mavlink import (MAIN_AUTO, MAIN_OFFBOARD, RESULT_NAMES, SUB_LAND, 
                               Endpoint, TlogWriter, attitude_of, mode_name, mode_of, position_of)
 from pymavlink.dialects.v20 import common as mavlink
 
-from .core import CoreConfig, Estimate, FlightCore, Geofence, Output, heading_of
+from .control.position import heading_of
+from .core import CoreConfig, Estimate, FlightCore, Geofence, Output
 
 log = logging.getLogger("skylap.daemon")
 
@@ -510,7 +511,7 @@ class Service:
                 and now - self.last_heard > cfg.link_timeout:
             self._start_hand_back(f"link lost: nothing from the vehicle for {now - self.last_heard:.1f} s")
         if not self.streaming:
-            self._publish_periodic(now, None)
+            self._publish_periodic(now, None, None)
             return
         est = self.estimate()
         out = self.controller.step(est, now)
@@ -535,7 +536,7 @@ class Service:
             log.info("failsafe cleared after %.2f s", now - self._failsafe_since)
             self._failsafe_since = None
         self._write_row(now, est, out, thrust, done - now)
-        self._publish_periodic(now, out)
+        self._publish_periodic(now, out, est)
 
     def _start_hand_back(self, reason: str) -> None:
         self._handing_back = True
@@ -553,7 +554,7 @@ class Service:
                                    f"{out.plan.duration:.4f}" if out.plan is not None else "",
                                    f"{compute * 1000:.3f}", out.failsafe or ""])
 
-    def _publish_periodic(self, now: float, out: Output | None) -> None:
+    def _publish_periodic(self, now: float, out: Output | None, est: Estimate | None) -> None:
         if not self._publishers:
             return
         nxt = self._next_publish
@@ -562,7 +563,6 @@ class Service:
             self.publish("plan", plan_message(out.plan, now))
         if out is not None and now >= nxt["state"]:
             nxt["state"] = now + 1.0 / self.config.state_publish_hz
-            est = self.estimate()
             self.publish("state", {
                 "t": now, "mode": out.mode,
                 "pos_ned": zup_to_ned(est.pos).tolist() if est else None,

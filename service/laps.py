@@ -28,8 +28,8 @@ from typing import Callable
 
 import numpy as np
 
-from .control.position import TrackingGains, track
-from .core import CoreConfig, Estimate, FlightCore, Output, RateThrustCommand, heading_of
+from .control.position import TrackingGains, heading_of, track
+from .core import CoreConfig, Estimate, FlightCore, Output, RateThrustCommand
 from .learning.fourier import synthesise
 from .learning.ilc import FourierILC
 from .missions.periodic import Periodic
@@ -101,12 +101,7 @@ class LapRunner:
         self._previous: np.ndarray | None = None  #: the correction being blended out
         self._blend_start = 0.0
         self._last_estimate_time = None
-        self.hover.set_target(self._reference(0.0)[0][0])
-
-    # -- reference ----------------------------------------------------------------------------
-
-    def _reference(self, phase: float):
-        return self.mission.sample([phase])
+        self.hover.set_target(self.mission.sample([0.0])[0][0])
 
     @property
     def done(self) -> bool:
@@ -163,30 +158,31 @@ class LapRunner:
         smooth = ramp * ramp * (3 - 2 * ramp)
         self._speed_now = self.ilc.speed * smooth
         self._phase += self._speed_now * dt
-        set_pos, set_vel, set_acc = self._set_point(self._phase, smooth)
-        rates, thrust = track(self.gains, est.pos, est.vel, est.attitude, set_pos, self.heading,
-                              set_vel, set_acc)
+        ref, vel, acc, _ = self.mission.sample([self._phase])
+        lam = self._speed_now
+        rates, thrust = track(self.gains, est.pos, est.vel, est.attitude,
+                              ref[0] + self._correction(self._phase) * smooth, self.heading,
+                              vel[0] * lam, acc[0] * lam * lam)
         if ramp < 1.0:
             self._first_lap_at = math.ceil(self._phase / self.mission.nominal_period)
         else:
-            self._bookkeeping(est)
+            self._bookkeeping(est, ref[0])
         command = RateThrustCommand(rates, thrust)
         self.hover.remember(t, command)  # so the hover core can take over at any time
         return Output(command, "track")
 
-    def _set_point(self, phase: float, scale: float):
-        p, v, a, _ = self.mission.sample([phase])
-        lam = self._speed_now
+    def _correction(self, phase: float) -> np.ndarray:
+        """u(phase), with a fresh update blended in rather than stepping the set point."""
         u = self.ilc.correction([phase])[0]
-        if self._previous is not None:  # blend an update in rather than step the set point
+        if self._previous is not None:
             weight = min(1.0, (self._last_t - self._blend_start) / self.settings.blend) \
                 if self.settings.blend > 0 else 1.0
             u = weight * u + (1 - weight) * synthesise(self._previous, [phase], self.ilc.period)[0]
             if weight >= 1.0:
                 self._previous = None
-        return p[0] + u * scale, v[0] * lam, a[0] * lam * lam
+        return u
 
-    def _bookkeeping(self, est: Estimate) -> None:
+    def _bookkeeping(self, est: Estimate, ref: np.ndarray) -> None:
         """Lap boundaries (at the mission's phase 0, counted from the end of the lead-in),
         measurement, updates, speed steps."""
         T = self.mission.nominal_period
@@ -203,7 +199,6 @@ class LapRunner:
             return
         if self._lap_role(lap) in ("measure", "update", "repeat") and est.time != self._last_estimate_time:
             self._last_estimate_time = est.time
-            ref = self._reference(self._phase)[0][0]
             self._samples.append((self._phase % T, est.pos - ref, est.pos.copy()))
 
     def _finish_lap(self, role: str) -> None:

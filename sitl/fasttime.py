@@ -30,7 +30,6 @@ class FlightLog:
     rates: list[np.ndarray] = field(default_factory=list)
     thrust: list[float] = field(default_factory=list)
     mode: list[str] = field(default_factory=list)
-    plans: list[tuple[float, object]] = field(default_factory=list)
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {"t": np.array(self.t), "pos_ned": np.array(self.pos_ned),
@@ -75,8 +74,6 @@ def fly(core: FlightCore, vehicle: SimVehicle, duration: float, rate_hz: float =
             log.rates.append(cmd.rates.copy())
             log.thrust.append(cmd.thrust)
             log.mode.append(out.mode)
-            if out.plan is not None and (not log.plans or now - log.plans[-1][0] >= 0.25):
-                log.plans.append((now, out.plan))
             if on_tick is not None and on_tick(now, out):
                 break
         vehicle.step(dt)

@@ -20,6 +20,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from protocol.frames import quat_multiply, quat_to_rot
+from protocol.mavlink import COMPONENT_AUTOPILOT, Codec
 
 from .plant import GRAVITY, Plant, PlantConfig, PlantState
 
@@ -76,27 +77,28 @@ class VehicleConfig:
         return self.sysid if self.sysid is not None else 1 + self.instance
 
 
+def loopback_ports() -> dict[str, int]:
+    """Four free loopback UDP ports as VehicleConfig keys (for tests, benches and the demo)."""
+    ports = {}
+    for key in ("offboard_local_port", "offboard_remote_port", "gcs_local_port", "gcs_remote_port"):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            ports[key] = s.getsockname()[1]
+    return ports
+
+
 class _Link(asyncio.DatagramProtocol):
     def __init__(self, vehicle: "SimVehicle", name: str, remote: tuple[str, int]):
         self.vehicle, self.name, self.remote = vehicle, name, remote
-        self.mav = mavlink.MAVLink(None, srcSystem=vehicle.config.system_id, srcComponent=1)
-        self.mav.robust_parsing = True
+        self.codec = Codec(vehicle.config.system_id, COMPONENT_AUTOPILOT)
+        self.mav = self.codec.mav
         self.transport: asyncio.DatagramTransport | None = None
 
     def connection_made(self, transport) -> None:
         self.transport = transport
 
     def datagram_received(self, data: bytes, addr) -> None:
-        # A datagram carries whole frames: never let a truncated one swallow the next datagram.
-        self.mav.buf, self.mav.buf_index = bytearray(), 0
-        self.mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-        try:
-            messages = self.mav.parse_buffer(data) or []
-        except Exception as exc:  # pymavlink raises on some malformed frames
-            self.vehicle.count("malformed")
-            log.debug("malformed datagram on %s: %s", self.name, exc)
-            return
-        for msg in messages:
+        for msg in self.codec.decode(data):  # malformed frames come back as BAD_DATA
             try:
                 self.vehicle.handle(self, msg)
             except Exception:  # a bug in one handler must not take the vehicle down

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from protocol.frames import ned_to_zup
-from service.core import (CoreConfig, Estimate, FlightCore, Geofence, GeofenceError, heading_of)
+from service.control.position import heading_of
+from service.core import CoreConfig, Estimate, FlightCore, Geofence, GeofenceError
 from service.planning.decoupling import VehicleLimits
 from service.planning.generator import Generator
 from sitl.fasttime import fly, hovering_vehicle

@@ -121,7 +121,6 @@ def test_bad_targets_are_rejected_with_the_reason(payload, message):
 
 def test_monitor_cli_shows_what_a_vehicle_publishes():
     """``skylap monitor`` against a real zenoh peer that publishes plan and status messages."""
-    import socket
     import subprocess
     import sys
     import threading
@@ -129,12 +128,9 @@ def test_monitor_cli_shows_what_a_vehicle_publishes():
 
     import zenoh
 
-    from tests.test_service_e2e import ROOT
+    from tests.test_service_e2e import ROOT, free_tcp_port
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    endpoint = f"tcp/127.0.0.1:{port}"
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     session = zenoh.open(zenoh.Config.from_json5(monitor.zenoh_config_json([endpoint], [])))
     plan_pub = session.declare_publisher(monitor.key("sysid7", "plan"))
     status_pub = session.declare_publisher(monitor.key("sysid7", "status"))

@@ -19,7 +19,7 @@ from protocol import monitor
 from protocol.mavlink import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER, mode_of
 from service.daemon import Service, ServiceConfig
 from service.fly import FlySettings, fly_waypoints
-from tests.sitl_helpers import free_udp_port
+from sitl.vehicle import loopback_ports
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -34,8 +34,7 @@ class SitlProcess:
     """``skylap sitl`` in its own process (its own GIL, like PX4 SITL) on free ports."""
 
     def __init__(self, tmp_path):
-        self.ports = {k: free_udp_port() for k in ("offboard_local_port", "offboard_remote_port",
-                                                    "gcs_local_port", "gcs_remote_port")}
+        self.ports = loopback_ports()
         config = tmp_path / "sitl.toml"
         config.write_text("[vehicle]\n" + "".join(f"{k} = {v}\n" for k, v in self.ports.items()))
         self.proc = subprocess.Popen([sys.executable, "-m", "service.cli", "sitl", "--config", str(config)],

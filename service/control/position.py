@@ -20,6 +20,16 @@ import numpy as np
 G = 9.81
 
 
+def heading_of(R: np.ndarray) -> float:
+    """Heading [rad] of the body x axis in the z-up world (counter-clockwise from north)."""
+    return math.atan2(R[1, 0], R[0, 0])
+
+
+def heading_rate(gain: float, heading: float, R: np.ndarray) -> float:
+    """Proportional heading hold: wz [rad/s] from the wrapped heading error."""
+    return gain * ((heading - heading_of(R) + math.pi) % (2 * math.pi) - math.pi)
+
+
 @dataclass(frozen=True)
 class TrackingGains:
     tau_xy: float = 0.35  #: horizontal position loop time constant [s]
@@ -68,6 +78,5 @@ def track(gains: TrackingGains, pos: np.ndarray, vel: np.ndarray, R: np.ndarray,
     tilt_rate = math.hypot(wx, wy)
     if tilt_rate > gains.rate_max:  # saturate along the wanted direction, not per axis
         wx, wy = wx * gains.rate_max / tilt_rate, wy * gains.rate_max / tilt_rate
-    yaw = math.atan2(R[1, 0], R[0, 0])
-    wz = gains.heading_gain * ((heading - yaw + math.pi) % (2 * math.pi) - math.pi)
+    wz = heading_rate(gains.heading_gain, heading, R)
     return np.array([wx, wy, float(np.clip(wz, -gains.rate_max, gains.rate_max))]), thrust
