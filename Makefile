@@ -12,8 +12,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# Two phases: everything that runs in fast time on both cores, then the real-time flights
+# (the SITL and the daemon against the wall clock) one at a time, with the cores to themselves.
 test: $(STAMP)
-	$(PY) -m pytest -n 2 -q
+	$(PY) -m pytest -n 2 -q -m "not realtime"
+	$(PY) -m pytest -q -p no:xdist -m realtime
 
 demo: $(STAMP)
 	$(VENV)/bin/skylap demo

@@ -22,9 +22,9 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import numpy as np  # noqa: E402
 
 from service.control.position import TrackingGains  # noqa: E402
-from service.laps import LapRunner, LapSettings, LearningSetup, build_learner, repeatability  # noqa: E402
-from sitl.fasttime import fly, hovering_vehicle  # noqa: E402
-from sitl.vehicle import VehicleConfig  # noqa: E402
+from service.laps import LapKind, LapRunner, LapSettings, LearningSetup, build_learner, repeatability  # noqa: E402
+from service.fasttime import fly  # noqa: E402
+from sitl.vehicle import SimVehicle, VehicleConfig  # noqa: E402
 
 
 def run(job: dict) -> dict:
@@ -38,12 +38,12 @@ def run(job: dict) -> dict:
     runner = LapRunner(mission, ilc, settings, gains)
     seed = job.get("seed", 0)
     config = VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed))
-    vehicle = hovering_vehicle(config, (0.0, 0.0, -5.0))
+    vehicle = SimVehicle.hovering(config, (0.0, 0.0, -5.0))
     laps = settings.laps * (settings.settle_laps + settings.measure_laps) + settings.repeatability + 3
     fly(runner, vehicle, 15.0 + laps * mission.nominal_period / min(setup.speed, 1.0) * 1.2,
         on_tick=lambda t, out: runner.done)
-    learnt = [r for r in runner.results if r.iteration >= 0]
-    frozen = [r.rms_m for r in runner.results if r.iteration < 0]
+    learnt = [r for r in runner.results if r.kind is LapKind.LEARNING]
+    frozen = [r.rms_m for r in runner.results if r.kind is LapKind.FROZEN]
     return {"label": job["label"], "rms_mm": [round(r.rms_m * 1000, 1) for r in learnt],
             "speeds": [r.speed for r in learnt], "frozen_mm": [round(x * 1000, 1) for x in frozen],
             "repeatability_mm": round(repeatability(runner.results, mission.nominal_period) * 1000, 1),

@@ -1,7 +1,7 @@
 """Frame conventions and conversions: MAVLink's local NED / body FRD <-> planning z-up / body FLU.
 
 Positions and velocities: (x, y, z)_zup = (x_ned, -y_ned, -z_ned), i.e. north-west-up, x north.
-Body rates: (p, q, r)_frd = (wx, -wy, -wz)_flu. Attitudes: R_ned_frd = F R_zup_flu F with
+Body rates: (p, q, r)_frd = (wx, -wy, -wz)_flu. SI units throughout. Attitudes: R_ned_frd = F R_zup_flu F with
 F = diag(1, -1, -1) (the same flip relates NED to NWU and FRD to FLU). Quaternions are (w, x, y, z)
 and rotate body vectors into the world frame.
 """
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+GRAVITY = 9.81  #: [m/s^2], the one value every part of skylap uses
 FLIP = np.diag([1.0, -1.0, -1.0])
 
 

@@ -25,8 +25,12 @@ MODE_NAMES = {(MAIN_MANUAL, 0): "MANUAL", (MAIN_POSCTL, 0): "POSCTL", (MAIN_OFFB
 RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
                 4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}
 RATES_AND_THRUST = 128  #: SET_ATTITUDE_TARGET type_mask: attitude ignored, rates + thrust used
+IGNORE_ROLL_PITCH_RATES = 0b11  #: type_mask bits a rate setpoint must leave clear
+IGNORE_YAW_RATE = 4
+FORCE_DISARM_MAGIC = 21196  #: MAV_CMD_COMPONENT_ARM_DISARM param2 that forces a disarm in flight
 COMPONENT_AUTOPILOT = 1
 COMPONENT_ONBOARD_COMPUTER = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+PX4_VERSION = 0x010F0000  #: AUTOPILOT_VERSION.flight_sw_version the SITL reports (1.15.0)
 
 
 @dataclass(frozen=True)
@@ -66,6 +70,20 @@ def mode_name(main: int, sub: int) -> str:
     return MODE_NAMES.get((main, sub if main == MAIN_AUTO else 0), f"mode {main}/{sub}")
 
 
+@dataclass(frozen=True)
+class VehicleSnapshot:
+    """What a vehicle's telemetry reports at one instant, in MAVLink's frames (local NED, body FRD)."""
+
+    time: float  #: the vehicle's clock [s] (time_boot_ms, time_usec)
+    pos: np.ndarray
+    vel: np.ndarray
+    quat: np.ndarray  #: (w, x, y, z), body FRD -> NED
+    rates: np.ndarray  #: body FRD [rad/s]
+    armed: bool
+    custom_mode: int
+    landed_state: int  #: MAV_LANDED_STATE_*
+
+
 class Codec:
     """Encoder/decoder for one link, identifying as ``system``/``component``."""
 
@@ -88,6 +106,44 @@ class Codec:
 
     def time_boot_ms(self) -> int:
         return int((time.monotonic() - self._boot) * 1000) & 0xFFFFFFFF
+
+    def telemetry(self, msg_id: int, snap: VehicleSnapshot) -> bytes:
+        """One streamed message of a PX4 quadrotor (ODOMETRY's velocity in body FRD, like PX4's)."""
+        mav, ms = self.mav, int(snap.time * 1000) & 0xFFFFFFFF
+        if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
+                mavlink.MAV_MODE_FLAG_SAFETY_ARMED if snap.armed else 0)
+            msg = mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, base,
+                                       snap.custom_mode, mavlink.MAV_STATE_ACTIVE if snap.armed
+                                       else mavlink.MAV_STATE_STANDBY)
+        elif msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+            msg = mav.attitude_quaternion_encode(ms, *snap.quat, *snap.rates)
+        elif msg_id == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            msg = mav.local_position_ned_encode(ms, *snap.pos, *snap.vel)
+        elif msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
+            msg = mav.attitude_encode(ms, *euler_of(snap.quat), *snap.rates)
+        elif msg_id == mavlink.MAVLINK_MSG_ID_ODOMETRY:
+            nan21 = [math.nan] * 21
+            msg = mav.odometry_encode(int(snap.time * 1e6), mavlink.MAV_FRAME_LOCAL_NED,
+                                      mavlink.MAV_FRAME_BODY_FRD, *snap.pos, list(snap.quat),
+                                      *(quat_to_rot(snap.quat).T @ snap.vel), *snap.rates, nan21,
+                                      nan21, 0, 0, 100)
+        elif msg_id == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
+            msg = mav.sys_status_encode(0, 0, 0, 500, 12000, -1, -1, 0, 0, 0, 0, 0, 0)
+        elif msg_id == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            msg = mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, snap.landed_state)
+        elif msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            msg = mav.autopilot_version_encode(0, PX4_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+                                               0, 0, 0)
+        elif msg_id == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+            msg = mav.home_position_encode(0, 0, 0, 0.0, 0.0, 0.0, [1, 0, 0, 0], 0.0, 0.0, 0.0)
+        else:
+            raise ValueError(f"no telemetry encoder for message id {msg_id}")
+        return self._pack(msg)
+
+    def command_ack(self, command: int, result: int, target_system: int, target_component: int) -> bytes:
+        return self._pack(self.mav.command_ack_encode(command, result, 0, 0, target_system,
+                                                      target_component))
 
     def heartbeat(self) -> bytes:
         return self._pack(self.mav.heartbeat_encode(
@@ -140,6 +196,13 @@ def position_of(msg) -> PositionNed | None:
             vel = np.full(3, np.nan) if degenerate else quat_to_rot(q) @ vel
         return PositionNed(np.array([msg.x, msg.y, msg.z]), vel)
     return None
+
+
+def euler_of(q) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) [rad], ZYX, of a quaternion body FRD -> NED (the ATTITUDE message's)."""
+    R = quat_to_rot(q)
+    return (math.atan2(R[2, 1], R[2, 2]), -math.asin(max(-1.0, min(1.0, R[2, 0]))),
+            math.atan2(R[1, 0], R[0, 0]))
 
 
 def attitude_of(msg) -> np.ndarray | None:

@@ -2,8 +2,9 @@
 
 Keys live under ``skylap/<vehicle>/``: ``plan`` (each published replan: per-axis switching times
 and a sampled polyline), ``state`` (estimate and command, decimated), ``status`` (mode, loop
-statistics), ``learning`` (per-lap statistics) and ``target`` (subscribed by the service: a new
-target is flown at once). Every payload is a JSON object with ``"schema": SCHEMA`` and ``"kind"``;
+statistics), ``learning`` (per-lap statistics), ``target`` (subscribed by the service: a new
+target is flown at once) and ``ack`` (the service's answer to each target: accepted, or rejected
+with the reason). Every payload is a JSON object with ``"schema": SCHEMA`` and ``"kind"``;
 positions are local NED metres. This module builds and checks payloads; it opens no session.
 """
 
@@ -14,7 +15,7 @@ import math
 from typing import Any, Iterable
 
 SCHEMA = 1
-TOPICS = ("plan", "state", "status", "learning", "target")
+TOPICS = ("plan", "state", "status", "learning", "target", "ack")
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 

@@ -24,7 +24,7 @@ all configurable in :class:`CoreConfig`:
 
 Heading: body rate wz holds the commanded heading (proportional, limited to omega_z_max).
 
-Failsafes (defined safe behaviour, with the reason in :attr:`Output.failsafe`): a missing, stale
+Failsafes (defined safe behaviour, with the :class:`FailsafeReason` in :attr:`Output.failsafe`): a missing, stale
 or non-finite estimate, or a plan that fails the verifier, commands level attitude at hover
 thrust (from the last good attitude, or zero rates if none); the shell requests HOLD/LAND when a
 failsafe lasts longer than its grace period. Frames are the planning frames: z-up world (NWU) and
@@ -37,6 +37,7 @@ import bisect
 import logging
 import math
 from dataclasses import dataclass, field, replace
+from enum import StrEnum
 
 import numpy as np
 
@@ -133,14 +134,41 @@ class CoreConfig:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value}")
 
 
+class CoreMode(StrEnum):
+    """What produced a tick's command."""
+
+    PLAN = "plan"  #: the replanning law (look-ahead on this tick's plan)
+    TERMINAL = "terminal"  #: the terminal controller tracking the frozen plan
+    TRACK = "track"  #: a tracking controller on a periodic reference (:mod:`service.laps`)
+    FAILSAFE = "failsafe"  #: level attitude at hover thrust
+
+
+class FailsafeReason(StrEnum):
+    NO_ESTIMATE = "no estimate"
+    NONFINITE = "non-finite estimate"
+    STALE = "estimate stale"
+    NO_TARGET = "no target"
+    REPLAN_FAILED = "replanning failed"
+    UNVERIFIED = "plan failed verification"
+
+
+@dataclass(frozen=True)
+class Failsafe:
+    reason: FailsafeReason
+    detail: str = ""
+
+    def __str__(self) -> str:
+        return f"{self.reason.value} ({self.detail})" if self.detail else self.reason.value
+
+
 @dataclass(frozen=True)
 class Output:
     """One tick: the command and what produced it."""
 
     command: RateThrustCommand
-    mode: str  #: "plan", "terminal" or "failsafe"
-    plan: Plan | None = None  #: the plan made this tick (mode "plan")
-    failsafe: str | None = None  #: the reason, in mode "failsafe"
+    mode: CoreMode
+    plan: Plan | None = None  #: the plan made this tick (mode PLAN)
+    failsafe: Failsafe | None = None  #: why, in mode FAILSAFE
 
 
 def _rotation(body_rates: np.ndarray, dt: float) -> np.ndarray:
@@ -236,17 +264,17 @@ class FlightCore:
     def step(self, estimate: Estimate | None, t: float) -> Output:
         """One tick at time ``t``: the command to send now."""
         cfg = self.config
-        reason = None
+        failsafe = None
         if estimate is None:
-            reason = "no estimate"
+            failsafe = Failsafe(FailsafeReason.NO_ESTIMATE)
         elif not estimate.finite():
-            reason = "non-finite estimate"
+            failsafe = Failsafe(FailsafeReason.NONFINITE)
         elif t - estimate.time > cfg.stale_after:
-            reason = f"estimate stale ({t - estimate.time:.3f} s old)"
+            failsafe = Failsafe(FailsafeReason.STALE, f"{t - estimate.time:.3f} s old")
         elif self.target is None:
-            reason = "no target"
-        if reason is not None:
-            return self._record(t, Output(self.hover_command(), "failsafe", failsafe=reason))
+            failsafe = Failsafe(FailsafeReason.NO_TARGET)
+        if failsafe is not None:
+            return self._record(t, self.failsafe_output(failsafe))
         self._last_attitude = estimate.attitude
         if self.heading is None:
             self.heading = heading_of(estimate.attitude)
@@ -262,17 +290,18 @@ class FlightCore:
         dt = 0.0 if self._last_time is None else min(t - self._last_time, 0.1)
         self._last_time = t
         if self._terminal:
-            return self._record(t, Output(self._terminal_command(state, t, R, dt), "terminal"))
+            return self._record(t, Output(self._terminal_command(state, t, R, dt), CoreMode.TERMINAL))
         try:
             plan = self._replan(state, t)
         except (InitialStateError, ValueError) as exc:
             log.warning("replanning failed: %s", exc)
-            return self._record(t, Output(self.hover_command(), "failsafe",
-                                          failsafe=f"replanning failed: {exc}"))
+            return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.REPLAN_FAILED, str(exc))))
         if plan is None:
-            return self._record(t, Output(self.hover_command(), "failsafe",
-                                          failsafe="plan failed verification"))
-        return self._record(t, Output(self._plan_command(plan, R), "plan", plan=plan))
+            return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.UNVERIFIED)))
+        return self._record(t, Output(self._plan_command(plan, R), CoreMode.PLAN, plan=plan))
+
+    def failsafe_output(self, failsafe: Failsafe) -> Output:
+        return Output(self.hover_command(), CoreMode.FAILSAFE, failsafe=failsafe)
 
     # -- parts ----------------------------------------------------------------------------------
 

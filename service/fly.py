@@ -40,7 +40,34 @@ async def fly_waypoints(service: Service, waypoints_ned, settings: FlySettings |
     waypoints = [np.asarray(w, dtype=float) for w in waypoints_ned]
     if not service.engaged:
         await service.engage()
+    first_plan: list[tuple[float, float]] = []  # (tick time, duration) of the mission's first plan
+
+    def observe(now: float, est, out) -> None:
+        if out.plan is not None and not first_plan and service.engaged:
+            first_plan.append((now, out.plan.duration))
+
     service.set_mission_ned(waypoints)
+    service.tick_observers.append(observe)
+    try:
+        summary = await _fly(service, waypoints, s, say, first_plan)
+    finally:
+        service.tick_observers.remove(observe)
+    if s.land and service.engaged:
+        say("  landing")
+        await service.hand_back("mission complete", "land")
+        deadline = time.monotonic() + 30.0
+        while service.vehicle_armed and time.monotonic() < deadline:
+            await asyncio.sleep(0.1)
+        say("  landed and disarmed" if not service.vehicle_armed else "  still armed after 30 s")
+    summary["loop"] = {k: service.stats.summary()[k] for k in (
+        "rate_hz", "period_jitter_p99_ms", "latency_p99_ms", "compute_p99_ms", "ticks",
+        "missed_deadlines")}
+    return summary
+
+
+async def _fly(service: Service, waypoints: list[np.ndarray], s: FlySettings, say,
+               first_plan: list[tuple[float, float]]) -> dict:
+    """Until arrival (then the hold) or the timeout; the summary without the loop figures."""
     say(f"flying {len(waypoints)} waypoint(s): " + " -> ".join(
         ",".join(f"{v:g}" for v in w) for w in waypoints))
     goal = waypoints[-1]
@@ -66,10 +93,10 @@ async def fly_waypoints(service: Service, waypoints_ned, settings: FlySettings |
         elif time.monotonic() - last_said > 1.0:
             last_said = time.monotonic()
             say(f"  {to_go:6.2f} m to the current waypoint, {np.linalg.norm(vel):4.1f} m/s")
-    summary = {"reached": arrived_at is not None,
-               "first_plan_duration_s": service.first_plan_duration,
-               "flight_time_s": (arrived_at - service.first_plan_time)
-               if arrived_at is not None and service.first_plan_time is not None else None}
+    plan_time, plan_duration = first_plan[0] if first_plan else (None, None)
+    summary = {"reached": arrived_at is not None, "first_plan_duration_s": plan_duration,
+               "flight_time_s": arrived_at - plan_time
+               if arrived_at is not None and plan_time is not None else None}
     if arrived_at is None:
         reason = service.handed_back or f"not within {s.arrive_radius} m / {s.arrive_speed} m/s " \
                                         f"of the last waypoint after {s.timeout:.0f} s"
@@ -82,16 +109,6 @@ async def fly_waypoints(service: Service, waypoints_ned, settings: FlySettings |
         say(f"  hold: error {summary['final_pos_error_m'] * 1000:.0f} mm, "
             f"RMS speed {summary['hold']['rms_speed_mps']:.3f} m/s, "
             f"RMS rates {summary['hold']['rms_rates_radps']:.2f} rad/s")
-    if s.land and service.engaged:
-        say("  landing")
-        await service.hand_back("mission complete", "land")
-        deadline = time.monotonic() + 30.0
-        while service.vehicle_armed and time.monotonic() < deadline:
-            await asyncio.sleep(0.1)
-        say("  landed and disarmed" if not service.vehicle_armed else "  still armed after 30 s")
-    summary["loop"] = {k: service.stats.summary()[k] for k in (
-        "rate_hz", "period_jitter_p99_ms", "latency_p99_ms", "compute_p99_ms", "ticks",
-        "missed_deadlines")}
     return summary
 
 
@@ -125,7 +142,7 @@ async def fly_laps(service: Service, runner, timeout: float, land: bool = True,
     say = progress or (lambda text: None)
     if not service.engaged:
         await service.engage()
-    service.controller = runner
+    service.set_controller(runner)
     started = time.monotonic()
     try:
         while not runner.done and service.engaged and time.monotonic() - started < timeout:
@@ -138,4 +155,4 @@ async def fly_laps(service: Service, runner, timeout: float, land: bool = True,
     finally:
         if service.engaged:
             await service.hand_back("laps complete", "land" if land else "hold")
-        service.controller = service.core
+        service.set_controller(None)

@@ -24,12 +24,13 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, field
+from enum import Enum
 from typing import Callable
 
 import numpy as np
 
 from .control.position import TrackingGains, heading_of, track
-from .core import CoreConfig, Estimate, FlightCore, Output, RateThrustCommand
+from .core import CoreConfig, CoreMode, Estimate, FlightCore, Output, RateThrustCommand
 from .learning.fourier import synthesise
 from .learning.ilc import FourierILC
 from .missions.periodic import Periodic
@@ -60,11 +61,35 @@ class LapSettings:
             raise ValueError("lead_in, max_rms, max_peak must be > 0 and blend >= 0")
 
 
+class Phase(Enum):
+    """The lap protocol's phases (module docstring)."""
+
+    APPROACH = "approach"
+    TRACK = "track"  #: lead-in, laps and repeatability laps
+    HOVER = "hover"
+
+
+class LapRole(Enum):
+    """What one lap of the protocol is for."""
+
+    SETTLE = "settle"  #: after a change of correction: not measured
+    MEASURE = "measure"  #: measured, more laps of the iteration follow
+    UPDATE = "update"  #: the iteration's last measured lap: the update follows
+    REPEAT = "repeat"  #: a frozen repeatability lap
+    END = "end"
+
+
+class LapKind(Enum):
+    LEARNING = "learning"  #: a measured iteration, followed by an update
+    FROZEN = "frozen"  #: a repeatability lap, corrections frozen (Sec. 4.3)
+
+
 @dataclass
 class LapResult:
     """One measured iteration (or frozen lap): its error samples and statistics."""
 
-    iteration: int  #: learning iteration; -1 for a repeatability lap
+    kind: LapKind
+    iteration: int  #: index among the laps of its kind
     speed: float
     rms_m: float
     peak_m: float
@@ -85,7 +110,7 @@ class LapRunner:
         self.gains = gains or TrackingGains()
         self.hover = FlightCore(core_config)
         self.on_lap = on_lap
-        self.phase_name = "approach"
+        self.phase = Phase.APPROACH
         self.results: list[LapResult] = []
         self.aborted: str | None = None
         self.heading: float | None = None
@@ -105,50 +130,50 @@ class LapRunner:
 
     @property
     def done(self) -> bool:
-        return self.phase_name == "hover"
+        return self.phase is Phase.HOVER
 
-    def _lap_role(self, lap: int) -> str:
+    def _lap_role(self, lap: int) -> LapRole:
         """What lap number ``lap`` (0-based, counted from the end of the lead-in) is for."""
         s = self.settings
         cycle = s.settle_laps + s.measure_laps
         learning_laps = s.laps * cycle
         if lap < learning_laps:
             if lap % cycle < s.settle_laps:
-                return "settle"
-            return "update" if lap % cycle == cycle - 1 else "measure"
+                return LapRole.SETTLE
+            return LapRole.UPDATE if lap % cycle == cycle - 1 else LapRole.MEASURE
         lap -= learning_laps
         if s.repeatability and lap < s.settle_laps + s.repeatability:
-            return "repeat" if lap >= s.settle_laps else "settle"
-        return "end"
+            return LapRole.REPEAT if lap >= s.settle_laps else LapRole.SETTLE
+        return LapRole.END
 
     # -- the core step ------------------------------------------------------------------------
 
     def step(self, estimate: Estimate | None, t: float) -> Output:
-        if self.phase_name in ("approach", "hover") or estimate is None or not estimate.finite():
-            if self.phase_name == "track" and (estimate is None or not estimate.finite()):
+        if self.phase is not Phase.TRACK or estimate is None or not estimate.finite():
+            if self.phase is Phase.TRACK and (estimate is None or not estimate.finite()):
                 self._stop("estimate lost during laps")
             out = self.hover.step(estimate, t)
-            if self.phase_name == "approach" and out.mode == "terminal" and estimate is not None:
+            if self.phase is Phase.APPROACH and out.mode is CoreMode.TERMINAL and estimate is not None:
                 self._settled_since = self._settled_since if self._settled_since is not None else t
                 if t - self._settled_since > 1.0:
                     self._start_laps(estimate, t)
-            elif self.phase_name == "approach":
+            elif self.phase is Phase.APPROACH:
                 self._settled_since = None
             return out
         return self._track(estimate, t)
 
     def _start_laps(self, estimate: Estimate, t: float) -> None:
-        self.phase_name, self._lead_start, self._last_t = "track", t, t
+        self.phase, self._lead_start, self._last_t = Phase.TRACK, t, t
         self.heading = heading_of(estimate.attitude)
         log.info("start of %s laps at speed %.2f", self.mission.name, self.ilc.speed)
 
     def _stop(self, reason: str | None) -> None:
-        if self.phase_name == "hover":
+        if self.phase is Phase.HOVER:
             return
         self.aborted = reason
         if reason:
             log.error("learning stopped: %s; holding", reason)
-        self.phase_name = "hover"
+        self.phase = Phase.HOVER
 
     def _track(self, est: Estimate, t: float) -> Output:
         s = self.settings
@@ -169,7 +194,7 @@ class LapRunner:
             self._bookkeeping(est, ref[0])
         command = RateThrustCommand(rates, thrust)
         self.hover.remember(t, command)  # so the hover core can take over at any time
-        return Output(command, "track")
+        return Output(command, CoreMode.TRACK)
 
     def _correction(self, phase: float) -> np.ndarray:
         """u(phase), with a fresh update blended in rather than stepping the set point."""
@@ -192,27 +217,28 @@ class LapRunner:
         if lap != self._lap:
             self._finish_lap(self._lap_role(self._lap))
             self._lap = lap
-            if self._lap_role(lap) == "end":
+            if self._lap_role(lap) is LapRole.END:
                 self._stop(None)
-        if self.phase_name == "hover":
+        if self.phase is Phase.HOVER:
             self.hover.set_target(est.pos)
             return
-        if self._lap_role(lap) in ("measure", "update", "repeat") and est.time != self._last_estimate_time:
+        if self._lap_role(lap) in (LapRole.MEASURE, LapRole.UPDATE, LapRole.REPEAT) and est.time != self._last_estimate_time:
             self._last_estimate_time = est.time
             self._samples.append((self._phase % T, est.pos - ref, est.pos.copy()))
 
-    def _finish_lap(self, role: str) -> None:
+    def _finish_lap(self, role: LapRole) -> None:
         """At a lap boundary: a repeatability lap or the last measured lap of an iteration
         becomes a :class:`LapResult` (and, for the latter, a learning update)."""
-        if role == "measure":
+        if role is LapRole.MEASURE:
             return  # keep collecting: the iteration's last measured lap closes it
-        if role not in ("update", "repeat") or not self._samples:
+        if role not in (LapRole.UPDATE, LapRole.REPEAT) or not self._samples:
             self._samples = []
             return
         phase = np.array([x[0] for x in self._samples])
         error = np.array([x[1] for x in self._samples])
         norms = np.linalg.norm(error, axis=1)
-        result = LapResult(len([r for r in self.results if r.iteration >= 0]) if role == "update" else -1,
+        kind = LapKind.LEARNING if role is LapRole.UPDATE else LapKind.FROZEN
+        result = LapResult(kind, len([r for r in self.results if r.kind is kind]),
                            self.ilc.speed, float(np.sqrt(np.mean(norms**2))), float(norms.max()),
                            phase, error, np.array([x[2] for x in self._samples]))
         self._samples = []
@@ -223,13 +249,13 @@ class LapRunner:
             if self.on_lap is not None:
                 self.on_lap(result)  # after the update, so a saved state includes it
 
-    def _learn(self, role: str, result: LapResult) -> None:
+    def _learn(self, role: LapRole, result: LapResult) -> None:
         if result.rms_m > self.settings.max_rms or result.peak_m > self.settings.max_peak:
             self._stop(f"lap error RMS {result.rms_m:.2f} m / peak {result.peak_m:.2f} m beyond the "
                        f"bounds {self.settings.max_rms} / {self.settings.max_peak} m")
             return
         phase, error = result.phase, result.error
-        if role == "update":
+        if role is LapRole.UPDATE:
             self._previous, self._blend_start = self.ilc.coefficients.copy(), self._last_t
             self.ilc.update(phase, error)
             self._iterations_at_speed += 1
@@ -245,7 +271,7 @@ class LapRunner:
 def repeatability(results: list[LapResult], period: float, grid: int = 200) -> float:
     """Paper IV Sec. 4.3: the mean over frozen laps of each lap's RMS deviation from the mean lap,
     on a common phase grid."""
-    laps = [r for r in results if r.iteration < 0]
+    laps = [r for r in results if r.kind is LapKind.FROZEN]
     if len(laps) < 2:
         return float("nan")
     phase = np.linspace(0.0, period, grid, endpoint=False)

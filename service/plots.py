@@ -9,6 +9,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from protocol.frames import zup_to_ned  # noqa: E402
+from service.laps import LapKind  # noqa: E402
 
 
 def plot_plan(plan, path: str) -> None:
@@ -86,8 +87,8 @@ def plot_flight(track_ned: np.ndarray, plans, path: str) -> None:
 def plot_learning(results, mission, ilc, path: str) -> None:
     """RMS error per lap on a log scale (Paper IV Figs. 6-7) and a top view of the first and the
     last measured lap with the reference and the learnt set point (Fig. 4)."""
-    learnt = [r for r in results if r.iteration >= 0]
-    frozen = [r for r in results if r.iteration < 0]
+    learnt = [r for r in results if r.kind is LapKind.LEARNING]
+    frozen = [r for r in results if r.kind is LapKind.FROZEN]
     fig, (left, right) = plt.subplots(1, 2, figsize=(13, 5))
     if learnt:
         left.semilogy([r.iteration for r in learnt], [r.rms_m for r in learnt], "o-", label="learning")

@@ -13,7 +13,7 @@ switched off on its own through :class:`PlantConfig`:
   ``gust_tau``);
 * ground contact: no sinking below z = 0; horizontal friction; ``landed`` while resting there.
 
-Estimate noise, latency and command loss belong to the link and live in :mod:`sitl.vehicle`.
+Estimate noise, latency and command loss belong to the link and live in :mod:`sitl.link`.
 Deterministic for a given seed; ``step`` is pure fast-time stepping, no clock, no sockets.
 """
 
@@ -23,11 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from protocol.frames import quat_multiply, quat_to_rot
+from protocol.frames import GRAVITY, quat_multiply, quat_to_rot
 
 from .ratecontrol import Airframe, RateController
-
-GRAVITY = 9.81
 
 
 @dataclass(frozen=True)

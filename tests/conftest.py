@@ -1,4 +1,76 @@
-import os
-import sys
+"""Fixtures shared by the tests: the SITL in a thread or in its own process, free ports, the CLI.
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+Tests marked ``realtime`` fly against the wall clock (the SITL and the daemon in real time); the
+Makefile runs them in a phase of their own, after the parallel phase, so they never share the
+two cores with CPU-heavy tests.
+"""
+
+import asyncio
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from protocol.mavlink import mode_of
+from service.harness import loopback_ports, running_sitl
+from sitl.endpoint import VehicleEndpoint
+from sitl.vehicle import VehicleConfig
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "realtime: flies in real time against the wall clock "
+                                       "(run in a serial phase: make test)")
+
+
+@pytest.fixture
+def sitl_endpoint():
+    """The SITL endpoint on free loopback ports, in a thread of this process (its state readable)."""
+    endpoint = VehicleEndpoint(VehicleConfig(**loopback_ports()))
+    loop = asyncio.new_event_loop()
+    thread = threading.Thread(target=loop.run_until_complete, args=(endpoint.run(),), daemon=True)
+    thread.start()
+    try:
+        yield endpoint
+    finally:
+        loop.call_soon_threadsafe(endpoint.stop)
+        thread.join(timeout=5)
+
+
+class Sitl:
+    """``skylap sitl`` in its own process, with helpers that read its modes from the GCS link."""
+
+    def __init__(self, process):
+        self.process, self.gcs, self.ports = process, process.gcs, process.ports
+        self.connect = process.connect
+
+    def mode(self, timeout=3.0):
+        hb = self.gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=timeout)
+        return mode_of(hb.custom_mode) if hb is not None else None
+
+    def wait_mode(self, wanted, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.mode() == wanted:
+                return True
+        return False
+
+    def command(self, command, *params):
+        params = list(params) + [0.0] * (7 - len(params))
+        self.gcs.mav.command_long_send(1, 1, command, 0, *params)
+
+
+@pytest.fixture
+def sitl():
+    with running_sitl() as process:
+        yield Sitl(process)
+
+
+@pytest.fixture
+def skylap():
+    """Run ``skylap ARGS...`` in a subprocess; the CompletedProcess."""
+    def run(*args, timeout=120):
+        return subprocess.run([sys.executable, "-m", "service.cli", *args], capture_output=True,
+                              text=True, timeout=timeout)
+    return run

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-G = 9.81
+from protocol.frames import GRAVITY as G
 
 
 def heading_of(R: np.ndarray) -> float:
@@ -44,7 +44,7 @@ class TrackingGains:
     rate_max: float = 10.0  #: [rad/s] body-rate command limit (the airframe's)
 
     def __post_init__(self) -> None:
-        if not 0 < self.thrust_min < 9.81 < self.thrust_max:
+        if not 0 < self.thrust_min < G < self.thrust_max:
             raise ValueError(f"need 0 < thrust_min < g < thrust_max, got {self.thrust_min}, {self.thrust_max}")
         for name in ("tau_xy", "zeta_xy", "tau_z", "zeta_z", "tau_rp", "heading_gain"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-G = 9.81
+from protocol.frames import GRAVITY as G
 
 
 @dataclass(frozen=True)

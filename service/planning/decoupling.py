@@ -48,6 +48,8 @@ from enum import Enum
 import numpy as np
 from numba import njit
 
+from protocol.frames import GRAVITY
+
 from .axis import AccelBound
 
 
@@ -71,7 +73,7 @@ class VehicleLimits:
     a_max: float = 20.0
     omega_xy_max: float = 10.0
     omega_z_max: float = 3.0
-    g: float = 9.81
+    g: float = GRAVITY
 
     def __post_init__(self) -> None:
         for name in ("a_min", "a_max", "omega_xy_max", "omega_z_max", "g"):

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from sitl.plant import GRAVITY, Plant, PlantConfig, PlantState
+from protocol.frames import GRAVITY
+from sitl.plant import Plant, PlantConfig, PlantState
 
 CALM = dict(wind=(0.0, 0.0, 0.0), gust_std=0.0)
 

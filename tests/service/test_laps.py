@@ -8,10 +8,9 @@ import sys
 import numpy as np
 
 from service.control.position import TrackingGains
-from service.laps import LapRunner, LapSettings, LearningSetup, build_learner, repeatability
-from sitl.fasttime import fly, hovering_vehicle
-from sitl.vehicle import VehicleConfig
-from tests.test_service_e2e import ROOT
+from service.laps import LapKind, LapRunner, LapSettings, LearningSetup, build_learner, repeatability
+from service.fasttime import fly
+from sitl.vehicle import SimVehicle, VehicleConfig
 
 
 def _run(setup, settings, seed=0):
@@ -19,7 +18,7 @@ def _run(setup, settings, seed=0):
     mission, ilc = build_learner(setup, gains, np.array([0.0, 0.0, 5.0]))
     runner = LapRunner(mission, ilc, settings, gains)
     config = VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed))
-    vehicle = hovering_vehicle(config, (0.0, 0.0, -5.0))
+    vehicle = SimVehicle.hovering(config, (0.0, 0.0, -5.0))
     laps = settings.laps * (settings.settle_laps + settings.measure_laps) + settings.repeatability + 3
     fly(runner, vehicle, 15.0 + laps * mission.nominal_period / setup.speed,
         on_tick=lambda t, out: runner.done)
@@ -30,8 +29,8 @@ def test_figure_eight_at_0_7_learns_to_the_repeatability_limit_without_drift():
     """Paper IV Sec. 4.3 with the default settings (order 10, full model, schedule (38))."""
     runner, mission, _ = _run(LearningSetup(), LapSettings(laps=10, repeatability=5))
     assert runner.aborted is None and runner.done
-    learnt = [r.rms_m for r in runner.results if r.iteration >= 0]
-    frozen = [r.rms_m for r in runner.results if r.iteration < 0]
+    learnt = [r.rms_m for r in runner.results if r.kind is LapKind.LEARNING]
+    frozen = [r.rms_m for r in runner.results if r.kind is LapKind.FROZEN]
     assert len(learnt) == 10 and len(frozen) == 5
     assert learnt[0] > 1.0  # the first lap flies no correction: about 1.4 m RMS
     limit = repeatability(runner.results, mission.nominal_period)
@@ -67,16 +66,16 @@ def test_fly_lap_cli_fast_time_json_and_resume(tmp_path):
     store = tmp_path / "learning.json"
     args = [sys.executable, "-m", "service.cli", "fly", "lap", "circle", "--laps", "3", "--order", "4",
             "--fast-time", "--json", "--store", str(store), "--measure-laps", "1"]
-    first = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    first = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert first.returncode == 0, first.stderr[-2000:]
     summary = json.loads(first.stdout.strip().splitlines()[-1])
     rms = [lap["rms_m"] for lap in summary["laps"]]
     assert len(rms) == 3 and rms[2] < rms[1] < rms[0] and summary["laps"][0]["speed"] == 0.7
     second = subprocess.run(args[:-4] + ["--laps", "1", "--json", "--store", str(store), "--measure-laps", "1"],
-                            cwd=ROOT, capture_output=True, text=True, timeout=300)
+                            capture_output=True, text=True, timeout=300)
     assert "resumed at speed 0.7, iteration 3" in second.stderr
     resumed = json.loads(second.stdout.strip().splitlines()[-1])["laps"][0]["rms_m"]
     assert resumed < 0.5 * rms[0]  # flies the saved correction, not zero
     store.write_text(store.read_text()[:-30])  # corrupt it
-    third = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    third = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert third.returncode == 2 and "--fresh" in third.stderr

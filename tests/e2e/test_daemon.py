@@ -19,66 +19,14 @@ from protocol import monitor
 from protocol.mavlink import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER, mode_of
 from service.daemon import Service, ServiceConfig
 from service.fly import FlySettings, fly_waypoints
-from sitl.vehicle import loopback_ports
+from service.harness import free_tcp_port
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class SitlProcess:
-    """``skylap sitl`` in its own process (its own GIL, like PX4 SITL) on free ports."""
-
-    def __init__(self, tmp_path):
-        self.ports = loopback_ports()
-        config = tmp_path / "sitl.toml"
-        config.write_text("[vehicle]\n" + "".join(f"{k} = {v}\n" for k, v in self.ports.items()))
-        self.proc = subprocess.Popen([sys.executable, "-m", "service.cli", "sitl", "--config", str(config)],
-                                     cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        self.gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.ports['gcs_remote_port']}",
-                                              source_system=255, source_component=190)
-        assert self.gcs.wait_heartbeat(timeout=20) is not None, "SITL did not start"
-
-    @property
-    def connect(self) -> str:
-        return f"udpin:127.0.0.1:{self.ports['offboard_remote_port']}"
-
-    def mode(self, timeout=3.0):
-        hb = self.gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=timeout)
-        return mode_of(hb.custom_mode) if hb is not None else None
-
-    def wait_mode(self, wanted, timeout):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.mode() == wanted:
-                return True
-        return False
-
-    def inject_position_failure(self, kind):
-        self.gcs.mav.command_long_send(1, 1, mavlink.MAV_CMD_INJECT_FAILURE, 0,
-                                       mavlink.FAILURE_UNIT_SENSOR_GPS, kind, 0, 0, 0, 0, 0)
-
-    def close(self):
-        self.gcs.close()
-        self.proc.terminate()
-        self.proc.wait(timeout=10)
-
-
-@pytest.fixture
-def sitl(tmp_path):
-    process = SitlProcess(tmp_path)
-    yield process
-    process.close()
+pytestmark = pytest.mark.realtime
 
 
 def _service(sitl, tmp_path, **overrides) -> Service:
-    zport = free_tcp_port()
     config = ServiceConfig(connect=sitl.connect, log_dir=str(tmp_path / "logs"),
-                           zenoh_listen=(f"tcp/127.0.0.1:{zport}",), **overrides)
+                           zenoh_listen=(f"tcp/127.0.0.1:{free_tcp_port()}",), **overrides)
     return Service(config)
 
 
@@ -175,7 +123,7 @@ async def test_lost_or_nan_estimates_hand_the_vehicle_back_in_hold(sitl, tmp_pat
         await service.wait_vehicle()
         await fly_waypoints(service, [(0, 0, -3)], FlySettings(hold=0.5, land=False))
         assert service.engaged
-        sitl.inject_position_failure(fault)
+        sitl.command(mavlink.MAV_CMD_INJECT_FAILURE, mavlink.FAILURE_UNIT_SENSOR_GPS, fault)
         deadline = time.monotonic() + 5
         while service.handed_back is None and time.monotonic() < deadline:
             await asyncio.sleep(0.05)
@@ -192,7 +140,7 @@ def _serve(sitl, tmp_path, zport):
     return subprocess.Popen(
         [sys.executable, "-m", "service.cli", "serve", "--connect", sitl.connect, "--mission", "0,0,-3",
          "--log-dir", str(tmp_path / "logs"), "--zenoh-listen", f"tcp/127.0.0.1:{zport}"],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
@@ -219,11 +167,9 @@ def test_stopping_the_daemon_hands_back(sitl, tmp_path, sig):
         assert elapsed >= 0.9  # only the loss rule (COM_OF_LOSS_T = 1 s) switched it
 
 
-def test_fly_goto_cli_json_summary(sitl, tmp_path):
-    out = subprocess.run(
-        [sys.executable, "-m", "service.cli", "fly", "goto", "0,0,-3", "2,-1,-3", "--connect", sitl.connect,
-         "--json", "--hold", "2", "--no-land", "--log-dir", str(tmp_path / "logs"), "--no-zenoh"],
-        cwd=ROOT, capture_output=True, text=True, timeout=90)
+def test_fly_goto_cli_json_summary(sitl, tmp_path, skylap):
+    out = skylap("fly", "goto", "0,0,-3", "2,-1,-3", "--connect", sitl.connect, "--json", "--hold", "2",
+                 "--no-land", "--log-dir", str(tmp_path / "logs"), "--no-zenoh", timeout=90)
     assert out.returncode == 0, out.stderr[-2000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["reached"] and summary["final_pos_error_m"] < 0.1
@@ -233,17 +179,16 @@ def test_fly_goto_cli_json_summary(sitl, tmp_path):
     assert sitl.wait_mode((MAIN_AUTO, SUB_LOITER), 3)  # --no-land: handed back in HOLD
 
 
-def test_fly_lap_over_udp_with_the_daemon_learns(sitl, tmp_path):
+def test_fly_lap_over_udp_with_the_daemon_learns(sitl, tmp_path, skylap):
     """The real daemon flies laps against the SITL process; learning messages arrive on zenoh."""
     zport = free_tcp_port()
     messages: list = []
     session, _ = _subscriber(f"tcp/127.0.0.1:{zport}", "learning", messages)
     try:
-        out = subprocess.run(
-            [sys.executable, "-m", "service.cli", "fly", "lap", "circle", "--laps", "5", "--speed", "0.7",
-             "--order", "4", "--measure-laps", "1", "--connect", sitl.connect, "--json", "--no-store",
-             "--no-land", "--log-dir", str(tmp_path / "logs"), "--zenoh-listen", f"tcp/127.0.0.1:{zport}"],
-            cwd=ROOT, capture_output=True, text=True, timeout=180)
+        out = skylap("fly", "lap", "circle", "--laps", "5", "--speed", "0.7", "--order", "4",
+                     "--measure-laps", "1", "--connect", sitl.connect, "--json", "--no-store", "--no-land",
+                     "--log-dir", str(tmp_path / "logs"), "--zenoh-listen", f"tcp/127.0.0.1:{zport}",
+                     timeout=180)
     finally:
         session.close()
     assert out.returncode == 0, out.stderr[-3000:]
@@ -258,7 +203,9 @@ def test_fly_lap_over_udp_with_the_daemon_learns(sitl, tmp_path):
     np.testing.assert_allclose([m["rms_m"] for m in received], rms)
 
 
-async def test_daemon_survives_malformed_and_foreign_traffic(sitl, tmp_path):
+async def test_daemon_ignores_every_other_sender_once_bound(sitl, tmp_path):
+    """Garbage, NaN or degenerate estimates and heartbeats of other systems, all from another
+    address: dropped before decoding, counted, and the estimate and the binding untouched."""
     service = _service(sitl, tmp_path, zenoh=False)
     await service.start()
     try:
@@ -267,8 +214,7 @@ async def test_daemon_survives_malformed_and_foreign_traffic(sitl, tmp_path):
         spoof = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
         other = mavlink.MAVLink(None, srcSystem=42, srcComponent=1)
         nan = float("nan")
-        datagrams = [b"\xfe\x09garbage", b"", bytes(range(256)),
-                     # The SITL streams ODOMETRY, so that is what the service reads estimates from.
+        datagrams = [b"\xfe\x09garbage", bytes(range(256)),
                      spoof.odometry_encode(0, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
                                            nan, 0, 0, [1, 0, 0, 0], 0, 0, 0, 0, 0, 0, [nan] * 21,
                                            [nan] * 21, 0, 0, 100).pack(spoof),
@@ -285,6 +231,42 @@ async def test_daemon_survives_malformed_and_foreign_traffic(sitl, tmp_path):
     finally:
         await service.stop()
     assert alive and est is not None and est.finite()
-    assert service.counters["bad_data"] >= 5  # at least the five framed-but-broken datagrams
-    assert service.counters["estimates_rejected_nonfinite"] >= 10
-    assert service.counters["other_systems"] >= 5 and service.target_system == 1
+    assert service.counters["other_addresses"] == 5 * len(datagrams)
+    assert "estimates_rejected_nonfinite" not in service.counters
+    assert service.target_system == 1
+
+
+async def test_spoofed_estimates_and_heartbeats_do_not_move_the_vehicle(sitl, tmp_path):
+    """Issue 18's attacks from another address while the vehicle holds: ODOMETRY with the
+    vehicle's own ids 3 m off the truth, and heartbeats saying HOLD. The daemon keeps flying and
+    the vehicle stays within 0.1 m of its target."""
+    service = _service(sitl, tmp_path, zenoh=False)
+    await service.start()
+    goal = np.array([0.0, 0.0, -3.0])
+    try:
+        await service.wait_vehicle()
+        await fly_waypoints(service, [goal], FlySettings(hold=1.0, land=False))
+        port = int(sitl.connect.rsplit(":", 1)[1])
+        spoof = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        nan = float("nan")
+        worst = 0.0
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for k in range(100):  # 2 s at 50 Hz
+                lie = spoof.odometry_encode(k * 20000, mavlink.MAV_FRAME_LOCAL_NED,
+                                            mavlink.MAV_FRAME_BODY_FRD, 3.0, 0, -3.0, [1, 0, 0, 0],
+                                            0, 0, 0, 0, 0, 0, [nan] * 21, [nan] * 21, 0, 0, 100)
+                hold = spoof.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
+                                              mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                                              | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+                                              (MAIN_AUTO << 16) | (SUB_LOITER << 24), 4)
+                s.sendto(lie.pack(spoof), ("127.0.0.1", port))
+                s.sendto(hold.pack(spoof), ("127.0.0.1", port))
+                await asyncio.sleep(0.02)
+                truth = -np.array([-1, 1, 1]) * service.estimate().pos  # z-up -> NED
+                worst = max(worst, float(np.linalg.norm(truth - goal)))
+        engaged = service.engaged
+    finally:
+        await service.stop()
+    assert engaged and service.handed_back is not None and "stopping" in service.handed_back
+    assert worst < 0.1, worst
+    assert service.counters["other_addresses"] >= 190

@@ -1,23 +1,29 @@
-"""Fast-time harness: the SITL vehicle and a :class:`service.core.FlightCore`, no sockets.
+"""Fast-time harness: the SITL vehicle and a :class:`Controller`, no sockets.
 
 The vehicle is the same :class:`sitl.vehicle.SimVehicle` the UDP endpoint runs, with its link
 effects (estimate latency and noise, command latency, packet loss), stepped in 1 ms steps; the
-core ticks at ``rate_hz`` on the simulation clock and receives estimates at the vehicle's
-telemetry rate, exactly as the daemon would, only many times faster than real time.
+controller (:class:`service.core.FlightCore` or :class:`service.laps.LapRunner`) ticks at
+``rate_hz`` on the simulation clock and receives estimates at the vehicle's telemetry rate,
+exactly as in the daemon, only many times faster than real time.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Protocol
 
 import numpy as np
 
 from protocol.frames import flu_to_frd
-from service.core import Estimate, FlightCore, Output
+from sitl.vehicle import SimVehicle
 
-from .plant import Plant
-from .vehicle import MAIN_OFFBOARD, SimVehicle, VehicleConfig
+from .core import Estimate, Output
+
+
+class Controller(Protocol):
+    """What the daemon's loop and this harness step: one command per tick, pure."""
+
+    def step(self, estimate: Estimate | None, t: float) -> Output: ...
 
 
 @dataclass
@@ -37,16 +43,7 @@ class FlightLog:
                 "thrust": np.array(self.thrust), "mode": np.array(self.mode)}
 
 
-def hovering_vehicle(config: VehicleConfig | None = None, pos_ned=(0.0, 0.0, -5.0)) -> SimVehicle:
-    """A SITL vehicle airborne at ``pos_ned``, armed and in OFFBOARD."""
-    vehicle = SimVehicle(config)
-    vehicle.plant = Plant.hovering(vehicle.config.plant, pos_ned)
-    vehicle.armed = True
-    vehicle.main_mode, vehicle.sub_mode = MAIN_OFFBOARD, 0
-    return vehicle
-
-
-def fly(core: FlightCore, vehicle: SimVehicle, duration: float, rate_hz: float = 100.0,
+def fly(controller: Controller, vehicle: SimVehicle, duration: float, rate_hz: float = 100.0,
         log: FlightLog | None = None,
         on_tick: Callable[[float, Output], bool] | None = None) -> FlightLog:
     """Run ``duration`` seconds of simulated flight; ``on_tick(t, output)`` returning True stops."""
@@ -63,7 +60,7 @@ def fly(core: FlightCore, vehicle: SimVehicle, duration: float, rate_hz: float =
             est = vehicle.estimate()
             estimate = Estimate.from_ned(now, est.pos, est.vel, est.quat)
         if k % tick_every == 0:
-            out = core.step(estimate, now)
+            out = controller.step(estimate, now)
             cmd = out.command
             vehicle.accept_setpoint(flu_to_frd(cmd.rates),
                                     float(np.clip(cmd.thrust / cfg.thrust_at_full, 0.0, 1.0)))
@@ -73,7 +70,7 @@ def fly(core: FlightCore, vehicle: SimVehicle, duration: float, rate_hz: float =
             log.vel_ned.append(s.vel.copy())
             log.rates.append(cmd.rates.copy())
             log.thrust.append(cmd.thrust)
-            log.mode.append(out.mode)
+            log.mode.append(out.mode.value)
             if on_tick is not None and on_tick(now, out):
                 break
         vehicle.step(dt)

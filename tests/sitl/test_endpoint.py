@@ -10,22 +10,33 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
+from protocol.frames import GRAVITY
 from sitl.vehicle import SimVehicle, VehicleConfig
-from tests.sitl_helpers import running_sitl
 
-HOVER = 9.81 / 20.0
+HOVER = GRAVITY / 20.0
 
 
 @pytest.fixture
-def sitl():
-    with running_sitl() as vehicle:
-        ports = vehicle.config.ports()
-        conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['offboard_remote']}",
-                                          source_system=245, source_component=190)
-        hb = conn.wait_heartbeat(timeout=5)
-        assert hb is not None
-        yield vehicle, conn
-        conn.close()
+def sitl(sitl_endpoint):
+    """The vehicle behind the endpoint and an offboard client's pymavlink connection to it."""
+    ports = sitl_endpoint.config.ports()
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['offboard_remote']}",
+                                      source_system=245, source_component=190)
+    hb = conn.wait_heartbeat(timeout=5)
+    assert hb is not None
+    yield sitl_endpoint.vehicle, conn
+    conn.close()
+
+
+def rate_on_the_vehicle_clock(conn, mtype: str, count: int = 40) -> float:
+    """The rate [Hz] of ``count`` consecutive ``mtype`` messages, timed by their time_boot_ms:
+    what the vehicle streams, whatever the load on this machine does to the wall clock."""
+    stamps = []
+    while len(stamps) < count:
+        msg = conn.recv_match(type=mtype, blocking=True, timeout=5)
+        assert msg is not None, mtype
+        stamps.append(msg.time_boot_ms)
+    return (count - 1) / ((stamps[-1] - stamps[0]) / 1000.0)
 
 
 def command(conn, cmd, *params, timeout=2.0, attempts=3):
@@ -115,12 +126,8 @@ def test_heartbeat_and_streams_look_like_px4(sitl):
     hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
     assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.type == mavlink.MAV_TYPE_QUADROTOR
     assert hb.get_srcComponent() == 1 and not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-    t0 = time.time()
-    n = 0
-    while time.time() - t0 < 1.0:
-        if conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.1) is not None:
-            n += 1
-    assert 40 <= n <= 60
+    assert rate_on_the_vehicle_clock(conn, "LOCAL_POSITION_NED") == pytest.approx(50.0, rel=0.03)
+    assert rate_on_the_vehicle_clock(conn, "ATTITUDE_QUATERNION") == pytest.approx(50.0, rel=0.03)
     for mtype in ("ATTITUDE_QUATERNION", "ODOMETRY", "EXTENDED_SYS_STATE", "SYS_STATUS"):
         assert conn.recv_match(type=mtype, blocking=True, timeout=2) is not None
     assert latest(conn, "EXTENDED_SYS_STATE").landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
@@ -160,11 +167,7 @@ def test_requests_and_intervals(sitl):
     assert command(conn, 512, mavlink.MAVLINK_MSG_ID_HOME_POSITION).result == 0
     assert command(conn, 511, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e6 / 100).result == 0
     latest(conn, "LOCAL_POSITION_NED")
-    t0, n = time.time(), 0
-    while time.time() - t0 < 1.0:
-        if conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.1) is not None:
-            n += 1
-    assert 80 <= n <= 120
+    assert rate_on_the_vehicle_clock(conn, "LOCAL_POSITION_NED") == pytest.approx(100.0, rel=0.03)
     assert command(conn, 511, 9999, 1e5).result == mavlink.MAV_RESULT_UNSUPPORTED
     assert command(conn, 31000).result == mavlink.MAV_RESULT_UNSUPPORTED
 

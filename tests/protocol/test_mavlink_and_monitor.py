@@ -119,16 +119,14 @@ def test_bad_targets_are_rejected_with_the_reason(payload, message):
         monitor.parse_target(payload)
 
 
-def test_monitor_cli_shows_what_a_vehicle_publishes():
+def test_monitor_cli_shows_what_a_vehicle_publishes(skylap):
     """``skylap monitor`` against a real zenoh peer that publishes plan and status messages."""
-    import subprocess
-    import sys
     import threading
     import time
 
     import zenoh
 
-    from tests.test_service_e2e import ROOT, free_tcp_port
+    from service.harness import free_tcp_port
 
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     session = zenoh.open(zenoh.Config.from_json5(monitor.zenoh_config_json([endpoint], [])))
@@ -147,9 +145,8 @@ def test_monitor_cli_shows_what_a_vehicle_publishes():
     thread = threading.Thread(target=publish, daemon=True)
     thread.start()
     try:
-        out = subprocess.run([sys.executable, "-m", "service.cli", "monitor", "--vehicle", "sysid7",
-                              "--zenoh-connect", endpoint, "--duration", "3"],
-                             cwd=ROOT, capture_output=True, text=True, timeout=30)
+        out = skylap("monitor", "--vehicle", "sysid7", "--zenoh-connect", endpoint, "--duration", "3",
+                     timeout=30)
     finally:
         stop.set()
         thread.join()

@@ -7,18 +7,18 @@ import pytest
 
 from protocol.frames import ned_to_zup
 from service.control.position import heading_of
-from service.core import CoreConfig, Estimate, FlightCore, Geofence, GeofenceError
+from service.core import CoreConfig, CoreMode, Estimate, FailsafeReason, FlightCore, Geofence, GeofenceError
 from service.planning.decoupling import VehicleLimits
 from service.planning.generator import Generator
-from sitl.fasttime import fly, hovering_vehicle
-from sitl.vehicle import VehicleConfig
+from service.fasttime import fly
+from sitl.vehicle import SimVehicle, VehicleConfig
 
 TARGET_NED = np.array([10.0, 0.0, -8.0])  # 10 m north, 3 m up from the hover at 5 m
 
 
 def _vehicle(seed):
     cfg = VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed))
-    return hovering_vehicle(cfg, (0.0, 0.0, -5.0))
+    return SimVehicle.hovering(cfg, (0.0, 0.0, -5.0))
 
 
 def _goto(seed, rate_hz=100.0, config=None, duration=8.0):
@@ -95,7 +95,7 @@ def test_bad_estimates_command_level_hover(estimate, reason):
     core.set_target(np.array([1.0, 0.0, 5.0]))
     core.step(_estimate(t=-0.01, pos=(0.0, 0.0, 5.0)), -0.01)  # a good attitude seen before
     out = core.step(estimate, 0.0)
-    assert out.mode == "failsafe" and reason in out.failsafe
+    assert out.mode == CoreMode.FAILSAFE and reason in str(out.failsafe)
     assert out.command.thrust == pytest.approx(core.config.limits.g)
     np.testing.assert_allclose(out.command.rates, 0.0, atol=1e-12)  # level already: no rotation
 
@@ -115,7 +115,7 @@ def test_a_plan_failing_verification_is_not_flown():
     core.generator = Generator(VehicleLimits(a_max=40.0, omega_xy_max=30.0))  # beyond the core's limits
     core.set_target(np.array([10.0, 0.0, 5.0]))
     out = core.step(_estimate(), 0.0)
-    assert out.mode == "failsafe" and out.failsafe == "plan failed verification"
+    assert out.mode == CoreMode.FAILSAFE and out.failsafe.reason == FailsafeReason.UNVERIFIED
 
 
 def test_geofence_rejects_targets_outside_and_keeps_the_old_one():

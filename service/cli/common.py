@@ -1,0 +1,114 @@
+"""What the ``skylap`` subcommands share: value parsing, the daemon's options, running the daemon."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import math
+import signal
+import sys
+
+import numpy as np
+
+
+class CliError(ValueError):
+    """A bad command-line value; printed as one line, exit status 2."""
+
+
+def parse_vector(text: str, name: str) -> np.ndarray:
+    parts = text.split(",")
+    try:
+        vec = np.array([float(p) for p in parts])
+    except ValueError:
+        raise CliError(f"{name}: expected N,E,D numbers, got {text!r}") from None
+    if vec.shape != (3,) or not np.all(np.isfinite(vec)):
+        raise CliError(f"{name}: expected 3 finite numbers N,E,D, got {text!r}")
+    return vec
+
+
+def positive(name: str):
+    """An argparse type: a finite number > 0."""
+    def convert(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: not a number: {text!r}") from None
+        if not math.isfinite(value) or value <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {text!r}")
+        return value
+    return convert
+
+
+def finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
+def add_service_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--connect", default=None, help="MAVLink URL (udpin:0.0.0.0:14540)")
+    p.add_argument("--config", default=None, help="TOML file: [service], [core], [limits] tables")
+    p.add_argument("--rate", type=positive("--rate"), default=None, help="control rate, 50-100 Hz")
+    p.add_argument("--log-dir", default=None, help="where .tlog and .csv logs go (logs)")
+    p.add_argument("--zenoh-listen", action="append", default=None)
+    p.add_argument("--zenoh-connect", action="append", default=None)
+    p.add_argument("--no-zenoh", action="store_true")
+    p.add_argument("--realtime", action="store_true",
+                   help="ask for a real-time scheduling class and locked memory (see the README)")
+    p.add_argument("-v", "--verbose", action="store_true")
+
+
+def service_config(args):
+    """ServiceConfig from ``--config`` with the command-line options on top."""
+    from service.config import service_config as load
+
+    overrides = {key: value for key, value in (
+        ("connect", args.connect), ("rate_hz", args.rate), ("log_dir", args.log_dir),
+        ("zenoh_listen", args.zenoh_listen), ("zenoh_connect", args.zenoh_connect))
+        if value is not None}
+    if args.no_zenoh:
+        overrides["zenoh"] = False
+    if getattr(args, "auto_arm", False):
+        overrides["auto_arm"] = True
+    return load(args.config, overrides)
+
+
+def setup_logging(verbose: bool) -> None:
+    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+
+
+def run_service(config, body, realtime: bool = False):
+    """Run the daemon around ``await body(service)``: hand back and stop on return, on an error,
+    on SIGINT or SIGTERM. ``body``'s result, or None when interrupted."""
+    from service.daemon import Service
+    from service.realtime import request_realtime
+
+    if realtime:
+        request_realtime()
+
+    async def main():
+        service = Service(config)
+        await service.start()
+        loop, task = asyncio.get_running_loop(), asyncio.current_task()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, task.cancel)
+        try:
+            return await body(service)
+        except asyncio.CancelledError:
+            print("skylap: interrupted: handing back", file=sys.stderr)
+            return None
+        finally:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                loop.remove_signal_handler(sig)
+            await service.stop()
+
+    try:
+        return asyncio.run(main())
+    except RuntimeError as exc:  # the daemon's refusals: no vehicle, arming or OFFBOARD refused
+        raise CliError(str(exc)) from None

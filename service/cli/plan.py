@@ -1,0 +1,136 @@
+"""``skylap plan``: one maneuver of the Paper II generator, printed, as JSON, sampled or plotted."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from protocol.frames import flu_to_frd, ned_to_zup, rot_to_quat, rot_zup_to_ned, zup_to_ned
+
+from .common import finite, parse_vector, positive
+
+VECTOR_OPTIONS = ("--to", "--from", "--vel", "--acc")
+
+
+def join_negative_vectors(argv: list[str]) -> list[str]:
+    """Accept ``--from -3,2,-5`` as well as ``--from=-3,2,-5`` (argparse reads -3,... as an option)."""
+    out, i = [], 0
+    argv = list(argv)
+    while i < len(argv):
+        if argv[i] in VECTOR_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-") \
+                and "," in argv[i + 1]:
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("plan", help="plan one maneuver (Paper II)")
+    p.add_argument("--to", required=True, help="target N,E,D [m]")
+    p.add_argument("--from", dest="start", default="0,0,0", help="initial position N,E,D [m]")
+    p.add_argument("--vel", default="0,0,0", help="initial velocity N,E,D [m/s]")
+    p.add_argument("--acc", default="0,0,0",
+                   help="initial kinematic acceleration N,E,D [m/s^2]; 0,0,0 = hover (Eq. (35))")
+    p.add_argument("--a-min", type=positive("--a-min"), default=1.0, help="min thrust [m/s^2]")
+    p.add_argument("--a-max", type=positive("--a-max"), default=20.0, help="max thrust [m/s^2]")
+    p.add_argument("--omega-max", type=positive("--omega-max"), default=10.0,
+                   help="roll/pitch rate limit [rad/s]")
+    p.add_argument("--optimize", choices=("full", "alpha", "none"), default="full")
+    p.add_argument("--eps", type=positive("--eps"), default=1e-3, help="alpha bisection tolerance")
+    p.add_argument("--zmin-step", type=positive("--zmin-step"), default=0.25,
+                   help="zdd_min grid step [m/s^2], grid anchored at a_min - g")
+    p.add_argument("--alpha-x", type=finite, default=1 / math.sqrt(2),
+                   help="fixed alpha_x for --optimize none (default 1/sqrt(2): x and y equal)")
+    p.add_argument("--alpha-z", type=finite, default=0.5, help="fixed alpha_z for --optimize none")
+    p.add_argument("--zdd-min", type=finite, default=None,
+                   help="fixed zdd_min for --optimize none|alpha (default (a_min - g) / 2)")
+    p.add_argument("--jerk-bound", choices=("tight", "paper", "verified"), default="tight")
+    p.add_argument("--frame-yaw", default="auto", help="decoupling frame yaw: auto or degrees")
+    p.add_argument("--deadline-ms", type=positive("--deadline-ms"), default=None,
+                   help="anytime budget: best feasible plan found within this time")
+    p.add_argument("--samples", type=positive("--samples"), default=None,
+                   help="also output samples every DT seconds")
+    p.add_argument("--plot", default=None, help="write a plot of the plan to this PNG")
+    p.add_argument("--json", action="store_true", help="last stdout line: one JSON object")
+
+
+def _plan_from_args(args):
+    from service.planning.decoupling import VehicleLimits
+    from service.planning.generator import Generator, InitialState, PlannerSettings, warm_up
+
+    warm_up()
+    limits = VehicleLimits(a_min=args.a_min, a_max=args.a_max, omega_xy_max=args.omega_max)
+    if args.frame_yaw == "auto":
+        frame_yaw = None
+    else:
+        frame_yaw = math.radians(finite(args.frame_yaw))
+    settings = PlannerSettings(jerk_bound=args.jerk_bound, optimize=args.optimize, eps=args.eps,
+                               zmin_step=args.zmin_step, alpha_x=args.alpha_x, alpha_z=args.alpha_z,
+                               zdd_min=args.zdd_min, frame_yaw=frame_yaw)
+    initial = InitialState(ned_to_zup(parse_vector(args.start, "--from")),
+                           ned_to_zup(parse_vector(args.vel, "--vel")),
+                           ned_to_zup(parse_vector(args.acc, "--acc")))
+    target = ned_to_zup(parse_vector(args.to, "--to"))
+    deadline = None if args.deadline_ms is None else args.deadline_ms / 1000.0
+    return Generator(limits, settings).plan(initial, target, deadline_s=deadline)
+
+
+def plan_summary(plan, samples_dt: float | None = None) -> dict:
+    """The JSON object of ``skylap plan --json``."""
+    from service.planning.inputs import plan_inputs, verify
+
+    verdict = verify(plan)
+    axes = {}
+    for name, axis, lim in zip("xyz", plan.axes, plan.axis_limits):
+        axes[name] = {"duration": axis.tf, "switch_times": axis.switch_times(),
+                      "acc_min": lim.lower.steady, "acc_max": lim.upper.steady, "jerk_max": lim.jerk}
+    out = {
+        "duration": plan.duration, "alpha_x": plan.params.alpha_x, "alpha_z": plan.params.alpha_z,
+        "zdd_min": plan.params.zdd_min, "jerk_max": max(plan.jerks),
+        "frame_yaw_deg": math.degrees(plan.frame_yaw), "feasible": verdict.feasible,
+        "max_body_rate": verdict.max_body_rate, "thrust_min": verdict.thrust_min,
+        "thrust_max": verdict.thrust_max, "axes": axes, "compute_us": plan.compute_s * 1e6,
+    }
+    if not verdict.feasible:
+        out["infeasible_reasons"] = list(verdict.reasons)
+    if samples_dt is not None:
+        n = int(math.floor(plan.duration / samples_dt + 1e-9))
+        t = np.arange(n + 1) * samples_dt
+        if t[-1] < plan.duration:
+            t = np.append(t, plan.duration)
+        t[-1] = plan.duration
+        pos, vel, acc, _ = plan.sample(t)
+        inputs = plan_inputs(plan, t)
+        out["samples"] = {
+            "t": t.tolist(), "pos_ned": zup_to_ned(pos).tolist(), "vel_ned": zup_to_ned(vel).tolist(),
+            "acc_ned": zup_to_ned(acc).tolist(), "thrust": inputs.thrust.tolist(),
+            "rates_frd": flu_to_frd(inputs.rates).tolist(),
+            "q_ned_frd": [rot_to_quat(rot_zup_to_ned(R)).tolist() for R in inputs.attitude],
+        }
+    return out
+
+
+def run(args) -> int:
+    plan = _plan_from_args(args)
+    summary = plan_summary(plan, args.samples)
+    if args.plot:
+        from service.plots import plot_plan
+        plot_plan(plan, args.plot)
+    if not args.json:
+        print(f"duration {summary['duration']:.4f} s  feasible {summary['feasible']}  "
+              f"alpha_x {plan.params.alpha_x:.4f} alpha_z {plan.params.alpha_z:.4f} "
+              f"zdd_min {plan.params.zdd_min:.3f}  frame yaw {summary['frame_yaw_deg']:.1f} deg")
+        print(f"jerk bound {summary['jerk_max']:.3f} m/s^3  peak body rate "
+              f"{summary['max_body_rate']:.3f} rad/s  thrust [{summary['thrust_min']:.3f}, "
+              f"{summary['thrust_max']:.3f}] m/s^2  computed in {summary['compute_us']:.0f} us")
+        for name, ax in summary["axes"].items():
+            times = ", ".join(f"{t:.3f}" for t in ax["switch_times"])
+            print(f"  {name}: {ax['duration']:.4f} s, switches at [{times}]")
+    else:
+        print(json.dumps(summary))
+    return 0

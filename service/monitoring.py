@@ -1,0 +1,116 @@
+"""zenoh for the daemon: plans, state, status and learning out; targets in, each acknowledged.
+
+Publishing happens on a thread of its own: the tick hands over a function that builds the
+payload (the plan and the estimate are immutable), and the thread builds the JSON and puts it, so
+neither the JSON nor zenoh runs inside the tick's deadline. A full queue drops the message and
+counts it. Target payloads arrive on zenoh's threads and are handed to the asyncio loop with
+``call_soon_threadsafe``; the daemon answers every one on ``ack`` (accepted, or rejected with the
+reason). The session is optional: if zenoh cannot open, the daemon flies without monitoring.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import queue
+import threading
+from typing import Callable
+
+import numpy as np
+
+from protocol import monitor
+from protocol.frames import zup_to_ned
+
+from .counters import Counters
+
+log = logging.getLogger("skylap.monitoring")
+
+PUBLISHED = ("plan", "state", "status", "learning", "ack")
+QUEUE_SIZE = 256
+
+
+class Monitoring:
+    def __init__(self, listen, connect, counters: Counters):
+        self.listen, self.connect = tuple(listen), tuple(connect)
+        self.counters = counters
+        self._session = None
+        self._publishers: dict[str, object] = {}
+        self._subscriber = None
+        self._queue: queue.Queue = queue.Queue(QUEUE_SIZE)
+        self._thread: threading.Thread | None = None
+
+    @property
+    def open(self) -> bool:
+        return self._session is not None
+
+    def start(self, vehicle_id: str, on_target: Callable[[bytes], None]) -> None:
+        """Open the session under ``skylap/<vehicle_id>/``; ``on_target`` runs on the asyncio loop."""
+        if self._session is not None:
+            return
+        loop = asyncio.get_running_loop()
+        try:
+            import zenoh
+
+            self._session = zenoh.open(zenoh.Config.from_json5(
+                monitor.zenoh_config_json(self.listen, self.connect)))
+            for topic in PUBLISHED:
+                self._publishers[topic] = self._session.declare_publisher(monitor.key(vehicle_id, topic))
+            self._subscriber = self._session.declare_subscriber(
+                monitor.key(vehicle_id, "target"),
+                lambda sample: loop.call_soon_threadsafe(on_target, bytes(sample.payload.to_bytes())))
+        except Exception as exc:
+            log.error("zenoh unavailable, flying without monitoring: %s", exc)
+            self.counters.count("zenoh_errors")
+            self._session, self._publishers = None, {}
+            return
+        self._thread = threading.Thread(target=self._publish_loop, daemon=True, name="skylap-zenoh")
+        self._thread.start()
+        log.info("zenoh: publishing under skylap/%s/, listen %s, connect %s", vehicle_id,
+                 list(self.listen), list(self.connect))
+
+    def publish(self, topic: str, build: Callable[[], dict]) -> None:
+        """Queue ``build()``'s payload for ``topic``; built and sent on the publishing thread."""
+        if self._thread is None:
+            return
+        try:
+            self._queue.put_nowait((topic, build))
+        except queue.Full:
+            self.counters.count("zenoh_dropped", "zenoh publisher behind")
+
+    def _publish_loop(self) -> None:
+        while (item := self._queue.get()) is not None:
+            topic, build = item
+            try:
+                self._publishers[topic].put(monitor.encode(topic, build()))
+            except Exception as exc:
+                self.counters.count("zenoh_errors")
+                log.debug("zenoh put %s: %s", topic, exc)
+
+    def close(self) -> None:
+        """Send what is queued, then close the session."""
+        if self._thread is not None:
+            try:
+                self._queue.put(None, timeout=2.0)
+            except queue.Full:
+                pass
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        if self._session is not None:
+            try:
+                self._session.close()
+            except Exception as exc:
+                log.warning("zenoh close: %s", exc)
+            self._session = None
+
+
+def plan_message(plan, t: float, samples: int = 40) -> dict:
+    """The ``plan`` payload: per-axis switching times (planning frame) and an NED polyline."""
+    times = np.linspace(0.0, plan.duration, samples)
+    pos = plan.sample(times)[0]
+    return {"t": t, "duration_s": plan.duration, "target_ned": zup_to_ned(plan.target).tolist(),
+            "frame_yaw_deg": math.degrees(plan.frame_yaw),
+            "compute_ms": plan.compute_s * 1000,
+            "axes": [{"duration_s": ax.tf, "switch_times": [float(x) for x in ax.switch_times()],
+                      "jerk": lim.jerk} for ax, lim in zip(plan.axes, plan.axis_limits)],
+            "polyline": {"t": times.round(4).tolist(), "ned": zup_to_ned(pos).round(4).tolist()}}
