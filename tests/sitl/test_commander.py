@@ -1,0 +1,81 @@
+"""The simulated autopilot's commander and hold controller, on the simulation clock."""
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from protocol.mavlink import MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, SUB_LOITER
+from sitl.commander import Commander, Event
+from sitl.vehicle import SimVehicle, VehicleConfig
+
+CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+HERE = np.array([3.0, 1.0, -5.0])
+
+
+def streamed(commander: Commander, start: float, seconds: float, hz: float = 50.0) -> float:
+    t = start
+    for _ in range(int(seconds * hz)):
+        t += 1.0 / hz
+        commander.setpoint_received(t)
+    return t
+
+
+def test_offboard_needs_more_than_a_second_of_setpoints_at_over_2_hz():
+    c = Commander()
+    assert c.set_mode(CUSTOM, MAIN_OFFBOARD, 0, 0.0, HERE) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    t = streamed(c, 0.0, 0.9)
+    assert c.set_mode(CUSTOM, MAIN_OFFBOARD, 0, t, HERE) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    t = streamed(c, t, 0.3)
+    assert c.set_mode(CUSTOM, MAIN_OFFBOARD, 0, t, HERE) == mavlink.MAV_RESULT_ACCEPTED
+    slow = Commander()
+    t = streamed(slow, 0.0, 3.0, hz=1.5)  # gaps of 0.67 s break the stream
+    assert slow.set_mode(CUSTOM, MAIN_OFFBOARD, 0, t, HERE) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+
+
+def test_setpoint_loss_falls_back_to_hold_where_it_is():
+    c = Commander(offboard_loss_timeout=1.0)
+    t = streamed(c, 0.0, 1.5)
+    c.set_mode(CUSTOM, MAIN_OFFBOARD, 0, t, HERE)
+    assert c.update(t + 0.99, HERE, landed=False) is None and c.offboard
+    assert c.update(t + 1.01, HERE, landed=False) is Event.OFFBOARD_LOST
+    assert (c.main_mode, c.sub_mode) == (MAIN_AUTO, SUB_LOITER)
+    np.testing.assert_array_equal(c.hold_position, HERE)
+
+
+def test_land_descends_where_it_is_entered_not_where_it_was_armed():
+    """Issue 15: LAND from OFFBOARD flew back towards the arming point first."""
+    c = Commander()
+    c.arm(True, 0, np.zeros(3), landed=True)
+    assert c.set_mode(CUSTOM, MAIN_AUTO, SUB_LAND, 10.0, HERE) == mavlink.MAV_RESULT_ACCEPTED
+    np.testing.assert_array_equal(c.hold_position, HERE)
+
+
+def test_landing_disarms_a_second_after_touchdown_and_flight_disarm_needs_force():
+    c = Commander()
+    c.arm(True, 0, HERE, landed=True)
+    assert c.arm(False, 0, HERE, landed=False) == mavlink.MAV_RESULT_DENIED
+    c.set_mode(CUSTOM, MAIN_AUTO, SUB_LAND, 0.0, HERE)
+    assert c.update(0.5, HERE, landed=True) is None
+    assert c.update(1.0, HERE, landed=True) is None
+    assert c.update(1.6, HERE, landed=True) is Event.LANDED_DISARMED and not c.armed
+    c.arm(True, 0, HERE, landed=False)
+    assert c.arm(False, 21196, HERE, landed=False) == mavlink.MAV_RESULT_ACCEPTED
+
+
+def test_land_mode_flies_the_vehicle_down_in_place():
+    vehicle = SimVehicle.hovering(VehicleConfig(), pos_ned=(3.0, 1.0, -2.0))
+    vehicle.commander.set_mode(CUSTOM, MAIN_AUTO, SUB_LAND, 0.0, vehicle.plant.state.pos)
+    for _ in range(6000):  # 6 s: 2 m at 0.7 m/s, then 1 s on the ground
+        vehicle.step(0.001)
+    state = vehicle.plant.state
+    assert state.landed and not vehicle.armed
+    assert np.linalg.norm(state.pos[:2] - [3.0, 1.0]) < 0.15
+
+
+def test_unknown_messages_cost_one_counter_not_one_per_kind():
+    """Issue 18: 200,000 frames of distinct unknown ids grew a dict of counters by 23 MB."""
+    vehicle = SimVehicle()
+    mav = mavlink.MAVLink(None, srcSystem=9, srcComponent=1)
+    for k in range(50):
+        vehicle.handle(mav.named_value_int_encode(k, f"v{k}".encode(), k))
+        vehicle.handle(mav.param_request_read_encode(1, 1, f"P{k}".encode(), k))
+    assert vehicle.stats == {"ignored_messages": 100}
