@@ -33,13 +33,13 @@ FLU body (:mod:`protocol.frames` converts at the boundary).
 
 from __future__ import annotations
 
-import bisect
 import logging
 import math
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
 import numpy as np
+from numba import njit
 
 from protocol.frames import ned_to_zup, quat_to_rot, rot_ned_to_zup
 
@@ -51,6 +51,7 @@ from .planning.inputs import verify
 log = logging.getLogger("skylap.core")
 
 _E3 = np.array([0.0, 0.0, 1.0])
+HISTORY_ROWS = 512  #: commands kept for the projection (5 s at 100 Hz; it needs stale_after + 75 ms)
 
 
 @dataclass(frozen=True)
@@ -171,9 +172,9 @@ class Output:
     failsafe: Failsafe | None = None  #: why, in mode FAILSAFE
 
 
-def _rotation(body_rates: np.ndarray, dt: float) -> np.ndarray:
+@njit(cache=True)
+def _rotation(wx: float, wy: float, wz: float, dt: float) -> np.ndarray:
     """exp(hat(w) dt): the body-frame rotation over dt at constant body rates (Rodrigues)."""
-    wx, wy, wz = body_rates
     norm = math.sqrt(wx * wx + wy * wy + wz * wz)
     angle = norm * dt
     if angle < 1e-12:
@@ -181,6 +182,32 @@ def _rotation(body_rates: np.ndarray, dt: float) -> np.ndarray:
     kx, ky, kz = wx / norm, wy / norm, wz / norm
     K = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
     return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
+
+
+@njit(cache=True)
+def _project_kernel(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: float,
+                    history: np.ndarray, lag: float, step: float, g: float):
+    """:meth:`FlightCore._project`'s integration: ``history`` rows are (send time, wx, wy, wz,
+    thrust), ascending; each command acts from its send time + ``lag`` until the next one.
+    Exact rotation per step, the thrust direction taken at each step's midpoint."""
+    n = history.shape[0]
+    k = np.searchsorted(history[:, 0], start - lag, side="right") - 1  # in force at ``start``
+    u = start
+    while u < end - 1e-12:
+        piece_end = end if k + 1 >= n else min(end, history[k + 1, 0] + lag)
+        if k >= 0:
+            wx, wy, wz, thrust = history[k, 1], history[k, 2], history[k, 3], history[k, 4]
+            steps = max(1, int(math.ceil((piece_end - u) / step)))
+            h = (piece_end - u) / steps
+            half, full = _rotation(wx, wy, wz, h / 2), _rotation(wx, wy, wz, h)
+            for _ in range(steps):
+                acc = (R @ half)[:, 2] * thrust  # at the step's midpoint
+                acc[2] -= g
+                pos = pos + vel * h + 0.5 * acc * h * h
+                vel = vel + acc * h
+                R = R @ full
+        u, k = piece_end, k + 1
+    return pos, vel, R
 
 
 def _turn(z: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -206,8 +233,8 @@ class FlightCore:
         self.heading: float | None = None
         self.mission: list[np.ndarray] = []
         self.switch_radius = 1.0
-        self._sent_times: list[float] = []  #: send times of recent commands, ascending
-        self._sent_cmds: list[RateThrustCommand] = []
+        self._history = np.empty((HISTORY_ROWS, 5))  #: sent commands (t, wx, wy, wz, thrust), ascending
+        self._sent = 0  #: rows of ``_history`` in use
         self._plan: Plan | None = None
         self._plan_start = 0.0  #: the time ``t + lag`` of the tick that made ``_plan``
         self._terminal = False
@@ -317,13 +344,14 @@ class FlightCore:
     def remember(self, t: float, cmd: RateThrustCommand) -> None:
         """Add a command sent at ``t`` to the history the projection integrates (also for
         commands another controller sent, so a hand-over to this core starts informed)."""
-        self._sent_times.append(t)
-        self._sent_cmds.append(cmd)
-        if len(self._sent_times) > 400:  # keep what the projection can reach back to
-            keep = bisect.bisect_left(self._sent_times, t - self.config.stale_after
-                                      - self.config.latency - self.config.lag) - 1
-            if keep > 0:
-                del self._sent_times[:keep], self._sent_cmds[:keep]
+        if self._sent == HISTORY_ROWS:  # keep what the projection can reach back to
+            cfg = self.config
+            oldest = t - cfg.stale_after - cfg.latency - cfg.lag
+            keep = max(1, int(np.searchsorted(self._history[:, 0], oldest)) - 1)
+            self._history[:HISTORY_ROWS - keep] = self._history[keep:]
+            self._sent -= keep
+        self._history[self._sent] = (t, *cmd.rates, cmd.thrust)
+        self._sent += 1
 
     def _project(self, est: Estimate, t: float) -> tuple[InitialState, np.ndarray]:
         """Carry the estimate from (receive time - latency) to (t + lag) with the sent commands.
@@ -334,25 +362,11 @@ class FlightCore:
         """
         cfg = self.config
         g = cfg.limits.g
-        start, end = est.time - cfg.latency, t + cfg.lag
-        pos, vel, R = est.pos.astype(float), est.vel.astype(float), est.attitude
-        times = self._sent_times
-        k = bisect.bisect_right(times, start - cfg.lag) - 1  # the command in force at ``start``
-        u = start
-        while u < end - 1e-12:
-            piece_end = end if k + 1 >= len(times) else min(end, times[k + 1] + cfg.lag)
-            if k >= 0:
-                cmd = self._sent_cmds[k]
-                steps = max(1, int(math.ceil((piece_end - u) / cfg.projection_step)))
-                h = (piece_end - u) / steps
-                half, full = _rotation(cmd.rates, h / 2), _rotation(cmd.rates, h)
-                for _ in range(steps):
-                    acc = (R @ half)[:, 2] * cmd.thrust - g * _E3  # at the step's midpoint
-                    pos = pos + vel * h + 0.5 * acc * h * h
-                    vel = vel + acc * h
-                    R = R @ full
-            u, k = piece_end, k + 1
-        acc0 = R[:, 2] * self._sent_cmds[-1].thrust - g * _E3 if self._sent_cmds else np.zeros(3)
+        pos, vel, R = _project_kernel(
+            np.asarray(est.pos, dtype=float), np.asarray(est.vel, dtype=float),
+            np.ascontiguousarray(est.attitude, dtype=float), est.time - cfg.latency, t + cfg.lag,
+            self._history[:self._sent], cfg.lag, cfg.projection_step, g)
+        acc0 = R[:, 2] * self._history[self._sent - 1, 4] - g * _E3 if self._sent else np.zeros(3)
         return InitialState(pos, vel, acc0), R
 
     def _advance_mission(self, measured: np.ndarray) -> None:

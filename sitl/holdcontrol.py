@@ -36,6 +36,9 @@ def hold_command(state: PlantState, target: np.ndarray, gains: HoldGains,
     force = acc - np.array([0.0, 0.0, GRAVITY])  # specific force wanted, NED
     thrust = float(np.linalg.norm(force))
     R = quat_to_rot(state.quat)
-    rates = gains.attitude * (R.T @ np.cross(R[:, 2], -force / thrust))
+    z, wanted = R[:, 2], -force / thrust
+    turn = np.array([z[1] * wanted[2] - z[2] * wanted[1], z[2] * wanted[0] - z[0] * wanted[2],
+                     z[0] * wanted[1] - z[1] * wanted[0]])  # z x wanted
+    rates = gains.attitude * (R.T @ turn)
     rates[2] = 0.0
     return rates, thrust

@@ -22,10 +22,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
-from protocol.frames import GRAVITY, quat_multiply, quat_to_rot
+from protocol.frames import GRAVITY, quat_to_rot
 
-from .ratecontrol import Airframe, RateController
+from .ratecontrol import Airframe, rate_loop
 
 
 @dataclass(frozen=True)
@@ -60,11 +61,15 @@ class Plant:
     def __init__(self, config: PlantConfig | None = None, state: PlantState | None = None):
         self.config = config or PlantConfig()
         self.state = state or PlantState()
-        self.controller = RateController(self.config.airframe, self.config.rate_tau)
-        self._rng = np.random.default_rng(self.config.seed)
+        c, af = self.config, self.config.airframe
+        self._rng = np.random.default_rng(c.seed)
         self._gust = np.zeros(3)
-        self._inertia = np.array(self.config.airframe.inertia)
-        self._alloc = self.config.airframe.allocation()
+        self._inertia = np.array(af.inertia, dtype=float)
+        self._alloc = af.allocation()
+        self._mix = np.linalg.inv(self._alloc)
+        self._params = np.array([af.mass, af.a_min, af.a_max, af.rotor_thrust_min, af.rotor_thrust_max,
+                                 c.rate_tau, c.motor_tau, c.rotor_drag, c.body_drag, *c.wind,
+                                 c.gust_std, c.gust_tau, float(c.ground), c.dt])
 
     @classmethod
     def hovering(cls, config: PlantConfig | None = None, pos=(0.0, 0.0, -5.0)) -> "Plant":
@@ -88,56 +93,73 @@ class Plant:
 
     def step(self, duration: float, rates_cmd, accel_cmd: float, motors_on: bool = True) -> None:
         """Advance ``duration`` seconds holding body-rate (FRD) and thrust (m/s^2) commands."""
-        steps = max(1, int(round(duration / self.config.dt)))
-        rates_cmd = np.asarray(rates_cmd, dtype=float)
-        for _ in range(steps):
-            self._step_once(rates_cmd, accel_cmd, motors_on)
+        c, s = self.config, self.state
+        steps = max(1, int(round(duration / c.dt)))
+        noise = self._rng.standard_normal((steps, 3)) if c.gust_std > 0 else np.zeros((steps, 3))
+        x = np.concatenate([s.pos, s.vel, s.quat, s.rates, s.rotor_thrust])
+        landed = _integrate(x, self._gust, np.asarray(rates_cmd, dtype=float), float(accel_cmd),
+                            motors_on, noise, self._params, self._inertia, self._alloc, self._mix)
+        s.pos, s.vel, s.quat, s.rates, s.rotor_thrust = x[0:3], x[3:6], x[6:10], x[10:13], x[13:17]
+        s.landed = bool(landed)
+        s.time += steps * c.dt
 
-    def _step_once(self, rates_cmd, accel_cmd, motors_on) -> None:
-        c, s, af, dt = self.config, self.state, self.config.airframe, self.config.dt
+
+# Indices into the kernel's parameter vector.
+(_MASS, _A_MIN, _A_MAX, _LO, _HI, _RATE_TAU, _MOTOR_TAU, _ROTOR_DRAG, _BODY_DRAG, _WIND_N, _WIND_E,
+ _WIND_D, _GUST_STD, _GUST_TAU, _GROUND, _DT) = range(16)
+_FRICTION_TAU, _SPIN_DOWN_TAU = 0.05, 0.02  #: [s] ground contact: sliding and rotation decay
+
+
+@njit(cache=True)
+def _integrate(x, gust, rates_cmd, accel_cmd, motors_on, noise, p, inertia, alloc, mix) -> bool:
+    """``len(noise)`` explicit-Euler steps of the rigid body in place; x = [pos, vel, quat (w, x,
+    y, z), body rates, rotor thrusts] (NED, FRD), ``gust`` the wind gust state. Whether it ends
+    resting on the ground."""
+    mass, dt = p[_MASS], p[_DT]
+    g_force = mass * GRAVITY
+    motor_gain = 1.0 - np.exp(-dt / p[_MOTOR_TAU]) if p[_MOTOR_TAU] > 0 else 1.0
+    gust_a = np.exp(-dt / p[_GUST_TAU]) if p[_GUST_TAU] > 0 else 0.0
+    landed = False
+    for k in range(noise.shape[0]):
+        pos, vel, q, w, rotor = x[0:3], x[3:6], x[6:10], x[10:13], x[13:17]
         if motors_on:
-            target = self.controller.update(s.rates, rates_cmd, accel_cmd)
+            target = rate_loop(w, rates_cmd, accel_cmd, inertia, mix, mass, p[_A_MIN], p[_A_MAX],
+                               p[_LO], p[_HI], p[_RATE_TAU])
         else:
             target = np.zeros(4)
-        if c.motor_tau > 0:
-            s.rotor_thrust = s.rotor_thrust + (target - s.rotor_thrust) * (1 - np.exp(-dt / c.motor_tau))
-        else:
-            s.rotor_thrust = target
-        wrench = self._alloc @ s.rotor_thrust
-        R = quat_to_rot(s.quat)
-        body_z = R[:, 2]
-        force = -wrench[0] * body_z + af.mass * GRAVITY * np.array([0.0, 0.0, 1.0])
-        if c.gust_std > 0:
-            a = np.exp(-dt / c.gust_tau)
-            self._gust = a * self._gust + c.gust_std * np.sqrt(1 - a * a) * self._rng.standard_normal(3)
-        v_rel = s.vel - self.wind()
-        if c.rotor_drag > 0:
-            v_perp = v_rel - body_z * (body_z @ v_rel)
-            force -= af.mass * c.rotor_drag * v_perp
-        if c.body_drag > 0:
-            force -= c.body_drag * np.linalg.norm(v_rel) * v_rel
-        torque = wrench[1:]
-        ang_acc = (torque - np.cross(s.rates, self._inertia * s.rates)) / self._inertia
-        s.vel = s.vel + force / af.mass * dt
-        s.pos = s.pos + s.vel * dt
-        s.rates = s.rates + ang_acc * dt
-        angle = np.linalg.norm(s.rates) * dt
-        if angle > 0:
-            axis = s.rates / np.linalg.norm(s.rates)
-            dq = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
-            s.quat = quat_multiply(s.quat, dq)
-            s.quat /= np.linalg.norm(s.quat)
-        if c.ground and s.pos[2] >= 0.0:
-            s.pos[2] = 0.0
-            if s.vel[2] > 0:
-                s.vel[2] = 0.0
-            pushing_up = wrench[0] * body_z[2] < -af.mass * GRAVITY  # thrust up exceeds weight
-            if not pushing_up:
-                s.vel[:2] *= np.exp(-dt / 0.05)  # friction
-                s.rates *= np.exp(-dt / 0.02)
-                s.landed = True
-            else:
-                s.landed = False
-        else:
-            s.landed = False
-        s.time += dt
+        rotor += (target - rotor) * motor_gain
+        wrench = alloc @ rotor
+        qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+        body_z = np.array([2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)])
+        force = -wrench[0] * body_z
+        force[2] += g_force
+        if p[_GUST_STD] > 0:
+            gust[:] = gust_a * gust + p[_GUST_STD] * np.sqrt(1 - gust_a * gust_a) * noise[k]
+        v_rel = vel - np.array([p[_WIND_N], p[_WIND_E], p[_WIND_D]]) - gust
+        if p[_ROTOR_DRAG] > 0:
+            force -= mass * p[_ROTOR_DRAG] * (v_rel - body_z * (body_z @ v_rel))
+        if p[_BODY_DRAG] > 0:
+            force -= p[_BODY_DRAG] * np.sqrt(v_rel @ v_rel) * v_rel
+        iw = inertia * w
+        gyro = np.array([w[1] * iw[2] - w[2] * iw[1], w[2] * iw[0] - w[0] * iw[2],
+                         w[0] * iw[1] - w[1] * iw[0]])
+        vel += force / mass * dt
+        pos += vel * dt
+        w += (wrench[1:] - gyro) / inertia * dt
+        speed = np.sqrt(w @ w)
+        if speed * dt > 0:
+            half = speed * dt / 2
+            s = np.sin(half) / speed
+            dw, dx, dy, dz = np.cos(half), s * w[0], s * w[1], s * w[2]
+            q[:] = np.array([qw * dw - qx * dx - qy * dy - qz * dz, qw * dx + qx * dw + qy * dz - qz * dy,
+                             qw * dy - qx * dz + qy * dw + qz * dx, qw * dz + qx * dy - qy * dx + qz * dw])
+            q /= np.sqrt(q @ q)
+        landed = False
+        if p[_GROUND] > 0 and pos[2] >= 0.0:
+            pos[2] = 0.0
+            vel[2] = min(vel[2], 0.0)
+            if not wrench[0] * body_z[2] < -g_force:  # not pushing up harder than its weight
+                vel[:2] *= np.exp(-dt / _FRICTION_TAU)
+                w *= np.exp(-dt / _SPIN_DOWN_TAU)
+                landed = True
+    return landed

@@ -1,10 +1,10 @@
 """On-board body-rate loop and mixer, like an autopilot's rate controller (PX4 rate_control).
 
-Pure and steppable: ``RateController.update`` takes measured and commanded body rates (FRD, rad/s)
-and a commanded mass-normalised collective thrust, and returns per-rotor thrusts (N) after
-allocation and saturation. The loop asks for the angular acceleration (w_cmd - w) / tau, so with
-fast motors the closed rate loop is first order with time constant ``tau`` (Paper II footnote 5:
-about 20 ms).
+Pure and compiled: :func:`rate_loop` takes measured and commanded body rates (FRD, rad/s) and a
+commanded mass-normalised collective thrust, and returns per-rotor thrusts (N) after allocation
+and saturation; the plant calls it every physics step. The loop asks for the angular
+acceleration (w_cmd - w) / tau, so with fast motors the closed rate loop is first order with time
+constant ``tau`` (Paper II footnote 5: about 20 ms).
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -46,30 +47,33 @@ class Airframe:
         return 4 * self.rotor_thrust_min / self.mass
 
 
-@dataclass
-class RateController:
-    airframe: Airframe
-    tau: float = 0.02  #: closed rate-loop time constant [s]
+@njit(cache=True)
+def rate_loop(rates: np.ndarray, rates_cmd: np.ndarray, accel_cmd: float, inertia: np.ndarray,
+              mix: np.ndarray, mass: float, a_min: float, a_max: float, lo: float, hi: float,
+              tau: float) -> np.ndarray:
+    """Per-rotor thrust commands [N] for the commanded rates (FRD) and mass-normalised thrust.
 
-    def __post_init__(self) -> None:
-        self._mix = np.linalg.inv(self.airframe.allocation())
-        self._inertia = np.array(self.airframe.inertia)
-
-    def update(self, rates: np.ndarray, rates_cmd: np.ndarray, accel_cmd: float) -> np.ndarray:
-        """Per-rotor thrust commands [N] for the commanded rates and mass-normalised thrust."""
-        af = self.airframe
-        torque = self._inertia * (rates_cmd - rates) / self.tau + np.cross(rates, self._inertia * rates)
-        collective = float(np.clip(accel_cmd, af.a_min, af.a_max)) * af.mass
-        thrusts = self._mix @ np.concatenate([[collective], torque])
-        lo, hi = af.rotor_thrust_min, af.rotor_thrust_max
-        if thrusts.min() < lo or thrusts.max() > hi:
-            # Desaturate like PX4's mixer, attitude first: shift the collective thrust as far as
-            # the rotor range allows to keep the torques, and only scale the torques down when
-            # their spread alone exceeds the range.
-            diff = thrusts - collective / 4
-            spread = float(diff.max() - diff.min())
-            if spread > hi - lo:
-                diff *= (hi - lo) / spread
-            base = float(np.clip(collective / 4, lo - diff.min(), hi - diff.max()))
-            thrusts = base + diff
-        return np.clip(thrusts, lo, hi)
+    The loop asks for the angular acceleration (w_cmd - w) / tau plus the gyroscopic term; ``mix``
+    is the inverse of :meth:`Airframe.allocation`, [lo, hi] the rotor thrust range.
+    """
+    iw = inertia * rates
+    torque = np.empty(3)
+    torque[0] = inertia[0] * (rates_cmd[0] - rates[0]) / tau + rates[1] * iw[2] - rates[2] * iw[1]
+    torque[1] = inertia[1] * (rates_cmd[1] - rates[1]) / tau + rates[2] * iw[0] - rates[0] * iw[2]
+    torque[2] = inertia[2] * (rates_cmd[2] - rates[2]) / tau + rates[0] * iw[1] - rates[1] * iw[0]
+    collective = min(max(accel_cmd, a_min), a_max) * mass
+    thrusts = np.empty(4)
+    for i in range(4):
+        thrusts[i] = mix[i, 0] * collective + mix[i, 1] * torque[0] + mix[i, 2] * torque[1] \
+            + mix[i, 3] * torque[2]
+    if thrusts.min() < lo or thrusts.max() > hi:
+        # Desaturate like PX4's mixer, attitude first: shift the collective thrust as far as
+        # the rotor range allows to keep the torques, and only scale the torques down when
+        # their spread alone exceeds the range.
+        diff = thrusts - collective / 4
+        spread = diff.max() - diff.min()
+        if spread > hi - lo:
+            diff *= (hi - lo) / spread
+        base = min(max(collective / 4, lo - diff.min()), hi - diff.max())
+        thrusts = base + diff
+    return np.minimum(np.maximum(thrusts, lo), hi)

@@ -22,7 +22,7 @@ def sitl(sitl_endpoint):
     ports = sitl_endpoint.config.ports()
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['offboard_remote']}",
                                       source_system=245, source_component=190)
-    hb = conn.wait_heartbeat(timeout=5)
+    hb = conn.wait_heartbeat(timeout=30)  # a fresh checkout compiles the physics first
     assert hb is not None
     yield sitl_endpoint.vehicle, conn
     conn.close()
