@@ -1,6 +1,12 @@
-"""Real-time loop figures: the daemon flies the SITL (a separate process) and prints the tick
-period jitter, estimate-to-command latency and compute time, p50 and p99, and their ratio to
-the targets (p99 jitter < 2 ms, p99 compute < 3 ms). No pass/fail: shared machines are noisy."""
+"""Real-time loop figures under load: the daemon flies ``skylap sitl`` (its own process) with K
+busy processes beside it, and prints tick period jitter, compute time and estimate-to-command
+latency (p50, p99), missed deadlines, the arrival ratio, the hold figures and the failsafes, as
+medians over ``--runs`` flights, with their ratio to issue 9's targets. No pass/fail: shared
+machines are noisy.
+
+    python bench/loop.py --load 1            # one busy process beside the flight
+    python bench/loop.py --load 2 --realtime # two, with SCHED_FIFO and locked memory if permitted
+"""
 
 from __future__ import annotations
 
@@ -10,61 +16,79 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+import numpy as np  # noqa: E402
+
 from service.daemon import Service, ServiceConfig  # noqa: E402
 from service.fly import FlySettings, fly_waypoints  # noqa: E402
-from sitl.vehicle import loopback_ports  # noqa: E402
+from service.harness import running_sitl  # noqa: E402
+from service.realtime import request_realtime  # noqa: E402
+
+TARGETS = {"period_jitter_p99_ms": 2.0, "compute_p50_ms": 0.25, "compute_p99_ms": 1.5,
+           "missed_pct": 0.5, "arrival_ratio": 1.15}
 
 
-async def run(rate_hz: float, hold: float) -> dict:
-    ports = loopback_ports()
-    with tempfile.TemporaryDirectory() as tmp:
-        config = os.path.join(tmp, "sitl.toml")
-        with open(config, "w") as fh:
-            fh.write("[vehicle]\n" + "".join(f"{k} = {v}\n" for k, v in ports.items()))
-        sitl = subprocess.Popen([sys.executable, "-m", "service.cli", "sitl", "--config", config],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        try:
-            service = Service(ServiceConfig(connect=f"udpin:127.0.0.1:{ports['offboard_remote_port']}",
-                                            rate_hz=rate_hz, zenoh=False, log_dir=None))
-            await service.start()
-            try:
-                await service.wait_vehicle(timeout=20)
-                print(f"flying the SITL at {rate_hz:.0f} Hz: take-off, 10 m north + 3 m up, hold",
-                      file=sys.stderr)
-                await fly_waypoints(service, [(0, 0, -5)], FlySettings(hold=1.0, land=False))
-                flight = await fly_waypoints(service, [(10, 0, -8)], FlySettings(hold=hold, land=False))
-            finally:
-                loop = await service.stop()
-        finally:
-            sitl.terminate()
-            sitl.wait()
-    return {"loop": loop, "flight": {k: flight.get(k) for k in (
-        "reached", "flight_time_s", "first_plan_duration_s", "final_pos_error_m")}}
+async def flight(connect: str, rate_hz: float, hold: float) -> dict:
+    service = Service(ServiceConfig(connect=connect, rate_hz=rate_hz, zenoh=False, log_dir=None))
+    await service.start()
+    try:
+        await service.wait_vehicle(timeout=30)
+        await fly_waypoints(service, [(0, 0, -5)], FlySettings(hold=1.0, land=False))
+        goto = await fly_waypoints(service, [(10, 0, -8)], FlySettings(hold=hold, land=False))
+    finally:
+        loop = await service.stop()
+    ratio = goto["flight_time_s"] / goto["first_plan_duration_s"] if goto["reached"] else float("nan")
+    return {**loop, "missed_pct": 100.0 * loop["missed_deadlines"] / max(1, loop["ticks"] + loop["missed_deadlines"]),
+            "reached": goto["reached"], "arrival_ratio": ratio,
+            "hold_rms_speed_mps": goto.get("hold", {}).get("rms_speed_mps", float("nan")),
+            "hold_rms_rates_radps": goto.get("hold", {}).get("rms_rates_radps", float("nan")),
+            "failsafes": service.counters.get("failsafe_episodes", 0),
+            "handed_back": service.handed_back}
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rate", type=float, default=100.0)
     parser.add_argument("--hold", type=float, default=10.0)
+    parser.add_argument("--load", type=int, default=0, help="busy processes beside the flight")
+    parser.add_argument("--realtime", action="store_true")
+    parser.add_argument("--runs", type=int, default=1)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    result = asyncio.run(run(args.rate, args.hold))
+    if args.realtime:
+        for granted, what in request_realtime():
+            print(f"realtime: {what}", file=sys.stderr)
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.load)]
+    results = []
+    try:
+        for run in range(args.runs):
+            print(f"run {run + 1}/{args.runs}: {args.rate:.0f} Hz, load {args.load}: take-off, "
+                  f"10 m north + 3 m up, {args.hold:.0f} s hold", file=sys.stderr)
+            with running_sitl() as sitl:
+                results.append(asyncio.run(flight(sitl.connect, args.rate, args.hold)))
+    finally:
+        for proc in busy:
+            proc.kill()
+    numeric = [k for k, v in results[0].items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    median = {k: float(np.median([r[k] for r in results])) for k in numeric}
+    median["reached"] = sum(r["reached"] for r in results)
     if args.json:
-        print(json.dumps(result))
+        print(json.dumps({"median": median, "runs": results}))
         return
-    loop = result["loop"]
-    print(f"ticks {loop['ticks']}, missed deadlines {loop['missed_deadlines']}")
-    for name, target in (("period_jitter", 2.0), ("latency", None), ("compute", 3.0)):
-        p50, p99 = loop[f"{name}_p50_ms"], loop[f"{name}_p99_ms"]
-        ratio = f"  p99/target {p99 / target:.2f}" if target else ""
-        print(f"{name:14s} p50 {p50:7.3f} ms  p99 {p99:7.3f} ms{ratio}")
-    f = result["flight"]
-    print(f"flight: reached {f['reached']}, {f['flight_time_s']:.2f} s vs first plan "
-          f"{f['first_plan_duration_s']:.2f} s (ratio {f['flight_time_s'] / f['first_plan_duration_s']:.3f})")
+    print(f"{args.runs} run(s), load {args.load}{', realtime' if args.realtime else ''}: medians")
+    for key in ("period_jitter_p50_ms", "period_jitter_p99_ms", "compute_p50_ms", "compute_p99_ms",
+                "latency_p50_ms", "latency_p99_ms", "missed_pct", "arrival_ratio",
+                "hold_rms_speed_mps", "hold_rms_rates_radps", "failsafes"):
+        target = TARGETS.get(key)
+        ratio = f"   /target {median[key] / target:.2f}" if target else ""
+        print(f"  {key:22s} {median[key]:9.3f}{ratio}")
+    print(f"  reached {median['reached']}/{args.runs}; ticks {median['ticks']:.0f}, "
+          f"missed deadlines {median['missed_deadlines']:.0f}")
+    for r in results:
+        if r["handed_back"] and "stopping" not in r["handed_back"]:
+            print(f"  handed back: {r['handed_back']}")
 
 
 if __name__ == "__main__":

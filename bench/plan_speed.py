@@ -3,7 +3,10 @@
     python bench/plan_speed.py [--n 2000] [--json]
 
 Targets (issue "Foundation"): minimal 3-D plan < 50 us, full optimisation < 5 ms. The thesis
-reports 24.6 us for the minimal plan in compiled code on a 2011 laptop.
+reports 24.6 us for the minimal plan in compiled code on a 2011 laptop. Issue 9 asks for ratios
+against ruckig's Python calls in the same run: one 1-D solve <= 3x ruckig's 1-DoF call, a
+minimal 3-D plan <= 5x its 3-DoF call (ruckig plans a different problem, to a target state with
+symmetric box limits; it is the well-kept reference for what one Python call can cost).
 """
 
 from __future__ import annotations
@@ -46,6 +49,22 @@ def timed(fn, items):
     return {"median": float(np.median(us)), "p99": float(np.percentile(us, 99))}
 
 
+def ruckig_calls(states, dofs: int):
+    """Time ruckig's offline ``calculate`` for ``dofs`` axes of each state, to rest at the origin."""
+    import ruckig
+
+    otg, inp, traj = ruckig.Ruckig(dofs), ruckig.InputParameter(dofs), ruckig.Trajectory(dofs)
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [1e9] * dofs, [8.0] * dofs, [30.0] * dofs
+    inp.target_position = inp.target_velocity = inp.target_acceleration = [0.0] * dofs
+
+    def call(s):
+        inp.current_position, inp.current_velocity = list(s.pos[:dofs]), list(s.vel[:dofs])
+        inp.current_acceleration = [0.0] * dofs
+        otg.calculate(inp, traj)
+
+    return timed(call, states)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--n", type=int, default=2000)
@@ -66,6 +85,8 @@ def main() -> None:
         "plan_minimal_us": timed(lambda s: gen_fixed.plan_fixed(s, target, params), states),
         "plan_full_us": timed(lambda s: gen_full.plan(s, target), states[: max(args.n // 4, 50)]),
     }
+    res["ruckig_1dof_us"] = ruckig_calls(states, 1)
+    res["ruckig_3dof_us"] = ruckig_calls(states, 3)
     pos = np.array([s.pos for s in states])
     vel = np.array([s.vel for s in states])
     acc = np.array([s.acc for s in states])
@@ -77,11 +98,15 @@ def main() -> None:
     if args.json:
         print(json.dumps(res))
         return
-    for key in ("axis_solve_us", "plan_minimal_us", "plan_full_us"):
+    for key in ("axis_solve_us", "ruckig_1dof_us", "plan_minimal_us", "ruckig_3dof_us", "plan_full_us"):
         print(f"{key:16s} median {res[key]['median']:9.1f} us   p99 {res[key]['p99']:9.1f} us")
     print(f"batch_plans_per_s {res['batch_plans_per_s']:.0f} (minimal plans, compiled loop)")
     print(f"ratios: minimal/50us target = {res['plan_minimal_us']['median'] / 50:.2f}, "
           f"full/5ms target = {res['plan_full_us']['median'] / 5000:.2f}")
+    one = res["axis_solve_us"]["median"] / res["ruckig_1dof_us"]["median"]
+    three = res["plan_minimal_us"]["median"] / res["ruckig_3dof_us"]["median"]
+    print(f"ratios to ruckig (medians, same run): 1-D solve / 1-DoF = {one:.2f} (target <= 3), "
+          f"minimal 3-D plan / 3-DoF = {three:.2f} (target <= 5)")
 
 
 if __name__ == "__main__":

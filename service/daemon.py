@@ -325,6 +325,7 @@ class Service:
         failsafe = str(out.failsafe or "failsafe") if out.mode is CoreMode.FAILSAFE else None
         if failsafe is not None and self._failsafe_since is None:
             self._failsafe_since = now
+            self.counters.count("failsafe_episodes")
             log.warning("failsafe: %s: level attitude at hover thrust", failsafe)
         elif failsafe is None and self._failsafe_since is not None:
             log.info("failsafe cleared after %.2f s", now - self._failsafe_since)

@@ -26,6 +26,7 @@ initial bounds.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,6 +135,8 @@ def _sample(p0, v0, a0, durations, jerks, t):
         tau = t[i]
         for k in range(durations.size):
             d = durations[k]
+            if d <= 0.0:
+                continue  # an empty piece (the profiles name all seven)
             if tau <= start + d:
                 jk = jerks[k]
                 tau -= start
@@ -373,11 +376,11 @@ def validate(problem: AxisProblem) -> None:
     """Raise ValueError naming the first violated precondition of :func:`solve`."""
     q = problem
     for name in ("p0", "v0", "a0", "jerk"):
-        if not np.isfinite(getattr(q, name)):
+        if not math.isfinite(getattr(q, name)):
             raise ValueError(f"{name} must be finite, got {getattr(q, name)}")
     for side in ("lower", "upper"):
         bound: AccelBound = getattr(q, side)
-        if not all(np.isfinite([bound.start, bound.steady, bound.ramp_time])) or bound.ramp_time < 0:
+        if not all(map(math.isfinite, (bound.start, bound.steady, bound.ramp_time))) or bound.ramp_time < 0:
             raise ValueError(f"{side} acceleration bound must be finite with ramp_time >= 0: {bound}")
     if q.jerk <= 0:
         raise ValueError(f"jerk bound must be > 0, got {q.jerk}")
@@ -396,8 +399,13 @@ def validate(problem: AxisProblem) -> None:
         raise ValueError("lower acceleration bound rises faster than the jerk bound")
 
 
-def solve(problem: AxisProblem) -> AxisProfile:
-    """Time-optimal profile of one axis problem (validated)."""
+def solve(problem: AxisProblem, rtol: float = 1e-14) -> AxisProfile:
+    """Time-optimal profile of one axis problem (validated): one compiled call."""
     validate(problem)
-    batch = AxisBatch.of([problem])
-    return solve_batch(batch).profile(batch, 0)
+    q, lo, hi = problem, problem.lower, problem.upper
+    dur, jerk = np.empty(7), np.empty(7)
+    sign = _solve_one(float(q.p0), float(q.v0), float(q.a0), float(q.jerk), float(lo.start),
+                      float(lo.steady), float(lo.ramp_time), float(hi.start), float(hi.steady),
+                      float(hi.ramp_time), rtol, dur, jerk)
+    return AxisProfile(float(q.p0), float(q.v0), float(q.a0), int(sign), tuple(dur.tolist()),
+                       tuple(jerk.tolist()))

@@ -160,13 +160,14 @@ def axis_bound_table(a_max, g, alpha_x, alpha_z, zdd_min, acc0, jerks, out):
 
 def initial_thrust(acc0: np.ndarray, g: float) -> float:
     """Mass-normalised thrust a0 that produces the initial acceleration (Eq. (35))."""
-    return float(np.linalg.norm(np.asarray(acc0, dtype=float) + np.array([0.0, 0.0, g])))
+    x, y, z = (float(v) for v in acc0)
+    return math.sqrt(x * x + y * y + (z + g) ** 2)
 
 
 def check_initial_state(limits: VehicleLimits, acc0: np.ndarray) -> None:
     """Raise :class:`InitialStateError` unless the initial thrust is within [a_min, a_max]."""
     acc0 = np.asarray(acc0, dtype=float)
-    if acc0.shape != (3,) or not np.all(np.isfinite(acc0)):
+    if acc0.shape != (3,) or not all(map(math.isfinite, acc0.tolist())):
         raise InitialStateError(f"initial acceleration must be 3 finite numbers, got {acc0}")
     a0 = initial_thrust(acc0, limits.g)
     if not limits.a_min * (1 - 1e-9) <= a0 <= limits.a_max * (1 + 1e-9):

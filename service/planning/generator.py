@@ -27,11 +27,12 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 from numba import njit
 
-from .axis import AccelBound, AxisProfile, _solve_one
+from .axis import AccelBound, AxisProfile, _sample, _solve_one
 from .decoupling import (AxisLimits, DecouplingParams, JerkBound, VehicleLimits, axis_bound_table,
                          check_initial_state, decouple, jerk_limit)
 
@@ -108,10 +109,18 @@ class Plan:
         c, s = math.cos(self.frame_yaw), math.sin(self.frame_yaw)
         return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
+    @cached_property
+    def pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The three axes as arrays for the compiled samplers: initial (p, v, a) relative to the
+        target (3, 3), and the seven pieces' durations and jerks (3, 7), planning frame."""
+        return (np.array([[ax.p0, ax.v0, ax.a0] for ax in self.axes]),
+                np.array([ax.durations for ax in self.axes], dtype=float),
+                np.array([ax.jerks for ax in self.axes], dtype=float))
+
     def sample_frame(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(pos relative to the target, vel, acc, jerk), each (n, 3), in the planning frame."""
-        cols = [axis.sample(t) for axis in self.axes]
-        return tuple(np.stack([c[k] for c in cols], axis=1) for k in range(4))
+        out = _sample_axes(*self.pieces, np.atleast_1d(np.asarray(t, dtype=float)).ravel())
+        return out[0], out[1], out[2], out[3]
 
     def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Exact (pos, vel, acc, jerk), each (n, 3), in the z-up world frame."""
@@ -128,6 +137,15 @@ class Plan:
             return []
         _, _, _, jerks = self.sample([(t0 + t1) / 2 for t0, t1 in pieces])
         return [(t0, t1, j) for (t0, t1), j in zip(pieces, jerks)]
+
+
+@njit(cache=True, nogil=True)
+def _sample_axes(initial, durations, jerks, t):
+    """(p, v, a, j) of the three axes at times ``t``: (4, n, 3)."""
+    out = np.empty((4, t.size, 3))
+    for i in range(3):
+        out[:, :, i] = _sample(initial[i, 0], initial[i, 1], initial[i, 2], durations[i], jerks[i], t)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -207,12 +225,6 @@ def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best):
     return evals
 
 
-def _rotate(vec: np.ndarray, yaw: float) -> np.ndarray:
-    """World -> planning frame (rotation by -yaw about the vertical)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([c * vec[0] + s * vec[1], -s * vec[0] + c * vec[1], vec[2]])
-
-
 class Generator:
     """Plans to rest at a target under :class:`VehicleLimits` and :class:`PlannerSettings`."""
 
@@ -259,8 +271,9 @@ class Generator:
         (zdd_min lowered to the initial z'' where condition (35) requires it)."""
         target = np.asarray(target, dtype=float)
         check_initial_state(self.limits, initial.acc)
-        params = replace(params, zdd_min=min(params.zdd_min, float(initial.acc[2])))
-        jerks = np.full(3, self._base_jerk(params.zdd_min) * jerk_scale)
+        params = DecouplingParams(params.alpha_x, params.alpha_z, min(params.zdd_min, float(initial.acc[2])))
+        jerk = self._base_jerk(params.zdd_min) * jerk_scale
+        jerks = np.array([jerk, jerk, jerk])
         return self._build(initial, target, _Candidate(frame_yaw, params, jerks, math.nan, 1))
 
     # -- internals ------------------------------------------------------------------------------
@@ -292,8 +305,13 @@ class Generator:
         return yaws
 
     def _frame_problem(self, initial: InitialState, target: np.ndarray, yaw: float):
-        return (_rotate(initial.pos - target, yaw), _rotate(initial.vel, yaw),
-                _rotate(initial.acc, yaw))
+        c, s = math.cos(yaw), math.sin(yaw)
+        world = np.array([initial.pos - target, initial.vel, initial.acc])  # rows: rel, vel, acc
+        frame = np.empty((3, 3))
+        frame[:, 0] = c * world[:, 0] + s * world[:, 1]
+        frame[:, 1] = -s * world[:, 0] + c * world[:, 1]
+        frame[:, 2] = world[:, 2]
+        return frame[0], frame[1], frame[2]
 
     def _evaluate(self, frame, params: DecouplingParams, jerks: np.ndarray) -> float:
         rel, vel, acc = frame
@@ -378,10 +396,12 @@ class Generator:
         if _durations(lim.a_max, lim.g, p.alpha_x, p.alpha_z, p.zdd_min, rel, vel, acc, jerks,
                       table, dur, jrk, tf) != 0:
             decouple(lim, p, acc, jerks)  # raises the error that names the violated bound
-        axes = tuple(AxisProfile(float(rel[i]), float(vel[i]), float(acc[i]), int(np.sign(jrk[i, 0])),
-                                 tuple(dur[i].tolist()), tuple(jrk[i].tolist())) for i in range(3))
-        axis_limits = tuple(AxisLimits(float(jerks[i]), AccelBound(*table[i, 0:3].tolist()),
-                                       AccelBound(*table[i, 3:6].tolist())) for i in range(3))
+        rel_, vel_, acc_, dur_, jrk_ = rel.tolist(), vel.tolist(), acc.tolist(), dur.tolist(), jrk.tolist()
+        bounds, jerk_ = table.tolist(), jerks.tolist()
+        axes = tuple(AxisProfile(rel_[i], vel_[i], acc_[i], 1 if jrk_[i][0] > 0 else -1 if jrk_[i][0] < 0 else 0,
+                                 tuple(dur_[i]), tuple(jrk_[i])) for i in range(3))
+        axis_limits = tuple(AxisLimits(jerk_[i], AccelBound(*bounds[i][0:3]), AccelBound(*bounds[i][3:6]))
+                            for i in range(3))
         return Plan(target, cand.frame_yaw, axes, axis_limits, p, lim, self.settings.jerk_bound)
 
 

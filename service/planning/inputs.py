@@ -23,7 +23,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
+from .axis import _sample
 from .generator import Plan
 
 _E3 = np.array([0.0, 0.0, 1.0])
@@ -45,24 +47,7 @@ class Verdict:
 def verify(plan: Plan, rtol: float = 1e-9, end_tol: float = 1e-6) -> Verdict:
     """Check thrust in [a_min, a_max] and body rate <= omega_xy_max on every piece, and rest at the end."""
     lim = plan.limits
-    segments = plan.segments()
-    start = np.array([t0 for t0, _, _ in segments])
-    length = np.array([t1 - t0 for t0, t1, _ in segments])
-    jerk = np.array([j for _, _, j in segments]).reshape(-1, 3)
-    f0 = plan.sample(start)[2] + np.array([0.0, 0.0, lim.g])
-    jj = np.sum(jerk * jerk, axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tau = np.where(jj > 0, np.clip(-np.sum(f0 * jerk, axis=1) / jj, 0.0, length), 0.0)
-        f_min = np.linalg.norm(f0 + jerk * tau[:, None], axis=1)
-        f_max = np.maximum(np.linalg.norm(f0, axis=1),
-                           np.linalg.norm(f0 + jerk * length[:, None], axis=1))
-        rates = np.where(f_min > 0, np.linalg.norm(np.cross(f0, jerk), axis=1) / f_min**2, np.inf)
-    thrust_min = float(f_min.min(initial=np.inf))
-    thrust_max = float(f_max.max(initial=0.0))
-    rate_max = float(rates.max(initial=0.0))
-    p_end, v_end, a_end, _ = plan.sample([plan.duration])
-    end_pos = float(np.linalg.norm(p_end[0] - plan.target))
-    end_speed = float(np.linalg.norm(v_end[0]))
+    thrust_min, thrust_max, rate_max, end_pos, end_speed, end_acc = _verify_pieces(*plan.pieces, lim.g)
     reasons = []
     if thrust_min < lim.a_min * (1 - rtol):
         reasons.append(f"thrust {thrust_min:.6g} below a_min={lim.a_min}")
@@ -70,10 +55,53 @@ def verify(plan: Plan, rtol: float = 1e-9, end_tol: float = 1e-6) -> Verdict:
         reasons.append(f"thrust {thrust_max:.6g} above a_max={lim.a_max}")
     if rate_max > lim.omega_xy_max * (1 + rtol):
         reasons.append(f"body rate {rate_max:.6g} above omega_xy_max={lim.omega_xy_max}")
-    if end_pos > end_tol or end_speed > end_tol or float(np.linalg.norm(a_end[0])) > end_tol:
+    if end_pos > end_tol or end_speed > end_tol or end_acc > end_tol:
         reasons.append(f"does not end at rest on target (position error {end_pos:.3g} m, "
                        f"speed {end_speed:.3g} m/s)")
     return Verdict(not reasons, thrust_min, thrust_max, rate_max, end_pos, end_speed, tuple(reasons))
+
+
+@njit(cache=True, nogil=True)
+def _verify_pieces(initial, durations, jerks, g):
+    """The closed forms of the module docstring over every constant-jerk piece of the plan.
+
+    The pieces are cut wherever any axis's jerk may change. All quantities are rotation-invariant
+    about the vertical, so the planning frame serves. Returns (min thrust, max thrust, max body
+    rate, and the position error, speed and acceleration at the end).
+    """
+    ends = np.cumsum(durations, axis=1)
+    cuts = np.unique(np.concatenate((np.zeros(1), ends.ravel())))
+    n = cuts.size - 1
+    starts, lengths = cuts[:-1], cuts[1:] - cuts[:-1]
+    mids = starts + lengths / 2
+    at_start = np.empty((4, n, 3))
+    at_mid = np.empty((4, n, 3))
+    for i in range(3):
+        at_start[:, :, i] = _sample(initial[i, 0], initial[i, 1], initial[i, 2], durations[i], jerks[i], starts)
+        at_mid[:, :, i] = _sample(initial[i, 0], initial[i, 1], initial[i, 2], durations[i], jerks[i], mids)
+    f_lo, f_hi, rate_hi = np.inf, 0.0, 0.0
+    for k in range(n):
+        if lengths[k] <= 0.0:
+            continue
+        f0 = at_start[2, k].copy()
+        f0[2] += g
+        j = at_mid[3, k]
+        jj = j @ j
+        tau = min(max(-(f0 @ j) / jj, 0.0), lengths[k]) if jj > 0 else 0.0
+        closest = f0 + j * tau
+        f_min = np.sqrt(closest @ closest)
+        f_end = f0 + j * lengths[k]
+        f_lo = min(f_lo, f_min)
+        f_hi = max(f_hi, np.sqrt(f0 @ f0), np.sqrt(f_end @ f_end))
+        cross = np.array([f0[1] * j[2] - f0[2] * j[1], f0[2] * j[0] - f0[0] * j[2],
+                          f0[0] * j[1] - f0[1] * j[0]])
+        rate_hi = max(rate_hi, np.sqrt(cross @ cross) / f_min ** 2 if f_min > 0 else np.inf)
+    end = np.empty((4, 1, 3))
+    for i in range(3):
+        end[:, :, i] = _sample(initial[i, 0], initial[i, 1], initial[i, 2], durations[i], jerks[i],
+                               cuts[-1:])
+    p, v, a = end[0, 0], end[1, 0], end[2, 0]
+    return f_lo, f_hi, rate_hi, np.sqrt(p @ p), np.sqrt(v @ v), np.sqrt(a @ a)
 
 
 @dataclass(frozen=True)
