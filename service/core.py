@@ -45,7 +45,7 @@ from protocol.frames import ned_to_zup, quat_to_rot, rot_ned_to_zup
 
 from .control.position import heading_of, heading_rate
 from .planning.decoupling import InitialStateError, VehicleLimits
-from .planning.generator import Generator, InitialState, Plan, PlannerSettings, warm_up
+from .planning.generator import Generator, InitialState, Plan, PlannerSettings, sample_axes, warm_up
 from .planning.inputs import verify
 
 log = logging.getLogger("skylap.core")
@@ -210,11 +210,53 @@ def _project_kernel(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: floa
     return pos, vel, R
 
 
+@njit(cache=True)
 def _turn(z: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """The smallest rotation taking unit vector z onto ``direction``, as a world rotation vector."""
-    axis = np.cross(z, direction)
-    s, c = np.linalg.norm(axis), float(z @ direction)
+    axis = np.array([z[1] * direction[2] - z[2] * direction[1], z[2] * direction[0] - z[0] * direction[2],
+                     z[0] * direction[1] - z[1] * direction[0]])
+    s, c = math.sqrt(axis @ axis), z @ direction
     return np.zeros(3) if s < 1e-12 else axis / s * math.atan2(s, c)
+
+
+@njit(cache=True)
+def _look_ahead_kernel(R, acc_mid, acc_end, g, horizon, heading_gain, heading):
+    """:meth:`FlightCore._look_ahead`: (body rates FLU, thrust)."""
+    f_mid, f_end = acc_mid.copy(), acc_end.copy()
+    f_mid[2] += g
+    f_end[2] += g
+    rates = R.T @ _turn(np.ascontiguousarray(R[:, 2]), f_end / math.sqrt(f_end @ f_end)) / horizon
+    rates[2] = heading_rate(heading_gain, heading, R)
+    return rates, math.sqrt(f_mid @ f_mid)
+
+
+@njit(cache=True)
+def _sample_world(initial, durations, jerks, frame_yaw, target, t):
+    """(pos, vel, acc) of a plan at times ``t`` in the z-up world, each (n, 3)."""
+    out = sample_axes(initial, durations, jerks, t)
+    c, s = math.cos(frame_yaw), math.sin(frame_yaw)
+    world = np.empty((3, t.size, 3))
+    for k in range(3):
+        world[k, :, 0] = c * out[k, :, 0] - s * out[k, :, 1]
+        world[k, :, 1] = s * out[k, :, 0] + c * out[k, :, 1]
+        world[k, :, 2] = out[k, :, 2]
+    world[0] += target
+    return world
+
+
+@njit(cache=True)
+def _terminal_kernel(pos, vel, R, initial, durations, jerks, frame_yaw, target, duration, tau, dt,
+                     integral, gains, g, horizon, heading_gain, heading):
+    """:meth:`FlightCore._terminal_command`; ``integral`` is updated in place. ``gains`` =
+    (natural frequency, damping, integral gain, integral limit)."""
+    wn, zeta, ki, limit = gains[0], gains[1], gains[2], gains[3]
+    times = np.minimum(np.maximum(np.array([tau, tau + horizon / 2, tau + horizon]), 0.0), duration)
+    ref = _sample_world(initial, durations, jerks, frame_yaw, target, times)
+    err, verr = pos - ref[0, 0], vel - ref[1, 0]
+    integral[:] = np.minimum(np.maximum(integral + ki * err * dt, -limit), limit)
+    feedback = -wn * wn * err - 2 * zeta * wn * verr - integral
+    return _look_ahead_kernel(R, ref[2, 1] + feedback, ref[2, 2] + feedback, g, horizon,
+                              heading_gain, heading)
 
 
 class FlightCore:
@@ -239,6 +281,8 @@ class FlightCore:
         self._plan_start = 0.0  #: the time ``t + lag`` of the tick that made ``_plan``
         self._terminal = False
         self._integral = np.zeros(3)
+        self._terminal_gains = np.array([self.config.terminal_natural_freq, self.config.terminal_damping,
+                                         self.config.terminal_integral, self.config.integral_limit])
         self._last_time: float | None = None
         self._last_attitude: np.ndarray | None = None
 
@@ -398,29 +442,23 @@ class FlightCore:
         return R.T @ _turn(R[:, 2], direction) * self.config.attitude_gain
 
     def _plan_command(self, plan: Plan, R: np.ndarray) -> RateThrustCommand:
-        _, _, acc, _ = plan.sample([self.config.horizon / 2, self.config.horizon])
-        return self._look_ahead(R, acc[0], acc[1])
-
-    def _look_ahead(self, R: np.ndarray, acc_mid: np.ndarray, acc_end: np.ndarray) -> RateThrustCommand:
         """Thrust at the horizon's midpoint; body rates turning the thrust axis onto the thrust
         direction at the horizon's end within the horizon; wz holds the heading."""
         cfg = self.config
-        f_mid, f_end = acc_mid + cfg.limits.g * _E3, acc_end + cfg.limits.g * _E3
-        rates = R.T @ _turn(R[:, 2], f_end / np.linalg.norm(f_end)) / cfg.horizon
-        rates[2] = heading_rate(self.config.heading_gain, self.heading, R)
-        return RateThrustCommand(rates, float(np.linalg.norm(f_mid)))
+        acc = _sample_world(*plan.pieces, plan.frame_yaw, plan.target,
+                            np.array([cfg.horizon / 2, cfg.horizon]))[2]
+        rates, thrust = _look_ahead_kernel(R, acc[0], acc[1], cfg.limits.g, cfg.horizon,
+                                           cfg.heading_gain, self.heading)
+        return RateThrustCommand(rates, thrust)
 
     def _terminal_command(self, state: InitialState, t: float, R: np.ndarray,
                           dt: float) -> RateThrustCommand:
         """Track the frozen plan (rest at the target once it ends): PID on the projected state
-        plus the plan's acceleration over the look-ahead horizon as feed-forward."""
-        cfg = self.config
-        wn, zeta = cfg.terminal_natural_freq, cfg.terminal_damping
-        tau = t + cfg.lag - self._plan_start
-        times = np.clip([tau, tau + cfg.horizon / 2, tau + cfg.horizon], 0.0, self._plan.duration)
-        p_ref, v_ref, a_ref, _ = self._plan.sample(times)
-        err, verr = state.pos - p_ref[0], state.vel - v_ref[0]
-        self._integral = np.clip(self._integral + cfg.terminal_integral * err * dt,
-                                 -cfg.integral_limit, cfg.integral_limit)
-        feedback = -wn * wn * err - 2 * zeta * wn * verr - self._integral
-        return self._look_ahead(R, a_ref[1] + feedback, a_ref[2] + feedback)
+        plus the plan's acceleration over the look-ahead horizon as feed-forward, then the
+        look-ahead command as in :meth:`_plan_command`."""
+        cfg, plan = self.config, self._plan
+        rates, thrust = _terminal_kernel(
+            state.pos, state.vel, R, *plan.pieces, plan.frame_yaw, plan.target, plan.duration,
+            t + cfg.lag - self._plan_start, dt, self._integral, self._terminal_gains, cfg.limits.g,
+            cfg.horizon, cfg.heading_gain, self.heading)
+        return RateThrustCommand(rates, thrust)

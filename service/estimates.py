@@ -23,6 +23,7 @@ class EstimateAssembler:
         self._position: tuple[float, PositionNed] | None = None
         self._attitude: tuple[float, np.ndarray] | None = None
         self._odometry_time = -np.inf
+        self._estimate: Estimate | None = None  #: built on demand, until a part changes
 
     def update(self, msg, now: float) -> str | None:
         """Take one estimate message received at ``now``; the reason if it was rejected."""
@@ -40,11 +41,12 @@ class EstimateAssembler:
             self._position = (now, pos)
         if att is not None:
             self._attitude = (now, att)
+        self._estimate = None
         return None
 
     def estimate(self) -> Estimate | None:
         """The newest complete estimate, stamped with the older part's receive time."""
-        if self._position is None or self._attitude is None:
-            return None
-        (tp, pos), (ta, q) = self._position, self._attitude
-        return Estimate.from_ned(min(tp, ta), pos.pos, pos.vel, q)
+        if self._estimate is None and self._position is not None and self._attitude is not None:
+            (tp, pos), (ta, q) = self._position, self._attitude
+            self._estimate = Estimate.from_ned(min(tp, ta), pos.pos, pos.vel, q)
+        return self._estimate

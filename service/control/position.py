@@ -16,15 +16,18 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from protocol.frames import GRAVITY as G
 
 
+@njit(cache=True)
 def heading_of(R: np.ndarray) -> float:
     """Heading [rad] of the body x axis in the z-up world (counter-clockwise from north)."""
     return math.atan2(R[1, 0], R[0, 0])
 
 
+@njit(cache=True)
 def heading_rate(gain: float, heading: float, R: np.ndarray) -> float:
     """Proportional heading hold: wz [rad/s] from the wrapped heading error."""
     return gain * ((heading - heading_of(R) + math.pi) % (2 * math.pi) - math.pi)

@@ -119,7 +119,7 @@ class Plan:
 
     def sample_frame(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(pos relative to the target, vel, acc, jerk), each (n, 3), in the planning frame."""
-        out = _sample_axes(*self.pieces, np.atleast_1d(np.asarray(t, dtype=float)).ravel())
+        out = sample_axes(*self.pieces, np.atleast_1d(np.asarray(t, dtype=float)).ravel())
         return out[0], out[1], out[2], out[3]
 
     def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -140,7 +140,7 @@ class Plan:
 
 
 @njit(cache=True, nogil=True)
-def _sample_axes(initial, durations, jerks, t):
+def sample_axes(initial, durations, jerks, t):
     """(p, v, a, j) of the three axes at times ``t``: (4, n, 3)."""
     out = np.empty((4, t.size, 3))
     for i in range(3):
@@ -181,6 +181,16 @@ def _lower_bound(a_max, g, zdd_min, rel, vel, acc, jerks):
         _solve_one(rel[i], vel[i], acc[i], jerks[i], lo, lo, 0.0, hi, hi, 0.0, _RTOL, dur, jrk)
         longest = max(longest, dur.sum())
     return longest
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _lower_bounds(a_max, g, grid, jerk_per_z, rel, vel, acc):
+    """:func:`_lower_bound` for every zdd_min of ``grid``, the jerk bound of each given."""
+    out = np.empty(grid.size)
+    for k in range(grid.size):
+        jerks = np.full(3, jerk_per_z[k])
+        out[k] = _lower_bound(a_max, g, grid[k], rel, vel, acc, jerks)
+    return out
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -336,19 +346,17 @@ class Generator:
         rel, vel, acc = frame
         z0 = float(acc[2])
         grid = self._zdd_min_grid(z0) if s.optimize == "full" else np.array([best.params.zdd_min])
-        bounds = []
-        for z in grid:
-            jerks = np.full(3, self._base_jerk(z))
-            bounds.append(_lower_bound(lim.a_max, lim.g, z, rel, vel, acc, jerks))
-        order = np.argsort(np.where(np.array(bounds) < 0, -np.inf, bounds), kind="stable")
+        jerk_per_z = self._base_jerk(grid)  # linear in zdd_min: the whole grid at once
+        bounds = _lower_bounds(lim.a_max, lim.g, grid, jerk_per_z, rel, vel, acc)
+        order = np.argsort(np.where(bounds < 0, -np.inf, bounds), kind="stable")
         evals = best.evaluations
-        for idx in order:
+        for idx in order.tolist():
             if stop_at is not None and time.perf_counter() >= stop_at:
                 break
-            z = float(grid[idx])
             if 0 <= bounds[idx] >= best.duration:
                 continue
-            jerks = np.full(3, self._base_jerk(z))
+            z = float(grid[idx])
+            jerks = np.full(3, jerk_per_z[idx])
             slot = np.array([math.inf, 0.5, 0.5])
             evals += _optimize_alpha(lim.a_max, lim.g, z, rel, vel, acc, jerks, s.eps, slot)
             if slot[0] < best.duration:
