@@ -26,7 +26,7 @@ from protocol.frames import flu_to_frd, ned_to_zup, zup_to_ned
 from protocol.mavlink import MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, SUB_LOITER, Codec, Endpoint, mode_name, mode_of
 
 from .control.position import heading_of
-from .core import CoreConfig, CoreMode, Estimate, FlightCore, Geofence, Output
+from .core import CoreConfig, CoreMode, Estimate, FlightCore, Geofence, GeofenceError, Output
 from .counters import Counters
 from .estimates import ESTIMATE_MESSAGES, EstimateAssembler
 from .fasttime import Controller
@@ -45,7 +45,7 @@ TickObserver = Callable[[float, Estimate | None, Output], None]
 class ServiceConfig:
     """Daemon settings; the defaults fly the built-in SITL on PX4's default ports."""
 
-    connect: str = "udpin:0.0.0.0:14540"
+    connect: str = "udpin:127.0.0.1:14540"  #: loopback: PX4 SITL, or an autopilot bridged locally
     rate_hz: float = 100.0
     system_id: int = 1  #: our MAVLink system id (a companion shares the vehicle's)
     component_id: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
@@ -67,8 +67,10 @@ class ServiceConfig:
     offboard_prestream: float = 1.2  #: [s] of setpoints before asking for OFFBOARD (PX4: > 1 s)
     auto_arm: bool = False  #: a zenoh target may arm the vehicle and take OFFBOARD
     switch_radius: float = 1.0  #: waypoint switching radius [m]
-    geofence_lower_ned: tuple[float, float, float] | None = None
-    geofence_upper_ned: tuple[float, float, float] | None = None
+    #: Targets outside this box (local NED, around home) are rejected before planning: by default
+    #: 100 m around home, from 0.3 m above the ground to 50 m.
+    geofence_lower_ned: tuple[float, float, float] = (-100.0, -100.0, -50.0)
+    geofence_upper_ned: tuple[float, float, float] = (100.0, 100.0, -0.3)
     core: CoreConfig = field(default_factory=CoreConfig)
 
     def __post_init__(self) -> None:
@@ -77,18 +79,25 @@ class ServiceConfig:
             raise ValueError(f"rate_hz must be within 50..100 Hz, got {self.rate_hz}")
         if not self.thrust_at_full > 0:
             raise ValueError(f"thrust_at_full must be > 0, got {self.thrust_at_full}")
-        if (self.geofence_lower_ned is None) != (self.geofence_upper_ned is None):
-            raise ValueError("a geofence needs both geofence_lower_ned and geofence_upper_ned")
-        if self.geofence_lower_ned is not None and not np.all(
-                np.array(self.geofence_lower_ned) < np.array(self.geofence_upper_ned)):
-            raise ValueError("geofence_lower_ned must be below geofence_upper_ned on every axis")
+        lower, upper = np.array(self.geofence_lower_ned, float), np.array(self.geofence_upper_ned, float)
+        if lower.shape != (3,) or upper.shape != (3,) or not np.all(np.isfinite([lower, upper])) \
+                or not np.all(lower < upper):
+            raise ValueError("geofence_lower_ned and geofence_upper_ned must be 3 finite numbers "
+                             f"N, E, D with lower < upper on every axis, got {self.geofence_lower_ned} "
+                             f"and {self.geofence_upper_ned}")
         self.offboard()  # checks handback and the failsafe timings
 
-    def geofence(self) -> Geofence | None:
-        if self.geofence_lower_ned is None:
-            return None
+    def geofence(self) -> Geofence:
         a, b = ned_to_zup(self.geofence_lower_ned), ned_to_zup(self.geofence_upper_ned)
         return Geofence(np.minimum(a, b), np.maximum(a, b))
+
+    def check_target_ned(self, point) -> None:
+        """Raise GeofenceError, in the user's frame, for a target outside the box."""
+        p, lo, hi = np.asarray(point, float), self.geofence_lower_ned, self.geofence_upper_ned
+        if not (np.all(np.isfinite(p)) and np.all(p >= lo) and np.all(p <= hi)):
+            raise GeofenceError(
+                f"target N,E,D [{', '.join(f'{v:.6g}' for v in p)}] is outside the geofence: N {lo[0]:g}..{hi[0]:g}, "
+                f"E {lo[1]:g}..{hi[1]:g} m, altitude {-hi[2]:g}..{-lo[2]:g} m")
 
     def offboard(self) -> OffboardSettings:
         return OffboardSettings(prestream=self.offboard_prestream, failsafe_grace=self.failsafe_grace,
@@ -206,14 +215,19 @@ class Service:
     # -- targets -----------------------------------------------------------------------------------
 
     def hold_here(self) -> None:
+        """Hold where the vehicle is, or at the nearest point of the geofence (on the ground:
+        its floor)."""
         est = self.estimate()
         if est is None:
             raise RuntimeError("no estimate to hold at")
-        self.core.set_target(est.pos, heading=heading_of(est.attitude))
+        fence = self.core.geofence
+        self.core.set_target(np.clip(est.pos, fence.lower, fence.upper), heading=heading_of(est.attitude))
 
     def set_mission_ned(self, waypoints, heading_deg: float | None = None) -> None:
         """Fly NED waypoints (raises GeofenceError / ValueError for a bad one, keeping the old)."""
         heading = None if heading_deg is None else -math.radians(heading_deg)
+        for waypoint in waypoints:
+            self.config.check_target_ned(waypoint)
         self.core.set_mission([ned_to_zup(w) for w in waypoints], self.config.switch_radius, heading)
 
     def _on_target_payload(self, payload: bytes) -> None:

@@ -51,7 +51,7 @@ def finite(text: str) -> float:
 
 
 def add_service_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--connect", default=None, help="MAVLink URL (udpin:0.0.0.0:14540)")
+    p.add_argument("--connect", default=None, help="MAVLink URL (udpin:127.0.0.1:14540)")
     p.add_argument("--config", default=None, help="TOML file: [service], [core], [limits] tables")
     p.add_argument("--rate", type=positive("--rate"), default=None, help="control rate, 50-100 Hz")
     p.add_argument("--log-dir", default=None, help="where .tlog and .csv logs go (logs)")

@@ -270,3 +270,35 @@ async def test_spoofed_estimates_and_heartbeats_do_not_move_the_vehicle(sitl, tm
     assert engaged and service.handed_back is not None and "stopping" in service.handed_back
     assert worst < 0.1, worst
     assert service.counters["other_addresses"] >= 190
+
+
+async def test_zenoh_targets_are_fenced_acknowledged_and_never_launch_an_idle_vehicle(sitl, tmp_path):
+    """Issue 18: a target from anyone on the fabric armed and launched an idle daemon, one below
+    the ground was flown into it, and [1e308, 0, -5] ended a flight. Now: each is answered on
+    ``ack``; the idle vehicle stays on the ground."""
+    import zenoh
+
+    service = _service(sitl, tmp_path)
+    await service.start()
+    acks: list = []
+    try:
+        await service.wait_vehicle()
+        endpoint = service.config.zenoh_listen[0]
+        session, _ = _subscriber(endpoint, "ack", acks)
+        publisher = session.declare_publisher(monitor.key("sysid1", "target"))
+        await asyncio.sleep(0.5)
+        for target in ([5, 0, -3], [5, 0, 2], [1e308, 0, -5], [500, 0, -5]):
+            publisher.put(monitor.target_payload([target]))
+            await asyncio.sleep(0.3)
+        await asyncio.sleep(1.5)
+        streaming = service.session.streaming
+        session.close()
+    finally:
+        await service.stop()
+    answers = [monitor.decode(p, "ack") for _, p in acks]
+    assert len(answers) == 4
+    assert answers[0]["accepted"] and not answers[0]["engaging"]  # auto_arm is off by default
+    for answer in answers[1:]:
+        assert not answer["accepted"] and "outside the geofence" in answer["reason"]
+    assert not streaming and not service.vehicle_armed
+    assert service.counters["targets_rejected"] == 3
