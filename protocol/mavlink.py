@@ -16,6 +16,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from .frames import quat_to_rot
+from .signing import SigningSetup
 
 # PX4 main modes (HEARTBEAT custom_mode bits 16-23) and AUTO sub modes (bits 24-31).
 MAIN_MANUAL, MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD = 1, 3, 4, 6
@@ -85,12 +86,23 @@ class VehicleSnapshot:
 
 
 class Codec:
-    """Encoder/decoder for one link, identifying as ``system``/``component``."""
+    """Encoder/decoder for one link, identifying as ``system``/``component``, signing as
+    ``signing`` says (:mod:`protocol.signing`; a frame that fails the policy decodes as BAD_DATA
+    with a reason that names the signature)."""
 
-    def __init__(self, system: int = 1, component: int = COMPONENT_ONBOARD_COMPUTER):
+    def __init__(self, system: int = 1, component: int = COMPONENT_ONBOARD_COMPUTER,
+                 signing: SigningSetup | None = None):
         self.mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
         self.mav.robust_parsing = True
+        self.signing = signing
+        if signing is not None:
+            signing.apply(self.mav)
         self._boot = time.monotonic()
+
+    def save_signing_timestamp(self) -> None:
+        """Persist the outgoing signing timestamp, so the next session starts above it."""
+        if self.signing is not None and self.signing.enabled:
+            self.signing.save_timestamp(self.mav.signing.timestamp)
 
     def decode(self, datagram: bytes) -> list:
         """Messages in one datagram; malformed frames come back as BAD_DATA, never raise."""

@@ -24,6 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from protocol import monitor
 from protocol.frames import flu_to_frd, ned_to_zup, zup_to_ned
 from protocol.mavlink import MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, SUB_LOITER, Codec, Endpoint, mode_name, mode_of
+from protocol.signing import Policy, SigningSetup
 
 from .control.position import heading_of
 from .core import CoreConfig, CoreMode, Estimate, FlightCore, Geofence, GeofenceError, Output
@@ -69,6 +70,9 @@ class ServiceConfig:
     switch_radius: float = 1.0  #: waypoint switching radius [m]
     #: Targets outside this box (local NED, around home) are rejected before planning: by default
     #: 100 m around home, from 0.3 m above the ground to 50 m.
+    signing: str = "off"  #: MAVLink 2 signing policy: off, sign or require (protocol.signing)
+    signing_key_file: str | None = None  #: 32 bytes (or 64 hex digits), mode 0600
+    signing_link_id: int = 1
     geofence_lower_ned: tuple[float, float, float] = (-100.0, -100.0, -50.0)
     geofence_upper_ned: tuple[float, float, float] = (100.0, 100.0, -0.3)
     core: CoreConfig = field(default_factory=CoreConfig)
@@ -86,6 +90,7 @@ class ServiceConfig:
                              f"N, E, D with lower < upper on every axis, got {self.geofence_lower_ned} "
                              f"and {self.geofence_upper_ned}")
         self.offboard()  # checks handback and the failsafe timings
+        self.signing_setup()
 
     def geofence(self) -> Geofence:
         a, b = ned_to_zup(self.geofence_lower_ned), ned_to_zup(self.geofence_upper_ned)
@@ -98,6 +103,9 @@ class ServiceConfig:
             raise GeofenceError(
                 f"target N,E,D [{', '.join(f'{v:.6g}' for v in p)}] is outside the geofence: N {lo[0]:g}..{hi[0]:g}, "
                 f"E {lo[1]:g}..{hi[1]:g} m, altitude {-hi[2]:g}..{-lo[2]:g} m")
+
+    def signing_setup(self) -> SigningSetup:
+        return SigningSetup(Policy(self.signing), self.signing_key_file, self.signing_link_id)
 
     def offboard(self) -> OffboardSettings:
         return OffboardSettings(prestream=self.offboard_prestream, failsafe_grace=self.failsafe_grace,
@@ -113,7 +121,7 @@ class Service:
         self.counters = Counters()
         self.core = FlightCore(cfg.core, cfg.geofence())
         self.controller: Controller = self.core
-        self.codec = Codec(cfg.system_id, cfg.component_id)
+        self.codec = Codec(cfg.system_id, cfg.component_id, cfg.signing_setup())
         self.stats = LoopStats(cfg.rate_hz)
         self.flightlog: FlightLog | None = None
         self.link = MavlinkLink(Endpoint.parse(cfg.connect), self.codec, self.counters,
@@ -183,6 +191,7 @@ class Service:
         self.monitoring.close()
         if self.flightlog is not None:
             self.flightlog.close()
+        self.codec.save_signing_timestamp()
         return summary
 
     def _log_message(self, raw: bytes) -> None:
@@ -291,6 +300,10 @@ class Service:
         """Stream setpoints, arm if needed, take OFFBOARD (PX4's handshake); raises RuntimeError
         with the autopilot's reason if it refuses."""
         await self.wait_vehicle()
+        if self.link.peer_signs and not self.config.signing_setup().enabled:
+            raise RuntimeError("the autopilot signs its MAVLink messages and skylap has no key, so "
+                               "its commands would be ignored: set [service] signing and "
+                               "signing_key_file; not taking OFFBOARD")
         if self.core.target is None:
             self.hold_here()
         self.session.engage(time.monotonic())

@@ -18,6 +18,7 @@ from typing import Callable
 from pymavlink.dialects.v20 import common as mavlink
 
 from protocol.mavlink import COMPONENT_AUTOPILOT, RESULT_NAMES, Codec, Endpoint
+from protocol.signing import frame_is_signed
 
 from .counters import Counters
 
@@ -41,6 +42,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.handlers: dict[str, Handler] = {}
         self.transport: asyncio.DatagramTransport | None = None
         self.last_heard: float | None = None  #: when the bound autopilot last sent anything
+        self.peer_signs = False  #: the bound autopilot's frames carry MAVLink 2 signatures
         self._bound = False
         self._acks: dict[int, asyncio.Future] = {}
 
@@ -76,7 +78,10 @@ class MavlinkLink(asyncio.DatagramProtocol):
             return
         for msg in self.codec.decode(data):
             if msg.get_type() == "BAD_DATA":
-                self.counters.count("bad_data")
+                if "signature" in str(getattr(msg, "reason", "")).lower():
+                    self.counters.count("signature_rejected", "unsigned or wrongly signed frame dropped")
+                else:
+                    self.counters.count("bad_data")
                 continue
             if not self._bound:
                 if not (is_autopilot_heartbeat(msg) and self.target_system in (None, msg.get_srcSystem())):
@@ -90,6 +95,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
                 self.counters.count("other_components")
                 continue
             self.last_heard = now
+            self.peer_signs = self.peer_signs or frame_is_signed(msg.get_msgbuf())
             if self.tap is not None:
                 self.tap(msg.get_msgbuf())
             kind = msg.get_type()

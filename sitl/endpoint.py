@@ -26,7 +26,8 @@ LOOP_SLEEP = 0.002  #: [s] between simulation bursts, so the links are served
 class _Link(asyncio.DatagramProtocol):
     def __init__(self, endpoint: "VehicleEndpoint", remote: tuple[str, int]):
         self.endpoint, self.remote = endpoint, remote
-        self.codec = Codec(endpoint.vehicle.config.system_id, COMPONENT_AUTOPILOT)
+        config = endpoint.vehicle.config
+        self.codec = Codec(config.system_id, COMPONENT_AUTOPILOT, config.signing_setup())
         self.transport: asyncio.DatagramTransport | None = None
 
     def connection_made(self, transport) -> None:
@@ -99,6 +100,8 @@ class VehicleEndpoint:
             for link in self.links:
                 if link.transport is not None:
                     link.transport.close()
+            if self.links:
+                max(self.links, key=lambda link: link.codec.mav.signing.timestamp).codec.save_signing_timestamp()
             log.info(vehicle.report())
 
     def stop(self) -> None:

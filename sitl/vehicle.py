@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from protocol.mavlink import (IGNORE_ROLL_PITCH_RATES, IGNORE_YAW_RATE, MAIN_OFFBOARD, RATES_AND_THRUST,
                               VehicleSnapshot)
+from protocol.signing import Policy, SigningSetup
 
 from .commander import Commander, Event
 from .holdcontrol import HoldGains, hold_command
@@ -58,7 +59,13 @@ class VehicleConfig:
     packet_loss: float = 0.02  #: probability a SET_ATTITUDE_TARGET is dropped
     thrust_at_full: float = 20.0  #: mass-normalised thrust [m/s^2] at normalised thrust 1
     seed: int = 0
+    signing: str = "off"  #: MAVLink 2 signing policy: off, sign or require (protocol.signing)
+    signing_key_file: str | None = None
+    signing_link_id: int = 0
     plant: PlantConfig = field(default_factory=PlantConfig)
+
+    def __post_init__(self) -> None:
+        self.signing_setup()  # a bad policy or link id is an error before anything runs
 
     def ports(self) -> dict[str, int]:
         def port(given: int | None, px4_base: int) -> int:
@@ -72,6 +79,9 @@ class VehicleConfig:
     @property
     def system_id(self) -> int:
         return self.sysid if self.sysid is not None else 1 + self.instance
+
+    def signing_setup(self) -> SigningSetup:
+        return SigningSetup(Policy(self.signing), self.signing_key_file, self.signing_link_id)
 
     def link_effects(self) -> LinkEffects:
         return LinkEffects(self.estimate_latency, self.command_latency, self.pos_noise,
@@ -139,7 +149,8 @@ class SimVehicle:
         """Act on one decoded message: what to send back to its sender."""
         kind = msg.get_type()
         if kind == "BAD_DATA":
-            self.count("bad_crc_or_garbage")
+            self.count("signature_rejected" if "signature" in str(getattr(msg, "reason", "")).lower()
+                       else "bad_crc_or_garbage")
         elif getattr(msg, "target_system", 0) not in (0, self.config.system_id):
             self.count("other_sysid")
         elif kind == "SET_ATTITUDE_TARGET":

@@ -6,6 +6,7 @@ two cores with CPU-heavy tests.
 """
 
 import asyncio
+import os
 import subprocess
 import sys
 import threading
@@ -46,6 +47,9 @@ class Sitl:
         self.connect = process.connect
 
     def mode(self, timeout=3.0):
+        """The mode of the next heartbeat (what was buffered before is dropped)."""
+        while self.gcs.recv_match(blocking=False) is not None:
+            pass
         hb = self.gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=timeout)
         return mode_of(hb.custom_mode) if hb is not None else None
 
@@ -64,6 +68,22 @@ class Sitl:
 @pytest.fixture
 def sitl():
     with running_sitl() as process:
+        yield Sitl(process)
+
+
+@pytest.fixture
+def key_file(tmp_path):
+    """A MAVLink signing key, mode 0600, shared by the SITL and the daemon."""
+    path = tmp_path / "mavlink.key"
+    path.write_text(os.urandom(32).hex())
+    os.chmod(path, 0o600)
+    return str(path)
+
+
+@pytest.fixture
+def signed_sitl(key_file):
+    """``skylap sitl`` requiring signed MAVLink with ``key_file``."""
+    with running_sitl(vehicle={"signing": "require", "signing_key_file": key_file}) as process:
         yield Sitl(process)
 
 

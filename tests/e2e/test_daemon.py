@@ -3,7 +3,6 @@
 import asyncio
 import csv
 import json
-import os
 import signal
 import socket
 import subprocess
@@ -16,7 +15,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from protocol import monitor
-from protocol.mavlink import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER, mode_of
+from protocol.mavlink import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER
 from service.daemon import Service, ServiceConfig
 from service.fly import FlySettings, fly_waypoints
 from service.harness import free_tcp_port
@@ -276,7 +275,6 @@ async def test_zenoh_targets_are_fenced_acknowledged_and_never_launch_an_idle_ve
     """Issue 18: a target from anyone on the fabric armed and launched an idle daemon, one below
     the ground was flown into it, and [1e308, 0, -5] ended a flight. Now: each is answered on
     ``ack``; the idle vehicle stays on the ground."""
-    import zenoh
 
     service = _service(sitl, tmp_path)
     await service.start()
