@@ -42,13 +42,20 @@ class Monitoring:
 
     @property
     def open(self) -> bool:
-        return self._session is not None
+        return self._thread is not None and self._thread.is_alive()
 
     def start(self, vehicle_id: str, on_target: Callable[[bytes], None]) -> None:
-        """Open the session under ``skylap/<vehicle_id>/``; ``on_target`` runs on the asyncio loop."""
-        if self._session is not None:
+        """Open the session under ``skylap/<vehicle_id>/`` on the publishing thread (opening can
+        take a while on a loaded machine, never inside a tick); ``on_target`` runs on the
+        asyncio loop."""
+        if self._thread is not None:
             return
         loop = asyncio.get_running_loop()
+        self._thread = threading.Thread(target=self._run, args=(vehicle_id, on_target, loop),
+                                        daemon=True, name="skylap-zenoh")
+        self._thread.start()
+
+    def _run(self, vehicle_id: str, on_target, loop) -> None:
         try:
             import zenoh
 
@@ -64,14 +71,13 @@ class Monitoring:
             self.counters.count("zenoh_errors")
             self._session, self._publishers = None, {}
             return
-        self._thread = threading.Thread(target=self._publish_loop, daemon=True, name="skylap-zenoh")
-        self._thread.start()
         log.info("zenoh: publishing under skylap/%s/, listen %s, connect %s", vehicle_id,
                  list(self.listen), list(self.connect))
+        self._publish_loop()
 
     def publish(self, topic: str, build: Callable[[], dict]) -> None:
         """Queue ``build()``'s payload for ``topic``; built and sent on the publishing thread."""
-        if self._thread is None:
+        if self._thread is None or not self._thread.is_alive():
             return
         try:
             self._queue.put_nowait((topic, build))
@@ -94,8 +100,7 @@ class Monitoring:
                 self._queue.put(None, timeout=2.0)
             except queue.Full:
                 pass
-            self._thread.join(timeout=5.0)
-            self._thread = None
+            self._thread.join(timeout=10.0)
         if self._session is not None:
             try:
                 self._session.close()

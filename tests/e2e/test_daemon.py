@@ -45,7 +45,7 @@ async def test_goto_from_hover_arrives_holds_and_publishes_plans(sitl, tmp_path)
     session = None
     try:
         await service.wait_vehicle()
-        session, _ = _subscriber(service.config.zenoh_listen[0], "plan", plans)
+        session, _ = await asyncio.to_thread(_subscriber, service.config.zenoh_listen[0], "plan", plans)
         takeoff = await fly_waypoints(service, [(0, 0, -5)], FlySettings(hold=1.0, land=False))
         assert takeoff["reached"]
         await asyncio.sleep(1.0)
@@ -86,9 +86,10 @@ async def test_target_from_zenoh_switched_mid_flight_is_reached(sitl, tmp_path):
     try:
         await service.wait_vehicle()
         await fly_waypoints(service, [(0, 0, -4)], FlySettings(hold=0.5, land=False))
-        session = zenoh.open(zenoh.Config.from_json5(
+        # zenoh calls block: keep them off the daemon's event loop, as the daemon does.
+        session = await asyncio.to_thread(zenoh.open, zenoh.Config.from_json5(
             monitor.zenoh_config_json([], [service.config.zenoh_listen[0]])))
-        publisher = session.declare_publisher(monitor.key("sysid1", "target"))
+        publisher = await asyncio.to_thread(session.declare_publisher, monitor.key("sysid1", "target"))
         await asyncio.sleep(0.5)
         publisher.put(monitor.target_payload([[6, 0, -4]]))
         first, second = np.array([6.0, 0, -4]), np.array([6.0, 6.0, -4])
@@ -105,7 +106,7 @@ async def test_target_from_zenoh_switched_mid_flight_is_reached(sitl, tmp_path):
                 break
         publisher.put(b"{not a target")  # rejected and logged, flight unaffected
         await asyncio.sleep(0.3)
-        session.close()
+        await asyncio.to_thread(session.close)
         final = -np.array([-1, 1, 1]) * service.estimate().pos
     finally:
         await service.stop()
@@ -282,15 +283,15 @@ async def test_zenoh_targets_are_fenced_acknowledged_and_never_launch_an_idle_ve
     try:
         await service.wait_vehicle()
         endpoint = service.config.zenoh_listen[0]
-        session, _ = _subscriber(endpoint, "ack", acks)
-        publisher = session.declare_publisher(monitor.key("sysid1", "target"))
+        session, _ = await asyncio.to_thread(_subscriber, endpoint, "ack", acks)
+        publisher = await asyncio.to_thread(session.declare_publisher, monitor.key("sysid1", "target"))
         await asyncio.sleep(0.5)
         for target in ([5, 0, -3], [5, 0, 2], [1e308, 0, -5], [500, 0, -5]):
             publisher.put(monitor.target_payload([target]))
             await asyncio.sleep(0.3)
         await asyncio.sleep(1.5)
         streaming = service.session.streaming
-        session.close()
+        await asyncio.to_thread(session.close)
     finally:
         await service.stop()
     answers = [monitor.decode(p, "ack") for _, p in acks]
