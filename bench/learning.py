@@ -15,6 +15,7 @@ import dataclasses
 import json
 import os
 import sys
+import time
 from multiprocessing import Pool
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -40,14 +41,16 @@ def run(job: dict) -> dict:
     config = VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed))
     vehicle = SimVehicle.hovering(config, (0.0, 0.0, -5.0))
     laps = settings.laps * (settings.settle_laps + settings.measure_laps) + settings.repeatability + 3
+    cpu = time.process_time()
     fly(runner, vehicle, 15.0 + laps * mission.nominal_period / min(setup.speed, 1.0) * 1.2,
         on_tick=lambda t, out: runner.done)
+    cpu = time.process_time() - cpu
     learnt = [r for r in runner.results if r.kind is LapKind.LEARNING]
     frozen = [r.rms_m for r in runner.results if r.kind is LapKind.FROZEN]
     return {"label": job["label"], "rms_mm": [round(r.rms_m * 1000, 1) for r in learnt],
             "speeds": [r.speed for r in learnt], "frozen_mm": [round(x * 1000, 1) for x in frozen],
             "repeatability_mm": round(repeatability(runner.results, mission.nominal_period) * 1000, 1),
-            "aborted": runner.aborted}
+            "aborted": runner.aborted, "simulated_s": vehicle.sim_time, "cpu_s": cpu}
 
 
 def jobs(kind: str, seeds: int) -> list[dict]:
@@ -96,6 +99,10 @@ def main() -> None:
         print(line)
         if r["aborted"]:
             print(f"  stopped: {r['aborted']}")
+    if not args.json:
+        sim, cpu = sum(r["simulated_s"] for r in results), sum(r["cpu_s"] for r in results)
+        print(f"fast time: {sim:.0f} s simulated in {cpu:.1f} s of CPU, {sim / cpu:.1f}x real time "
+              f"per process (issue 9 target >= 20x: ratio {sim / cpu / 20:.2f})")
 
 
 if __name__ == "__main__":

@@ -26,7 +26,10 @@ def request_realtime(priority: int = FIFO_PRIORITY) -> list[tuple[bool, str]]:
     (a refusal at WARNING)."""
     outcome = []
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        # Children (a SITL, helpers) fall back to the normal class: a real-time busy child
+        # would starve the machine.
+        policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
         outcome.append((True, f"scheduling: SCHED_FIFO priority {priority}"))
     except (OSError, AttributeError) as exc:
         try:
