@@ -5,14 +5,16 @@ and a sampled polyline), ``state`` (estimate and command, decimated), ``status``
 statistics), ``learning`` (per-lap statistics), ``target`` (subscribed by the service: a new
 target is flown at once) and ``ack`` (the service's answer to each target: accepted, or rejected
 with the reason). Every payload is a JSON object with ``"schema": SCHEMA`` and ``"kind"``;
-positions are local NED metres. This module builds and checks payloads; it opens no session.
+positions are local NED metres. Each kind is a :class:`Message` dataclass with ``to_json`` and
+``from_json`` (which checks it); this module opens no session.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from typing import Any, Iterable
+from dataclasses import MISSING, dataclass, field, fields
+from typing import Any, ClassVar, Iterable
 
 SCHEMA = 1
 TOPICS = ("plan", "state", "status", "learning", "target", "ack")
@@ -79,46 +81,162 @@ def _vector(value, name: str) -> list[float]:
     return [float(v) for v in value]
 
 
-def parse_target(payload: bytes) -> tuple[list[list[float]], float | None]:
-    """A ``target`` message: ``{"schema": 1, "kind": "target", "ned": [N, E, D]}`` or
-    ``"waypoints": [[N, E, D], ...]``, optional ``"heading_deg"``. Returns (waypoints, heading)."""
-    data = decode(payload, "target")
-    if "waypoints" in data:
-        points = data["waypoints"]
-        if not isinstance(points, list) or not points:
+def _number(value, name: str, optional: bool = False) -> None:
+    if optional and value is None:
+        return
+    if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)):
+        raise PayloadError(f"{name} must be a finite number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Message:
+    """One payload of a topic (``KIND``): ``to_json()`` and ``from_json()`` round-trip it. Fields
+    are JSON's types (lists, dicts); unknown fields of a newer sender are ignored."""
+
+    KIND: ClassVar[str] = ""
+
+    def to_json(self) -> bytes:
+        return encode(self.KIND, {f.name: getattr(self, f.name) for f in fields(self)})
+
+    @classmethod
+    def from_json(cls, payload: bytes):
+        data = cls._fields_of(decode(payload, cls.KIND))
+        values = {}
+        for f in fields(cls):
+            if f.name in data:
+                values[f.name] = data[f.name]
+            elif f.default is MISSING and f.default_factory is MISSING:
+                raise PayloadError(f"a {cls.KIND} message needs {f.name!r}")
+        message = cls(**values)
+        message.check()
+        return message
+
+    @classmethod
+    def _fields_of(cls, data: dict) -> dict:
+        return data
+
+    def check(self) -> None:
+        """Raise :class:`PayloadError` for a value the schema does not allow."""
+
+
+@dataclass(frozen=True)
+class Target(Message):
+    """Subscribed by the service: fly these waypoints (the old form ``"ned": [N, E, D]`` is one)."""
+
+    KIND: ClassVar[str] = "target"
+    waypoints: list
+    heading_deg: float | None = None
+
+    @classmethod
+    def _fields_of(cls, data: dict) -> dict:
+        if "waypoints" not in data and "ned" in data:
+            return {**data, "waypoints": [data["ned"]]}
+        if "waypoints" not in data:
+            raise PayloadError("a target needs 'ned' or 'waypoints'")
+        return data
+
+    def check(self) -> None:
+        if not isinstance(self.waypoints, list) or not self.waypoints:
             raise PayloadError("waypoints must be a non-empty list of [N, E, D]")
-        waypoints = [_vector(p, "waypoint") for p in points]
-    elif "ned" in data:
-        waypoints = [_vector(data["ned"], "ned")]
-    else:
-        raise PayloadError("a target needs 'ned' or 'waypoints'")
-    heading = data.get("heading_deg")
-    if heading is not None and not (isinstance(heading, (int, float)) and math.isfinite(heading)):
-        raise PayloadError(f"heading_deg must be a finite number, got {heading!r}")
-    return waypoints, heading
+        for point in self.waypoints:
+            _vector(point, "waypoint")
+        _number(self.heading_deg, "heading_deg", optional=True)
 
 
-def target_payload(waypoints: list, heading_deg: float | None = None) -> bytes:
-    body: dict[str, Any] = {"waypoints": [list(map(float, p)) for p in waypoints]}
-    if heading_deg is not None:
-        body["heading_deg"] = heading_deg
-    return encode("target", body)
+@dataclass(frozen=True)
+class Ack(Message):
+    """The service's answer to every target."""
+
+    KIND: ClassVar[str] = "ack"
+    accepted: bool
+    reason: str | None = None  #: why it was rejected
+    waypoints_ned: list | None = None
+    engaging: bool = False  #: the target arms and takes OFFBOARD (auto_arm)
+    flying: bool = False  #: the service is flying the vehicle now
 
 
-def check_plan(data: dict[str, Any]) -> None:
-    """Raise :class:`PayloadError` unless ``data`` is a well-formed plan message."""
-    for name in ("duration_s", "target_ned", "axes", "polyline"):
-        if name not in data:
-            raise PayloadError(f"plan message lacks {name!r}")
-    if not (isinstance(data["duration_s"], (int, float)) and data["duration_s"] >= 0):
-        raise PayloadError(f"duration_s must be >= 0, got {data['duration_s']!r}")
-    _vector(data["target_ned"], "target_ned")
-    if len(data["axes"]) != 3:
-        raise PayloadError("a plan has three axes")
-    for axis in data["axes"]:
-        times = axis.get("switch_times")
-        if not isinstance(times, list) or times != sorted(times):
-            raise PayloadError("switch_times must be a sorted list")
-    poly = data["polyline"]
-    if not (isinstance(poly, dict) and len(poly.get("t", [])) == len(poly.get("ned", [])) > 0):
-        raise PayloadError("polyline needs matching non-empty 't' and 'ned'")
+@dataclass(frozen=True)
+class Status(Message):
+    """Once a second and on exit (``final``)."""
+
+    KIND: ClassVar[str] = "status"
+    vehicle_mode: str | None
+    core_mode: str | None
+    loop: dict  #: :meth:`service.loop.LoopStats.summary`
+    final: bool = False
+    armed: bool = False
+    engaged: bool = False
+    session: str | None = None  #: the offboard session's phase
+    failsafe: str | None = None
+    handed_back: str | None = None
+    pos_ned: list | None = None
+    speed_mps: float | None = None
+    estimate_age_s: float | None = None
+    target_ned: list | None = None
+    waypoints_left: int = 0
+    counters: dict = field(default_factory=dict)
+
+    def check(self) -> None:
+        if not isinstance(self.loop, dict):
+            raise PayloadError("loop must be an object")
+        for name in ("speed_mps", "estimate_age_s"):
+            _number(getattr(self, name), name, optional=True)
+
+
+@dataclass(frozen=True)
+class PlanMessage(Message):
+    """Each published replan: per-axis switching times (planning frame) and an NED polyline."""
+
+    KIND: ClassVar[str] = "plan"
+    t: float
+    duration_s: float
+    target_ned: list
+    frame_yaw_deg: float
+    compute_ms: float
+    axes: list  #: three {duration_s, switch_times, jerk}
+    polyline: dict  #: {t: [...], ned: [[N, E, D], ...]}
+
+    def check(self) -> None:
+        _number(self.duration_s, "duration_s")
+        if self.duration_s < 0:
+            raise PayloadError(f"duration_s must be >= 0, got {self.duration_s!r}")
+        _vector(self.target_ned, "target_ned")
+        if not isinstance(self.axes, list) or len(self.axes) != 3:
+            raise PayloadError("a plan has three axes")
+        for axis in self.axes:
+            times = axis.get("switch_times") if isinstance(axis, dict) else None
+            if not isinstance(times, list) or times != sorted(times):
+                raise PayloadError("switch_times must be a sorted list")
+        poly = self.polyline
+        if not (isinstance(poly, dict) and len(poly.get("t", [])) == len(poly.get("ned", [])) > 0):
+            raise PayloadError("polyline needs matching non-empty 't' and 'ned'")
+
+
+@dataclass(frozen=True)
+class State(Message):
+    """Estimate and command, decimated."""
+
+    KIND: ClassVar[str] = "state"
+    t: float
+    mode: str
+    pos_ned: list | None
+    vel_ned: list | None
+    rates_frd: list
+    thrust: float  #: normalised, 0..1
+
+
+@dataclass(frozen=True)
+class Learning(Message):
+    """One learning iteration of ``fly lap``."""
+
+    KIND: ClassVar[str] = "learning"
+    iteration: int
+    speed: float
+    rms_m: float
+    peak_m: float
+    order: int
+    step: float | None
+    coefficients: dict  #: {"re": [[...]], "im": [[...]]}
+
+
+MESSAGES: dict[str, type[Message]] = {m.KIND: m for m in (Target, Ack, Status, PlanMessage, State, Learning)}

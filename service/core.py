@@ -39,13 +39,13 @@ from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
 import numpy as np
-from numba import njit
 
 from protocol.frames import ned_to_zup, quat_to_rot, rot_ned_to_zup
 
+from .control.feedback import look_ahead_command, project, terminal_command, turn
 from .control.position import heading_of, heading_rate
 from .planning.decoupling import InitialStateError, VehicleLimits
-from .planning.generator import Generator, InitialState, Plan, PlannerSettings, sample_axes, warm_up
+from .planning.generator import Generator, InitialState, Plan, PlannerSettings, sample_world, warm_up
 from .planning.inputs import verify
 
 log = logging.getLogger("skylap.core")
@@ -172,93 +172,6 @@ class Output:
     failsafe: Failsafe | None = None  #: why, in mode FAILSAFE
 
 
-@njit(cache=True)
-def _rotation(wx: float, wy: float, wz: float, dt: float) -> np.ndarray:
-    """exp(hat(w) dt): the body-frame rotation over dt at constant body rates (Rodrigues)."""
-    norm = math.sqrt(wx * wx + wy * wy + wz * wz)
-    angle = norm * dt
-    if angle < 1e-12:
-        return np.eye(3)
-    kx, ky, kz = wx / norm, wy / norm, wz / norm
-    K = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
-
-
-@njit(cache=True)
-def _project_kernel(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: float,
-                    history: np.ndarray, lag: float, step: float, g: float):
-    """:meth:`FlightCore._project`'s integration: ``history`` rows are (send time, wx, wy, wz,
-    thrust), ascending; each command acts from its send time + ``lag`` until the next one.
-    Exact rotation per step, the thrust direction taken at each step's midpoint."""
-    n = history.shape[0]
-    k = np.searchsorted(history[:, 0], start - lag, side="right") - 1  # in force at ``start``
-    u = start
-    while u < end - 1e-12:
-        piece_end = end if k + 1 >= n else min(end, history[k + 1, 0] + lag)
-        if k >= 0:
-            wx, wy, wz, thrust = history[k, 1], history[k, 2], history[k, 3], history[k, 4]
-            steps = max(1, int(math.ceil((piece_end - u) / step)))
-            h = (piece_end - u) / steps
-            half, full = _rotation(wx, wy, wz, h / 2), _rotation(wx, wy, wz, h)
-            for _ in range(steps):
-                acc = (R @ half)[:, 2] * thrust  # at the step's midpoint
-                acc[2] -= g
-                pos = pos + vel * h + 0.5 * acc * h * h
-                vel = vel + acc * h
-                R = R @ full
-        u, k = piece_end, k + 1
-    return pos, vel, R
-
-
-@njit(cache=True)
-def _turn(z: np.ndarray, direction: np.ndarray) -> np.ndarray:
-    """The smallest rotation taking unit vector z onto ``direction``, as a world rotation vector."""
-    axis = np.array([z[1] * direction[2] - z[2] * direction[1], z[2] * direction[0] - z[0] * direction[2],
-                     z[0] * direction[1] - z[1] * direction[0]])
-    s, c = math.sqrt(axis @ axis), z @ direction
-    return np.zeros(3) if s < 1e-12 else axis / s * math.atan2(s, c)
-
-
-@njit(cache=True)
-def _look_ahead_kernel(R, acc_mid, acc_end, g, horizon, heading_gain, heading):
-    """:meth:`FlightCore._look_ahead`: (body rates FLU, thrust)."""
-    f_mid, f_end = acc_mid.copy(), acc_end.copy()
-    f_mid[2] += g
-    f_end[2] += g
-    rates = R.T @ _turn(np.ascontiguousarray(R[:, 2]), f_end / math.sqrt(f_end @ f_end)) / horizon
-    rates[2] = heading_rate(heading_gain, heading, R)
-    return rates, math.sqrt(f_mid @ f_mid)
-
-
-@njit(cache=True)
-def _sample_world(initial, durations, jerks, frame_yaw, target, t):
-    """(pos, vel, acc) of a plan at times ``t`` in the z-up world, each (n, 3)."""
-    out = sample_axes(initial, durations, jerks, t)
-    c, s = math.cos(frame_yaw), math.sin(frame_yaw)
-    world = np.empty((3, t.size, 3))
-    for k in range(3):
-        world[k, :, 0] = c * out[k, :, 0] - s * out[k, :, 1]
-        world[k, :, 1] = s * out[k, :, 0] + c * out[k, :, 1]
-        world[k, :, 2] = out[k, :, 2]
-    world[0] += target
-    return world
-
-
-@njit(cache=True)
-def _terminal_kernel(pos, vel, R, initial, durations, jerks, frame_yaw, target, duration, tau, dt,
-                     integral, gains, g, horizon, heading_gain, heading):
-    """:meth:`FlightCore._terminal_command`; ``integral`` is updated in place. ``gains`` =
-    (natural frequency, damping, integral gain, integral limit)."""
-    wn, zeta, ki, limit = gains[0], gains[1], gains[2], gains[3]
-    times = np.minimum(np.maximum(np.array([tau, tau + horizon / 2, tau + horizon]), 0.0), duration)
-    ref = _sample_world(initial, durations, jerks, frame_yaw, target, times)
-    err, verr = pos - ref[0, 0], vel - ref[1, 0]
-    integral[:] = np.minimum(np.maximum(integral + ki * err * dt, -limit), limit)
-    feedback = -wn * wn * err - 2 * zeta * wn * verr - integral
-    return _look_ahead_kernel(R, ref[2, 1] + feedback, ref[2, 2] + feedback, g, horizon,
-                              heading_gain, heading)
-
-
 class FlightCore:
     """The feedback law. Inputs: estimates, the time, targets; output: one command per tick.
 
@@ -270,7 +183,7 @@ class FlightCore:
         self.config = config or CoreConfig()
         self.geofence = geofence
         self.generator = Generator(self.config.limits, self.config.planner)
-        warm_up()  # load the compiled planner now, not inside the first tick's deadline
+        _warm_up()  # compile or load every kernel now, never inside a tick's deadline
         self.target: np.ndarray | None = None
         self.heading: float | None = None
         self.mission: list[np.ndarray] = []
@@ -406,7 +319,7 @@ class FlightCore:
         """
         cfg = self.config
         g = cfg.limits.g
-        pos, vel, R = _project_kernel(
+        pos, vel, R = project(
             np.asarray(est.pos, dtype=float), np.asarray(est.vel, dtype=float),
             np.ascontiguousarray(est.attitude, dtype=float), est.time - cfg.latency, t + cfg.lag,
             self._history[:self._sent], cfg.lag, cfg.projection_step, g)
@@ -439,15 +352,15 @@ class FlightCore:
 
     def _align(self, R: np.ndarray, direction: np.ndarray) -> np.ndarray:
         """Body rates turning the thrust axis onto ``direction`` at ``attitude_gain``."""
-        return R.T @ _turn(R[:, 2], direction) * self.config.attitude_gain
+        return R.T @ turn(R[:, 2], direction) * self.config.attitude_gain
 
     def _plan_command(self, plan: Plan, R: np.ndarray) -> RateThrustCommand:
         """Thrust at the horizon's midpoint; body rates turning the thrust axis onto the thrust
         direction at the horizon's end within the horizon; wz holds the heading."""
         cfg = self.config
-        acc = _sample_world(*plan.pieces, plan.frame_yaw, plan.target,
+        acc = sample_world(*plan.pieces, plan.frame_yaw, plan.target,
                             np.array([cfg.horizon / 2, cfg.horizon]))[2]
-        rates, thrust = _look_ahead_kernel(R, acc[0], acc[1], cfg.limits.g, cfg.horizon,
+        rates, thrust = look_ahead_command(R, acc[0], acc[1], cfg.limits.g, cfg.horizon,
                                            cfg.heading_gain, self.heading)
         return RateThrustCommand(rates, thrust)
 
@@ -457,8 +370,30 @@ class FlightCore:
         plus the plan's acceleration over the look-ahead horizon as feed-forward, then the
         look-ahead command as in :meth:`_plan_command`."""
         cfg, plan = self.config, self._plan
-        rates, thrust = _terminal_kernel(
+        rates, thrust = terminal_command(
             state.pos, state.vel, R, *plan.pieces, plan.frame_yaw, plan.target, plan.duration,
             t + cfg.lag - self._plan_start, dt, self._integral, self._terminal_gains, cfg.limits.g,
             cfg.horizon, cfg.heading_gain, self.heading)
         return RateThrustCommand(rates, thrust)
+
+
+_warmed_up = False
+
+
+def _warm_up() -> None:
+    """Run every compiled path of the law once (projection, planning, verification, look-ahead,
+    terminal): numba compiles a kernel on its first call (seconds on a fresh checkout, a stall the
+    link and the autopilot would see), or loads it from its on-disk cache."""
+    global _warmed_up
+    if _warmed_up:
+        return
+    _warmed_up = True
+    warm_up()
+    core = FlightCore()
+    core.set_target(np.array([1.0, 0.0, 5.0]))
+    at_rest = Estimate(0.0, np.array([0.0, 0.0, 5.0]), np.zeros(3), np.eye(3))
+    for k in range(3):
+        core.step(replace(at_rest, time=0.01 * k), 0.01 * k)  # plan mode
+    core.step(Estimate(0.03, np.array([1.0, 0.0, 5.0]), np.zeros(3), np.eye(3)), 0.03)  # terminal
+    heading_rate(1.0, 0.0, np.eye(3))  # called from Python by the tracking controller
+

@@ -183,7 +183,7 @@ class Service:
         await asyncio.gather(*self._tasks, *self._requests, return_exceptions=True)
         self.link.close()
         summary = self.stats.summary()
-        self.monitoring.publish("status", lambda: self._status_body(final=True))
+        self.monitoring.publish("status", lambda: self._status(final=True))
         log.info("loop: %s", ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"
                                        for k, v in summary.items()))
         if self.counters:
@@ -241,18 +241,17 @@ class Service:
 
     def _on_target_payload(self, payload: bytes) -> None:
         try:
-            waypoints, heading = monitor.parse_target(payload)
-            self.set_mission_ned(waypoints, heading_deg=heading)
+            target = monitor.Target.from_json(payload)
+            self.set_mission_ned(target.waypoints, heading_deg=target.heading_deg)
         except ValueError as exc:  # PayloadError, GeofenceError
             reason = str(exc)
             self.counters.count("targets_rejected")
             log.error("target rejected: %s", reason)
-            self.monitoring.publish("ack", lambda: {"accepted": False, "reason": reason})
+            self.monitoring.publish("ack", lambda: monitor.Ack(False, reason))
             return
-        log.info("target from zenoh: %s", waypoints)
-        engage = self.config.auto_arm and not self.session.streaming
-        self.monitoring.publish("ack", lambda: {"accepted": True, "waypoints_ned": waypoints,
-                                                "engaging": engage, "flying": self.engaged})
+        log.info("target from zenoh: %s", target.waypoints)
+        engage, flying = self.config.auto_arm and not self.session.streaming, self.engaged
+        self.monitoring.publish("ack", lambda: monitor.Ack(True, None, target.waypoints, engage, flying))
         if engage:
             asyncio.get_running_loop().create_task(self._engage_logged())
 
@@ -384,26 +383,23 @@ class Service:
             self.monitoring.publish("plan", lambda: plan_message(plan, now))
         if out is not None and now >= nxt["state"]:
             nxt["state"] = now + 1.0 / cfg.state_publish_hz
-            self.monitoring.publish("state", lambda: {
-                "t": now, "mode": out.mode.value,
-                "pos_ned": zup_to_ned(est.pos).tolist() if est else None,
-                "vel_ned": zup_to_ned(est.vel).tolist() if est else None,
-                "rates_frd": flu_to_frd(out.command.rates).tolist(),
-                "thrust": out.command.thrust / cfg.thrust_at_full})
+            self.monitoring.publish("state", lambda: monitor.State(
+                now, out.mode.value, zup_to_ned(est.pos).tolist() if est else None,
+                zup_to_ned(est.vel).tolist() if est else None, flu_to_frd(out.command.rates).tolist(),
+                out.command.thrust / cfg.thrust_at_full))
         if now >= nxt["status"]:
             nxt["status"] = now + 1.0
-            self.monitoring.publish("status", self._status_body)
+            self.monitoring.publish("status", self._status)
 
-    def _status_body(self, final: bool = False) -> dict:
+    def _status(self, final: bool = False) -> monitor.Status:
         out, est = self.last_output, self.estimate()
-        return {"final": final, "vehicle_mode": mode_name(*self.vehicle.mode) if self.vehicle.mode else None,
-                "armed": self.vehicle.armed, "engaged": self.engaged, "session": self.session.phase.value,
-                "core_mode": out.mode.value if out else None,
-                "failsafe": str(out.failsafe) if out and out.failsafe else None,
-                "handed_back": self.handed_back,
-                "pos_ned": zup_to_ned(est.pos).tolist() if est is not None else None,
-                "speed_mps": float(np.linalg.norm(est.vel)) if est is not None else None,
-                "estimate_age_s": time.monotonic() - est.time if est is not None else None,
-                "target_ned": zup_to_ned(self.core.target).tolist() if self.core.target is not None else None,
-                "waypoints_left": self.core.waypoints_left, "loop": self.stats.summary(),
-                "counters": dict(self.counters)}
+        return monitor.Status(
+            vehicle_mode=mode_name(*self.vehicle.mode) if self.vehicle.mode else None,
+            core_mode=out.mode.value if out else None, loop=self.stats.summary(), final=final,
+            armed=self.vehicle.armed, engaged=self.engaged, session=self.session.phase.value,
+            failsafe=str(out.failsafe) if out and out.failsafe else None, handed_back=self.handed_back,
+            pos_ned=zup_to_ned(est.pos).tolist() if est is not None else None,
+            speed_mps=float(np.linalg.norm(est.vel)) if est is not None else None,
+            estimate_age_s=time.monotonic() - est.time if est is not None else None,
+            target_ned=zup_to_ned(self.core.target).tolist() if self.core.target is not None else None,
+            waypoints_left=self.core.waypoints_left, counters=dict(self.counters))

@@ -75,8 +75,8 @@ class Monitoring:
                  list(self.listen), list(self.connect))
         self._publish_loop()
 
-    def publish(self, topic: str, build: Callable[[], dict]) -> None:
-        """Queue ``build()``'s payload for ``topic``; built and sent on the publishing thread."""
+    def publish(self, topic: str, build: Callable[[], monitor.Message]) -> None:
+        """Queue ``build()``'s message for ``topic``; built and sent on the publishing thread."""
         if self._thread is None or not self._thread.is_alive():
             return
         try:
@@ -88,7 +88,7 @@ class Monitoring:
         while (item := self._queue.get()) is not None:
             topic, build = item
             try:
-                self._publishers[topic].put(monitor.encode(topic, build()))
+                self._publishers[topic].put(build().to_json())
             except Exception as exc:
                 self.counters.count("zenoh_errors")
                 log.debug("zenoh put %s: %s", topic, exc)
@@ -109,13 +109,13 @@ class Monitoring:
             self._session = None
 
 
-def plan_message(plan, t: float, samples: int = 40) -> dict:
-    """The ``plan`` payload: per-axis switching times (planning frame) and an NED polyline."""
+def plan_message(plan, t: float, samples: int = 40) -> monitor.PlanMessage:
+    """The ``plan`` message: per-axis switching times (planning frame) and an NED polyline."""
     times = np.linspace(0.0, plan.duration, samples)
     pos = plan.sample(times)[0]
-    return {"t": t, "duration_s": plan.duration, "target_ned": zup_to_ned(plan.target).tolist(),
-            "frame_yaw_deg": math.degrees(plan.frame_yaw),
-            "compute_ms": plan.compute_s * 1000,
-            "axes": [{"duration_s": ax.tf, "switch_times": [float(x) for x in ax.switch_times()],
-                      "jerk": lim.jerk} for ax, lim in zip(plan.axes, plan.axis_limits)],
-            "polyline": {"t": times.round(4).tolist(), "ned": zup_to_ned(pos).round(4).tolist()}}
+    return monitor.PlanMessage(
+        t, plan.duration, zup_to_ned(plan.target).tolist(), math.degrees(plan.frame_yaw),
+        plan.compute_s * 1000,
+        [{"duration_s": ax.tf, "switch_times": [float(x) for x in ax.switch_times()], "jerk": lim.jerk}
+         for ax, lim in zip(plan.axes, plan.axis_limits)],
+        {"t": times.round(4).tolist(), "ned": zup_to_ned(pos).round(4).tolist()})

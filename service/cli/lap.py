@@ -161,7 +161,9 @@ def lap_progress(out, total: int):
     return show
 
 
-def learning_message(result, ilc) -> dict:
-    return {"iteration": result.iteration, "speed": result.speed, "rms_m": result.rms_m,
-            "peak_m": result.peak_m, "order": ilc.order, "step": ilc.step_size(),
-            "coefficients": {"re": ilc.coefficients.real.tolist(), "im": ilc.coefficients.imag.tolist()}}
+def learning_message(result, ilc):
+    from protocol.monitor import Learning
+
+    return Learning(result.iteration, result.speed, result.rms_m, result.peak_m, ilc.order,
+                    ilc.step_size(), {"re": ilc.coefficients.real.tolist(),
+                                      "im": ilc.coefficients.imag.tolist()})

@@ -25,34 +25,29 @@ def add_parser(sub) -> None:
 def status_line(elapsed: float, counts: dict, last: dict, received: dict, now: float) -> str:
     """One line of the display from the newest message of each topic and when it arrived."""
     line = f"{elapsed:6.1f} s  plans {counts.get('plan', 0):5d}"
-    plan, status, learning = last.get("plan"), last.get("status"), last.get("learning")
+    plan, status, learning, ack = (last.get(k) for k in ("plan", "status", "learning", "ack"))
     if plan:
-        line += f"  last plan {plan['duration_s']:.2f} s to {plan['target_ned']}"
-    if status and status.get("final"):
-        return line + "  | daemon stopped" + (f" ({status['handed_back']})" if status.get("handed_back") else "")
+        line += f"  last plan {plan.duration_s:.2f} s to {plan.target_ned}"
+    if status and status.final:
+        return line + "  | daemon stopped" + (f" ({status.handed_back})" if status.handed_back else "")
     if status:
-        age = now - received["status"]
-        line += f"  | {status.get('vehicle_mode')} {status.get('core_mode')}"
-        if "armed" in status:
-            line += " armed" if status["armed"] else " disarmed"
-        pos = status.get("pos_ned")
-        if pos:
-            line += f"  N {pos[0]:.2f} E {pos[1]:.2f} alt {-pos[2]:.2f} m"
-        if status.get("speed_mps") is not None:
-            line += f"  {status['speed_mps']:.2f} m/s"
-        if status.get("estimate_age_s") is not None:
-            line += f"  estimate {status['estimate_age_s'] * 1000:.0f} ms old"
-        line += f"  compute p99 {status['loop']['compute_p99_ms']:.2f} ms"
-        if status.get("failsafe"):
-            line += f"  FAILSAFE {status['failsafe']}"
-        if age > STALE_AFTER:
-            line += f"  (no status for {age:.0f} s)"
+        line += f"  | {status.vehicle_mode} {status.core_mode} {'armed' if status.armed else 'disarmed'}"
+        if status.pos_ned:
+            north, east, down = status.pos_ned
+            line += f"  N {north:.2f} E {east:.2f} alt {-down:.2f} m"
+        if status.speed_mps is not None:
+            line += f"  {status.speed_mps:.2f} m/s"
+        if status.estimate_age_s is not None:
+            line += f"  estimate {status.estimate_age_s * 1000:.0f} ms old"
+        line += f"  compute p99 {status.loop.get('compute_p99_ms', float('nan')):.2f} ms"
+        if status.failsafe:
+            line += f"  FAILSAFE {status.failsafe}"
+        if now - received["status"] > STALE_AFTER:
+            line += f"  (no status for {now - received['status']:.0f} s)"
     if learning:
-        line += (f"  | lap {learning['iteration'] + 1} at {learning['speed']:.2f}: RMS "
-                 f"{learning['rms_m'] * 1000:.1f} mm")
-    ack = last.get("ack")
+        line += f"  | lap {learning.iteration + 1} at {learning.speed:.2f}: RMS {learning.rms_m * 1000:.1f} mm"
     if ack and now - received["ack"] < STALE_AFTER:
-        line += "  | target accepted" if ack.get("accepted") else f"  | target REJECTED: {ack.get('reason')}"
+        line += "  | target accepted" if ack.accepted else f"  | target REJECTED: {ack.reason}"
     return line
 
 
@@ -69,7 +64,7 @@ def run(args) -> int:
     def on_sample(sample):  # zenoh's thread
         topic = str(sample.key_expr).rsplit("/", 1)[-1]
         try:
-            data = monitor.decode(bytes(sample.payload.to_bytes()))
+            data = monitor.MESSAGES[topic].from_json(bytes(sample.payload.to_bytes()))
         except monitor.PayloadError as exc:
             print(f"{topic}: bad payload: {exc}")
             return

@@ -104,11 +104,6 @@ class Plan:
     def jerks(self) -> tuple[float, float, float]:
         return tuple(lim.jerk for lim in self.axis_limits)
 
-    def rotation(self) -> np.ndarray:
-        """Planning frame -> z-up world."""
-        c, s = math.cos(self.frame_yaw), math.sin(self.frame_yaw)
-        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
     @cached_property
     def pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The three axes as arrays for the compiled samplers: initial (p, v, a) relative to the
@@ -124,9 +119,9 @@ class Plan:
 
     def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Exact (pos, vel, acc, jerk), each (n, 3), in the z-up world frame."""
-        R = self.rotation()
-        p, v, a, j = self.sample_frame(t)
-        return p @ R.T + self.target, v @ R.T, a @ R.T, j @ R.T
+        out = sample_world(*self.pieces, self.frame_yaw, self.target,
+                           np.atleast_1d(np.asarray(t, dtype=float)).ravel())
+        return out[0], out[1], out[2], out[3]
 
     def segments(self) -> list[tuple[float, float, np.ndarray]]:
         """Constant-jerk pieces of the whole plan: (start, end, world jerk), merged over axes."""
@@ -141,11 +136,26 @@ class Plan:
 
 @njit(cache=True, nogil=True)
 def sample_axes(initial, durations, jerks, t):
-    """(p, v, a, j) of the three axes at times ``t``: (4, n, 3)."""
+    """(p, v, a, j) of the three axes at times ``t`` in the planning frame: (4, n, 3)."""
     out = np.empty((4, t.size, 3))
     for i in range(3):
         out[:, :, i] = _sample(initial[i, 0], initial[i, 1], initial[i, 2], durations[i], jerks[i], t)
     return out
+
+
+@njit(cache=True, nogil=True)
+def sample_world(initial, durations, jerks, frame_yaw, target, t):
+    """(p, v, a, j) of a plan at times ``t`` in the z-up world: the planning frame turned by
+    ``frame_yaw`` about the vertical, positions about ``target``. (4, n, 3)."""
+    out = sample_axes(initial, durations, jerks, t)
+    c, s = np.cos(frame_yaw), np.sin(frame_yaw)
+    world = np.empty_like(out)
+    for k in range(4):
+        world[k, :, 0] = c * out[k, :, 0] - s * out[k, :, 1]
+        world[k, :, 1] = s * out[k, :, 0] + c * out[k, :, 1]
+        world[k, :, 2] = out[k, :, 2]
+    world[0] += target
+    return world
 
 
 # ---------------------------------------------------------------------------------------------

@@ -61,10 +61,8 @@ async def test_goto_from_hover_arrives_holds_and_publishes_plans(sitl, tmp_path)
     assert summary["hold"]["rms_speed_mps"] < 0.05 and summary["hold"]["rms_rates_radps"] < 1.5
     # An independent zenoh subscriber saw valid plans at >= 10 Hz while the service planned.
     stamps = [t for t, _ in plans]
-    messages = [monitor.decode(p, "plan") for _, p in plans]
-    for m in messages:
-        monitor.check_plan(m)
-    planning = [t for t, m in zip(stamps, messages) if m["target_ned"] == [10.0, 0.0, -8.0]]
+    messages = [monitor.PlanMessage.from_json(p) for _, p in plans]  # each checked
+    planning = [t for t, m in zip(stamps, messages) if m.target_ned == [10.0, 0.0, -8.0]]
     assert len(planning) >= 10
     span = summary["flight_time_s"]
     assert len(planning) / span >= 10.0, (len(planning), span)
@@ -91,7 +89,7 @@ async def test_target_from_zenoh_switched_mid_flight_is_reached(sitl, tmp_path):
             monitor.zenoh_config_json([], [service.config.zenoh_listen[0]])))
         publisher = await asyncio.to_thread(session.declare_publisher, monitor.key("sysid1", "target"))
         await asyncio.sleep(0.5)
-        publisher.put(monitor.target_payload([[6, 0, -4]]))
+        publisher.put(monitor.Target([[6, 0, -4]]).to_json())
         first, second = np.array([6.0, 0, -4]), np.array([6.0, 6.0, -4])
         switched_at = None
         deadline = time.monotonic() + 15
@@ -100,7 +98,7 @@ async def test_target_from_zenoh_switched_mid_flight_is_reached(sitl, tmp_path):
             pos = -np.array([-1, 1, 1]) * service.estimate().pos  # z-up -> NED
             if switched_at is None and np.linalg.norm(pos - first) < 1.0:
                 switched_at = pos
-                publisher.put(monitor.target_payload([second.tolist()]))
+                publisher.put(monitor.Target([second.tolist()]).to_json())
             if switched_at is not None and np.linalg.norm(pos - second) < 0.1 \
                     and np.linalg.norm(service.estimate().vel) < 0.1:
                 break
@@ -198,9 +196,9 @@ def test_fly_lap_over_udp_with_the_daemon_learns(sitl, tmp_path, skylap):
     # (later laps sit at the noise floor, about 2 cm, where they scatter).
     assert rms[1] < 0.2 * rms[0] and rms[2] < rms[1] and max(rms[2:]) < 0.05 * rms[0], rms
     assert np.polyfit(np.arange(5), np.log(rms), 1)[0] < 0, rms
-    received = [monitor.decode(p, "learning") for _, p in messages]
-    assert [m["iteration"] for m in received] == list(range(5))
-    np.testing.assert_allclose([m["rms_m"] for m in received], rms)
+    received = [monitor.Learning.from_json(p) for _, p in messages]
+    assert [m.iteration for m in received] == list(range(5))
+    np.testing.assert_allclose([m.rms_m for m in received], rms)
 
 
 async def test_daemon_ignores_every_other_sender_once_bound(sitl, tmp_path):
@@ -287,17 +285,17 @@ async def test_zenoh_targets_are_fenced_acknowledged_and_never_launch_an_idle_ve
         publisher = await asyncio.to_thread(session.declare_publisher, monitor.key("sysid1", "target"))
         await asyncio.sleep(0.5)
         for target in ([5, 0, -3], [5, 0, 2], [1e308, 0, -5], [500, 0, -5]):
-            publisher.put(monitor.target_payload([target]))
+            publisher.put(monitor.Target([target]).to_json())
             await asyncio.sleep(0.3)
         await asyncio.sleep(1.5)
         streaming = service.session.streaming
         await asyncio.to_thread(session.close)
     finally:
         await service.stop()
-    answers = [monitor.decode(p, "ack") for _, p in acks]
+    answers = [monitor.Ack.from_json(p) for _, p in acks]
     assert len(answers) == 4
-    assert answers[0]["accepted"] and not answers[0]["engaging"]  # auto_arm is off by default
+    assert answers[0].accepted and not answers[0].engaging  # auto_arm is off by default
     for answer in answers[1:]:
-        assert not answer["accepted"] and "outside the geofence" in answer["reason"]
+        assert not answer.accepted and "outside the geofence" in answer.reason
     assert not streaming and not service.vehicle_armed
     assert service.counters["targets_rejected"] == 3

@@ -101,9 +101,55 @@ def test_monitor_payloads():
         monitor.key("a/b", "plan")
     data = monitor.decode(monitor.encode("status", {"x": float("nan"), "y": [1.0]}), "status")
     assert data == {"schema": monitor.SCHEMA, "kind": "status", "x": None, "y": [1.0]}
-    assert monitor.parse_target(monitor.target_payload([[1, 2, -3]], 90.0)) == ([[1.0, 2.0, -3.0]], 90.0)
+    assert monitor.Target.from_json(monitor.Target([[1, 2, -3]], 90.0).to_json()) == \
+        monitor.Target([[1, 2, -3]], 90.0)
+    assert monitor.Target.from_json(b'{"schema": 1, "kind": "target", "ned": [1, 2, -3]}').waypoints == [[1, 2, -3]]
     conf = json.loads(monitor.zenoh_config_json(["tcp/127.0.0.1:1"], []))
     assert conf["scouting"]["multicast"]["enabled"] is False and conf["mode"] == "peer"
+
+
+PLAN = monitor.PlanMessage(12.5, 2.5, [1.0, 2.0, -3.0], 45.0, 0.4,
+                           [{"duration_s": 2.5, "switch_times": [0.5, 1.5], "jerk": 20.0}] * 3,
+                           {"t": [0.0, 2.5], "ned": [[0.0, 0.0, -3.0], [1.0, 2.0, -3.0]]})
+GOLDEN = [
+    (monitor.Target([[1.0, 2.0, -3.0]], 90.0),
+     b'{"schema":1,"kind":"target","waypoints":[[1.0,2.0,-3.0]],"heading_deg":90.0}'),
+    (monitor.Ack(False, "outside the geofence"),
+     b'{"schema":1,"kind":"ack","accepted":false,"reason":"outside the geofence","waypoints_ned":null,'
+     b'"engaging":false,"flying":false}'),
+    (monitor.Status("OFFBOARD", "terminal", {"ticks": 10}, armed=True, pos_ned=[0.0, 0.0, -5.0]),
+     b'{"schema":1,"kind":"status","vehicle_mode":"OFFBOARD","core_mode":"terminal","loop":{"ticks":10},'
+     b'"final":false,"armed":true,"engaged":false,"session":null,"failsafe":null,"handed_back":null,'
+     b'"pos_ned":[0.0,0.0,-5.0],"speed_mps":null,"estimate_age_s":null,"target_ned":null,'
+     b'"waypoints_left":0,"counters":{}}'),
+    (PLAN,
+     b'{"schema":1,"kind":"plan","t":12.5,"duration_s":2.5,"target_ned":[1.0,2.0,-3.0],"frame_yaw_deg":45.0,'
+     b'"compute_ms":0.4,"axes":[' + b",".join([b'{"duration_s":2.5,"switch_times":[0.5,1.5],"jerk":20.0}'] * 3)
+     + b'],"polyline":{"t":[0.0,2.5],"ned":[[0.0,0.0,-3.0],[1.0,2.0,-3.0]]}}'),
+    (monitor.State(3.0, "plan", [1.0, 0.0, -2.0], None, [0.1, 0.0, 0.0], 0.49),
+     b'{"schema":1,"kind":"state","t":3.0,"mode":"plan","pos_ned":[1.0,0.0,-2.0],"vel_ned":null,'
+     b'"rates_frd":[0.1,0.0,0.0],"thrust":0.49}'),
+    (monitor.Learning(2, 0.7, 0.05, 0.1, 1, 0.6, {"re": [[0.0]], "im": [[0.0]]}),
+     b'{"schema":1,"kind":"learning","iteration":2,"speed":0.7,"rms_m":0.05,"peak_m":0.1,"order":1,'
+     b'"step":0.6,"coefficients":{"re":[[0.0]],"im":[[0.0]]}}'),
+]
+
+
+@pytest.mark.parametrize("message,golden", GOLDEN, ids=[m.KIND for m, _ in GOLDEN])
+def test_payloads_match_their_golden_json_both_ways(message, golden):
+    """The wire format is a contract with other programs: a change here must be deliberate."""
+    assert message.to_json() == golden
+    assert type(message).from_json(golden) == message
+    assert monitor.MESSAGES[message.KIND] is type(message)
+
+
+def test_a_payload_missing_a_field_or_with_a_bad_value_is_refused():
+    with pytest.raises(monitor.PayloadError, match="needs 'loop'"):
+        monitor.Status.from_json(b'{"schema":1,"kind":"status","vehicle_mode":"HOLD","core_mode":null}')
+    with pytest.raises(monitor.PayloadError, match="sorted"):
+        monitor.PlanMessage.from_json(GOLDEN[3][1].replace(b"[0.5,1.5]", b"[1.5,0.5]", 1))
+    newer = GOLDEN[1][1][:-1] + b',"priority":3}'  # a field from a newer sender is ignored
+    assert monitor.Ack.from_json(newer) == GOLDEN[1][0]
 
 
 @pytest.mark.parametrize("payload,message", [
@@ -116,7 +162,7 @@ def test_monitor_payloads():
 ])
 def test_bad_targets_are_rejected_with_the_reason(payload, message):
     with pytest.raises(monitor.PayloadError, match=message):
-        monitor.parse_target(payload)
+        monitor.Target.from_json(payload)
 
 
 def test_monitor_cli_shows_what_a_vehicle_publishes(skylap):
@@ -136,10 +182,9 @@ def test_monitor_cli_shows_what_a_vehicle_publishes(skylap):
 
     def publish():
         while not stop.is_set():
-            plan_pub.put(monitor.encode("plan", {"duration_s": 2.5, "target_ned": [1.0, 2.0, -3.0]}))
-            status_pub.put(monitor.encode("status", {
-                "vehicle_mode": "OFFBOARD", "core_mode": "plan", "failsafe": None,
-                "loop": {"compute_p99_ms": 1.25}}))
+            plan_pub.put(PLAN.to_json())
+            status_pub.put(monitor.Status("OFFBOARD", "plan", {"compute_p99_ms": 1.25}, armed=True,
+                                          pos_ned=[1.0, 2.0, -3.5], speed_mps=0.5).to_json())
             time.sleep(0.1)
 
     thread = threading.Thread(target=publish, daemon=True)
@@ -153,5 +198,6 @@ def test_monitor_cli_shows_what_a_vehicle_publishes(skylap):
         session.close()
     assert out.returncode == 0, out.stderr
     last = out.stdout.strip().splitlines()[-1]
-    assert "last plan 2.50 s to [1.0, 2.0, -3.0]" in last and "OFFBOARD plan" in last
+    assert "last plan 2.50 s to [1.0, 2.0, -3.0]" in last and "OFFBOARD plan armed" in last
+    assert "alt 3.50 m" in last and "0.50 m/s" in last
     assert int(last.split("plans")[1].split()[0]) >= 10
