@@ -328,20 +328,29 @@ def learning_key(setup: LearningSetup) -> str:
 def resume(store, setup: LearningSetup, ilc: FourierILC) -> str | None:
     """Load saved coefficients into ``ilc``: at the requested speed if saved, else predicted from
     the latest saved speed (Eqs. (34)-(35)). Returns what happened, or None if nothing was saved.
-    A corrupt store raises :class:`~service.learning.store.CorruptStoreError`."""
+    A corrupt store, or an entry of the wrong structure, raises
+    :class:`~service.learning.store.CorruptStoreError`."""
+    from .learning.store import CorruptStoreError
+
     entry = store.get(learning_key(setup))
     if not entry:
         return None
-    speeds = entry.get("speeds", {})
-    wanted = f"{setup.speed:.4f}"
-    if wanted in speeds:
-        ilc.restore(speeds[wanted])
-        return f"resumed at speed {setup.speed:g}, iteration {ilc.iteration}"
-    latest = entry.get("latest")
-    if latest not in speeds:
-        return None
-    ilc.restore(speeds[latest])
-    ilc.change_speed(setup.speed)
+    try:
+        speeds = entry.get("speeds", {})
+        if not isinstance(speeds, dict):
+            raise TypeError(f"'speeds' is a {type(speeds).__name__}, not an object")
+        wanted = f"{setup.speed:.4f}"
+        if wanted in speeds:
+            ilc.restore(speeds[wanted])
+            return f"resumed at speed {setup.speed:g}, iteration {ilc.iteration}"
+        latest = entry.get("latest")
+        if latest not in speeds:
+            return None
+        ilc.restore(speeds[latest])
+        ilc.change_speed(setup.speed)
+    except (AttributeError, KeyError, IndexError, TypeError, ValueError) as exc:
+        raise CorruptStoreError(f"{store.path}: entry {learning_key(setup)!r} does not fit this "
+                                f"learner ({type(exc).__name__}: {exc})") from None
     return f"predicted from speed {float(latest):g} for speed {setup.speed:g}"
 
 

@@ -257,8 +257,8 @@ def test_store_round_trip_keeps_other_entries(tmp_path):
 
 
 @pytest.mark.parametrize("mutate,message", [
-    (lambda d: d.update(entries={"a": {"x": 2}}), "checksum"),
-    (lambda d: d.update(version=2), "version"),
+    (lambda d: d.update(entries={"a": {"x": 2}}), "authentication"),
+    (lambda d: d.update(version=1), "version"),
     (lambda d: d.update(format="other"), "not a"),
 ])
 def test_corrupt_store_is_reported_and_left_alone(tmp_path, mutate, message):
@@ -289,6 +289,49 @@ def test_a_failed_save_keeps_the_old_file(tmp_path):
         store.put("b", {"bad": object()})
     assert store.load() == {"a": {"x": 1}}
     assert [p for p in os.listdir(tmp_path) if p.endswith(".tmp")] == []
+
+
+def test_an_edited_store_with_a_recomputed_checksum_is_not_flown(tmp_path):
+    """Issue 18: coefficients multiplied by 40 with the SHA-256 recomputed were loaded and flown."""
+    import hashlib
+
+    path = tmp_path / "l.json"
+    LearningStore(str(path)).put("a", {"coefficients": [1.0, 2.0]})
+    data = json.loads(path.read_text())
+    data["entries"]["a"]["coefficients"] = [40.0, 80.0]
+    data["hmac"] = hashlib.sha256(json.dumps(data["entries"], sort_keys=True).encode()).hexdigest()
+    path.write_text(json.dumps(data))
+    with pytest.raises(CorruptStoreError, match="authentication failed"):
+        LearningStore(str(path)).load()
+    os.unlink(tmp_path / "l.json.key")
+    with pytest.raises(CorruptStoreError, match="key .* is missing"):
+        LearningStore(str(path)).load()
+
+
+def test_the_store_key_is_private_and_orphaned_saves_are_removed(tmp_path):
+    path = tmp_path / "l.json"
+    LearningStore(str(path)).put("a", {"x": 1})
+    assert os.stat(tmp_path / "l.json.key").st_mode & 0o077 == 0
+    (tmp_path / ".learning-abc.tmp").write_text("{")  # a save killed before its rename
+    assert LearningStore(str(path)).load() == {"a": {"x": 1}}
+    assert not (tmp_path / ".learning-abc.tmp").exists()
+    os.chmod(tmp_path / "l.json.key", 0o644)
+    with pytest.raises(CorruptStoreError, match="chmod 600"):
+        LearningStore(str(path)).load()
+
+
+def test_an_entry_of_the_wrong_structure_is_a_corrupt_store_not_a_crash(tmp_path):
+    """Issue 18: a valid checksum over a wrong structure ended in a KeyError traceback (exit 1)."""
+    from service.control.position import TrackingGains
+    from service.laps import LearningSetup, build_learner, learning_key, resume
+
+    setup = LearningSetup("circle", 0.7, 3)
+    store = LearningStore(str(tmp_path / "l.json"))
+    for bad in ({"speeds": {"0.7000": {"order": 3}}}, {"speeds": [1, 2]}, {"speeds": {"0.7000": 5}}):
+        store.put(learning_key(setup), bad)
+        _, ilc = build_learner(setup, TrackingGains(), np.zeros(3))
+        with pytest.raises(CorruptStoreError, match="does not fit"):
+            resume(store, setup, ilc)
 
 
 def test_restore_refuses_a_mismatched_learner():
