@@ -327,14 +327,17 @@ class Service:
             await asyncio.sleep(1.0)
 
     async def _control_loop(self) -> None:
+        missed = 0
         async for now in fixed_rate(self.config.rate_hz, self.stats):
+            lost, missed = (self.stats.missed - missed) / self.config.rate_hz, self.stats.missed
             try:
-                self._tick(now)
+                self._tick(now, lost)
             except Exception:  # the loop must survive a bug in a tick
                 self.counters.count("tick_errors")
                 log.exception("tick failed")
 
-    def _tick(self, now: float) -> None:
+    def _tick(self, now: float, lost: float = 0.0) -> None:
+        """One tick at ``now``, ``lost`` seconds of ticks after the one before."""
         if not self.session.streaming:
             self._publish_periodic(now, None, None)
             return
@@ -357,7 +360,7 @@ class Service:
             log.info("failsafe cleared after %.2f s", now - self._failsafe_since)
             self._failsafe_since = None
         self._dispatch(self.session.update(now, replace(self.vehicle, last_heard=self.link.last_heard),
-                                           failsafe))
+                                           failsafe, lost))
         for observe in self.tick_observers:
             observe(now, est, out)
         self._log_row(now, est, out, thrust, done - now)

@@ -6,6 +6,8 @@ hands the vehicle back (HOLD or LAND, then stops streaming) when
 
 * the core has been in failsafe for more than ``failsafe_grace`` seconds in total within the last
   ``failsafe_window`` seconds: a flapping estimate is not a healthy one, so short episodes add up;
+* the loop is overloaded: ticks lost to lateness add up to more than ``failsafe_grace`` within
+  the window (late commands are not the plan's commands: hand back rather than fly on them);
 * nothing has been heard from the autopilot for ``link_timeout``;
 * the vehicle reports ground contact after it was seen in the air: it hit the ground in flight;
 
@@ -83,6 +85,27 @@ class OffboardSettings:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
 
 
+class SlidingTotal:
+    """The sum of durations recorded within the last ``window`` seconds."""
+
+    def __init__(self, window: float):
+        self.window = window
+        self.total = 0.0
+        self._items: deque[tuple[float, float]] = deque()
+
+    def add(self, now: float, duration: float) -> float:
+        if duration > 0:
+            self._items.append((now, duration))
+            self.total += duration
+        while self._items and self._items[0][0] <= now - self.window:
+            self.total -= self._items.popleft()[1]
+        return self.total
+
+    def clear(self) -> None:
+        self._items.clear()
+        self.total = 0.0
+
+
 class OffboardSession:
     def __init__(self, settings: OffboardSettings | None = None):
         self.settings = settings or OffboardSettings()
@@ -94,8 +117,8 @@ class OffboardSession:
         self._retry_at: float | None = None
         self._handback_reason = ""
         self._airborne = False
-        self._failsafe_ticks: deque[tuple[float, float]] = deque()  #: (time, duration)
-        self._failsafe_total = 0.0
+        self._failsafe = SlidingTotal(self.settings.failsafe_window)
+        self._lost = SlidingTotal(self.settings.failsafe_window)  #: tick time lost to lateness
         self._last_failsafe = ""
         self._last_update: float | None = None
 
@@ -117,8 +140,8 @@ class OffboardSession:
         if self.phase is Phase.IDLE:
             self.handed_back = self.refused = None
             self._attempts, self._retry_at, self._airborne = 0, None, False
-            self._failsafe_ticks.clear()
-            self._failsafe_total = 0.0
+            self._failsafe.clear()
+            self._lost.clear()
             self._enter(Phase.PRESTREAM, now)
 
     def hand_back(self, now: float, reason: str, kind: str | None = None) -> Request | None:
@@ -133,9 +156,11 @@ class OffboardSession:
 
     # -- the clock -------------------------------------------------------------------------------
 
-    def update(self, now: float, vehicle: VehicleView, failsafe: str | None) -> Request | None:
-        """One tick (``failsafe``: why the core is in failsafe this tick, if it is); the request
-        to send now, if any."""
+    def update(self, now: float, vehicle: VehicleView, failsafe: str | None,
+               lost: float = 0.0) -> Request | None:
+        """One tick (``failsafe``: why the core is in failsafe this tick, if it is; ``lost``: the
+        seconds of ticks the loop skipped before this one, being late); the request to send now,
+        if any."""
         dt = 0.0 if self._last_update is None else max(0.0, now - self._last_update)
         self._last_update = now
         if self.phase is Phase.PRESTREAM and now - self._since >= self.settings.prestream:
@@ -148,11 +173,11 @@ class OffboardSession:
             self._retry_at = None
             return Request.OFFBOARD
         if self.phase is Phase.ENGAGED:
-            return self._supervise(now, vehicle, failsafe, dt)
+            return self._supervise(now, vehicle, failsafe, dt, lost)
         return None
 
     def _supervise(self, now: float, vehicle: VehicleView, failsafe: str | None,
-                   dt: float) -> Request | None:
+                   dt: float, lost: float) -> Request | None:
         s = self.settings
         if vehicle.mode_time > self._since and vehicle.mode is not None \
                 and vehicle.mode[0] != MAIN_OFFBOARD:
@@ -170,20 +195,13 @@ class OffboardSession:
                 return self.hand_back(now, "ground contact in flight", "land")
         if failsafe is not None:
             self._last_failsafe = failsafe
-        if self._failsafe_duration(now, dt if failsafe is not None else 0.0) > s.failsafe_grace:
-            return self.hand_back(now, f"failsafe for {self._failsafe_total:.2f} s of the last "
+        if self._failsafe.add(now, dt if failsafe is not None else 0.0) > s.failsafe_grace:
+            return self.hand_back(now, f"failsafe for {self._failsafe.total:.2f} s of the last "
                                        f"{s.failsafe_window:.1f} s, last: {self._last_failsafe}")
+        if self._lost.add(now, lost) > s.failsafe_grace:
+            return self.hand_back(now, f"overloaded: {self._lost.total:.2f} s of ticks lost to "
+                                       f"lateness in the last {s.failsafe_window:.1f} s")
         return None
-
-    def _failsafe_duration(self, now: float, dt: float) -> float:
-        """Seconds of failsafe within the window ending now."""
-        ticks = self._failsafe_ticks
-        if dt > 0:
-            ticks.append((now, dt))
-            self._failsafe_total += dt
-        while ticks and ticks[0][0] <= now - self.settings.failsafe_window:
-            self._failsafe_total -= ticks.popleft()[1]
-        return self._failsafe_total
 
     # -- outcomes --------------------------------------------------------------------------------
 

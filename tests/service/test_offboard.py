@@ -28,15 +28,16 @@ class Clock:
             fields["landed_time"] = self.now
         self.vehicle = VehicleView(**{**self.vehicle.__dict__, **fields})
 
-    def run(self, seconds: float, failsafe=None, heard=True) -> list[Request]:
-        """Tick for ``seconds``; the requests made. ``failsafe`` is a reason or f(t) -> reason."""
+    def run(self, seconds: float, failsafe=None, heard=True, lost=0.0) -> list[Request]:
+        """Tick for ``seconds``; the requests made. ``failsafe`` is a reason or f(t) -> reason;
+        ``lost``: seconds of ticks skipped before each tick."""
         requests = []
         for _ in range(round(seconds / DT)):
-            self.now += DT
+            self.now += DT + lost
             if heard:
                 self.hear()
             reason = failsafe(self.now) if callable(failsafe) else failsafe
-            request = self.session.update(self.now, self.vehicle, reason)
+            request = self.session.update(self.now, self.vehicle, reason, lost)
             if request is not None:
                 requests.append(request)
                 self.request_times.append(self.now)
@@ -148,6 +149,18 @@ def test_short_failsafes_spread_out_are_forgiven():
     brief = lambda t: "plan failed verification" if (t % 1.0) < 0.1 else None  # noqa: E731
     assert clock.run(10.0, failsafe=brief) == []  # 0.2 s per 2 s window
     assert clock.session.engaged
+
+
+def test_an_overloaded_loop_hands_back_instead_of_flying_late_commands():
+    """Issue 18: beside two busy loops, 2,201 of 3,945 ticks missed and the vehicle hit the ground."""
+    clock = engaged_session(failsafe_grace=0.5, failsafe_window=2.0)
+    assert clock.run(2.0, lost=0.002) == []  # a sixth of the time lost: 0.33 s per window, flying
+    start = clock.now
+    assert clock.run(1.0, lost=0.01) == [Request.HOLD]  # then half of it
+    # The window then holds 0.33 s * (2 - t) / 2 + 0.5 t of lost ticks: over 0.5 s at t = 0.5 s.
+    assert clock.request_times[-1] - start == pytest.approx(0.5, abs=0.03)
+    clock.session.on_result(Request.HOLD, ACCEPTED, clock.now)
+    assert clock.session.handed_back.startswith("overloaded")
 
 
 def test_ground_contact_after_take_off_lands_and_hands_back():
