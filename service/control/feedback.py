@@ -59,7 +59,7 @@ def turn(z: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """The smallest rotation taking unit vector z onto ``direction``, as a world rotation vector."""
     axis = np.array([z[1] * direction[2] - z[2] * direction[1], z[2] * direction[0] - z[0] * direction[2],
                      z[0] * direction[1] - z[1] * direction[0]])
-    s, c = math.sqrt(axis @ axis), z @ direction
+    s, c = math.sqrt(axis @ axis), z[0] * direction[0] + z[1] * direction[1] + z[2] * direction[2]
     return np.zeros(3) if s < 1e-12 else axis / s * math.atan2(s, c)
 
 
@@ -71,7 +71,7 @@ def look_ahead_command(R, acc_mid, acc_end, g, horizon, heading_gain, heading):
     f_mid, f_end = acc_mid.copy(), acc_end.copy()
     f_mid[2] += g
     f_end[2] += g
-    rates = R.T @ turn(np.ascontiguousarray(R[:, 2]), f_end / math.sqrt(f_end @ f_end)) / horizon
+    rates = R.T @ turn(R[:, 2], f_end / math.sqrt(f_end @ f_end)) / horizon
     rates[2] = heading_rate(heading_gain, heading, R)
     return rates, math.sqrt(f_mid @ f_mid)
 
