@@ -81,36 +81,52 @@ class PlannerSettings:
             raise ValueError(f"frame_yaw must be finite, got {self.frame_yaw}")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Plan:
-    """A feasible plan to rest at ``target`` (z-up world): three axes in the planning frame."""
+    """A feasible plan to rest at ``target`` (z-up world): three axes in the planning frame.
+
+    It holds the solver's arrays, which the compiled samplers and the verifier read directly;
+    the named views (:attr:`axes`, :attr:`axis_limits`) are built when first asked for.
+    """
 
     target: np.ndarray
     frame_yaw: float
-    axes: tuple[AxisProfile, AxisProfile, AxisProfile]
-    axis_limits: tuple[AxisLimits, AxisLimits, AxisLimits]
+    initial: np.ndarray  #: (3, 3): per axis (p, v, a) relative to the target, planning frame
+    durations: np.ndarray  #: (3, 7): the seven pieces of each axis (:data:`axis.PIECES`)
+    piece_jerks: np.ndarray  #: (3, 7)
+    bounds: np.ndarray  #: (3, 6): per axis the lower and upper AccelBound (start, steady, ramp)
+    jerk_bounds: np.ndarray  #: (3,)
     params: DecouplingParams
     limits: VehicleLimits
     jerk_bound: JerkBound
     compute_s: float = 0.0
     evaluations: int = 0
 
-    @property
+    @cached_property
     def duration(self) -> float:
         """t_f of Eq. (63)."""
-        return max(axis.tf for axis in self.axes)
+        return max(sum(row) for row in self.durations.tolist())
 
     @property
     def jerks(self) -> tuple[float, float, float]:
-        return tuple(lim.jerk for lim in self.axis_limits)
+        return tuple(self.jerk_bounds.tolist())
+
+    @property
+    def pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The arrays of the compiled samplers: initial states, durations, jerks."""
+        return self.initial, self.durations, self.piece_jerks
 
     @cached_property
-    def pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The three axes as arrays for the compiled samplers: initial (p, v, a) relative to the
-        target (3, 3), and the seven pieces' durations and jerks (3, 7), planning frame."""
-        return (np.array([[ax.p0, ax.v0, ax.a0] for ax in self.axes]),
-                np.array([ax.durations for ax in self.axes], dtype=float),
-                np.array([ax.jerks for ax in self.axes], dtype=float))
+    def axes(self) -> tuple[AxisProfile, AxisProfile, AxisProfile]:
+        initial, dur, jrk = self.initial.tolist(), self.durations.tolist(), self.piece_jerks.tolist()
+        return tuple(AxisProfile(*initial[i], 1 if jrk[i][0] > 0 else -1 if jrk[i][0] < 0 else 0,
+                                 tuple(dur[i]), tuple(jrk[i])) for i in range(3))
+
+    @cached_property
+    def axis_limits(self) -> tuple[AxisLimits, AxisLimits, AxisLimits]:
+        bounds, jerks = self.bounds.tolist(), self.jerk_bounds.tolist()
+        return tuple(AxisLimits(jerks[i], AccelBound(*bounds[i][0:3]), AccelBound(*bounds[i][3:6]))
+                     for i in range(3))
 
     def sample_frame(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(pos relative to the target, vel, acc, jerk), each (n, 3), in the planning frame."""
@@ -132,6 +148,18 @@ class Plan:
             return []
         _, _, _, jerks = self.sample([(t0 + t1) / 2 for t0, t1 in pieces])
         return [(t0, t1, j) for (t0, t1), j in zip(pieces, jerks)]
+
+
+@njit(cache=True, nogil=True)
+def _to_frame(pos, target, vel, acc, yaw):
+    """Rows (pos - target, vel, acc) turned by -yaw about the vertical: world -> planning frame."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    frame = np.empty((3, 3))
+    for row, vec in enumerate((pos - target, vel, acc)):
+        frame[row, 0] = c * vec[0] + s * vec[1]
+        frame[row, 1] = -s * vec[0] + c * vec[1]
+        frame[row, 2] = vec[2]
+    return frame
 
 
 @njit(cache=True, nogil=True)
@@ -325,12 +353,9 @@ class Generator:
         return yaws
 
     def _frame_problem(self, initial: InitialState, target: np.ndarray, yaw: float):
-        c, s = math.cos(yaw), math.sin(yaw)
-        world = np.array([initial.pos - target, initial.vel, initial.acc])  # rows: rel, vel, acc
-        frame = np.empty((3, 3))
-        frame[:, 0] = c * world[:, 0] + s * world[:, 1]
-        frame[:, 1] = -s * world[:, 0] + c * world[:, 1]
-        frame[:, 2] = world[:, 2]
+        """(position relative to the target, velocity, acceleration) in the planning frame."""
+        frame = _to_frame(np.asarray(initial.pos, dtype=float), target, np.asarray(initial.vel, dtype=float),
+                          np.asarray(initial.acc, dtype=float), yaw)
         return frame[0], frame[1], frame[2]
 
     def _evaluate(self, frame, params: DecouplingParams, jerks: np.ndarray) -> float:
@@ -414,13 +439,8 @@ class Generator:
         if _durations(lim.a_max, lim.g, p.alpha_x, p.alpha_z, p.zdd_min, rel, vel, acc, jerks,
                       table, dur, jrk, tf) != 0:
             decouple(lim, p, acc, jerks)  # raises the error that names the violated bound
-        rel_, vel_, acc_, dur_, jrk_ = rel.tolist(), vel.tolist(), acc.tolist(), dur.tolist(), jrk.tolist()
-        bounds, jerk_ = table.tolist(), jerks.tolist()
-        axes = tuple(AxisProfile(rel_[i], vel_[i], acc_[i], 1 if jrk_[i][0] > 0 else -1 if jrk_[i][0] < 0 else 0,
-                                 tuple(dur_[i]), tuple(jrk_[i])) for i in range(3))
-        axis_limits = tuple(AxisLimits(jerk_[i], AccelBound(*bounds[i][0:3]), AccelBound(*bounds[i][3:6]))
-                            for i in range(3))
-        return Plan(target, cand.frame_yaw, axes, axis_limits, p, lim, self.settings.jerk_bound)
+        return Plan(target, cand.frame_yaw, np.column_stack((rel, vel, acc)), dur, jrk, table,
+                    jerks.copy(), p, lim, self.settings.jerk_bound)
 
 
 def warm_up() -> None:
