@@ -59,10 +59,6 @@ class MavlinkLink(asyncio.DatagramProtocol):
     def connection_made(self, transport) -> None:
         self.transport = transport
 
-    @property
-    def bound(self) -> bool:
-        return self._bound
-
     # -- inbound ----------------------------------------------------------------------------------
 
     def datagram_received(self, data: bytes, addr) -> None:

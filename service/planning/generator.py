@@ -128,11 +128,6 @@ class Plan:
         return tuple(AxisLimits(jerks[i], AccelBound(*bounds[i][0:3]), AccelBound(*bounds[i][3:6]))
                      for i in range(3))
 
-    def sample_frame(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(pos relative to the target, vel, acc, jerk), each (n, 3), in the planning frame."""
-        out = sample_axes(*self.pieces, np.atleast_1d(np.asarray(t, dtype=float)).ravel())
-        return out[0], out[1], out[2], out[3]
-
     def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Exact (pos, vel, acc, jerk), each (n, 3), in the z-up world frame."""
         out = sample_world(*self.pieces, self.frame_yaw, self.target,
