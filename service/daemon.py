@@ -22,7 +22,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from protocol import monitor
-from protocol.frames import flu_to_frd, ned_to_zup, zup_to_ned
+from protocol.frames import flu_to_frd, ned_to_zup
 from protocol.mavlink import MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, SUB_LOITER, Codec, Endpoint, mode_name, mode_of
 from protocol.signing import Policy, SigningSetup
 
@@ -34,8 +34,9 @@ from .fasttime import Controller
 from .flightlog import FlightLog
 from .link import MavlinkLink, is_autopilot_heartbeat
 from .loop import LoopStats, fixed_rate
-from .monitoring import Monitoring, plan_message
+from .monitoring import Monitoring
 from .offboard import OffboardSession, OffboardSettings, Phase, Request, VehicleView
+from .reporting import Schedule, csv_row, plan_message, state_message, status_message
 
 log = logging.getLogger("skylap.daemon")
 
@@ -136,7 +137,7 @@ class Service:
         self.vehicle_id = cfg.vehicle_id
         self.last_output: Output | None = None
         self.tick_observers: list[TickObserver] = []
-        self._next_publish = {"plan": 0.0, "state": 0.0, "status": 0.0}
+        self._schedule = Schedule({"plan": cfg.plan_publish_hz, "state": cfg.state_publish_hz, "status": 1.0})
         self._failsafe_since: float | None = None
         self._tasks: list[asyncio.Task] = []
         self._requests: set[asyncio.Task] = set()
@@ -363,46 +364,21 @@ class Service:
                                            failsafe, lost))
         for observe in self.tick_observers:
             observe(now, est, out)
-        self._log_row(now, est, out, thrust, done - now)
+        if self.flightlog is not None:
+            self.flightlog.row(csv_row(now, est, out, thrust, done - now))
         self._publish_periodic(now, out, est)
-
-    def _log_row(self, now: float, est: Estimate | None, out: Output, thrust: float, compute: float) -> None:
-        if self.flightlog is None:
-            return
-        pos = zup_to_ned(est.pos) if est is not None else (math.nan,) * 3
-        vel = zup_to_ned(est.vel) if est is not None else (math.nan,) * 3
-        self.flightlog.row((now, out.mode.value, *map(float, pos), *map(float, vel),
-                            *map(float, flu_to_frd(out.command.rates)), thrust,
-                            out.plan.duration if out.plan is not None else None, compute * 1000,
-                            str(out.failsafe) if out.failsafe else None))
 
     def _publish_periodic(self, now: float, out: Output | None, est: Estimate | None) -> None:
         if not self.monitoring.open:
             return
-        nxt, cfg = self._next_publish, self.config
-        if out is not None and out.plan is not None and now >= nxt["plan"]:
-            nxt["plan"] = now + 1.0 / cfg.plan_publish_hz
+        if out is not None and out.plan is not None and self._schedule.due("plan", now):
             plan = out.plan
             self.monitoring.publish("plan", lambda: plan_message(plan, now))
-        if out is not None and now >= nxt["state"]:
-            nxt["state"] = now + 1.0 / cfg.state_publish_hz
-            self.monitoring.publish("state", lambda: monitor.State(
-                now, out.mode.value, zup_to_ned(est.pos).tolist() if est else None,
-                zup_to_ned(est.vel).tolist() if est else None, flu_to_frd(out.command.rates).tolist(),
-                out.command.thrust / cfg.thrust_at_full))
-        if now >= nxt["status"]:
-            nxt["status"] = now + 1.0
+        if out is not None and self._schedule.due("state", now):
+            self.monitoring.publish("state", lambda: state_message(now, est, out, self.config.thrust_at_full))
+        if self._schedule.due("status", now):
             self.monitoring.publish("status", self._status)
 
     def _status(self, final: bool = False) -> monitor.Status:
-        out, est = self.last_output, self.estimate()
-        return monitor.Status(
-            vehicle_mode=mode_name(*self.vehicle.mode) if self.vehicle.mode else None,
-            core_mode=out.mode.value if out else None, loop=self.stats.summary(), final=final,
-            armed=self.vehicle.armed, engaged=self.engaged, session=self.session.phase.value,
-            failsafe=str(out.failsafe) if out and out.failsafe else None, handed_back=self.handed_back,
-            pos_ned=zup_to_ned(est.pos).tolist() if est is not None else None,
-            speed_mps=float(np.linalg.norm(est.vel)) if est is not None else None,
-            estimate_age_s=time.monotonic() - est.time if est is not None else None,
-            target_ned=zup_to_ned(self.core.target).tolist() if self.core.target is not None else None,
-            waypoints_left=self.core.waypoints_left, counters=dict(self.counters))
+        return status_message(time.monotonic(), self.vehicle, self.session, self.last_output,
+                              self.estimate(), self.core, self.stats.summary(), dict(self.counters), final)

@@ -12,15 +12,12 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import math
 import queue
 import threading
 from typing import Callable
 
-import numpy as np
 
 from protocol import monitor
-from protocol.frames import zup_to_ned
 
 from .counters import Counters
 
@@ -107,15 +104,3 @@ class Monitoring:
             except Exception as exc:
                 log.warning("zenoh close: %s", exc)
             self._session = None
-
-
-def plan_message(plan, t: float, samples: int = 40) -> monitor.PlanMessage:
-    """The ``plan`` message: per-axis switching times (planning frame) and an NED polyline."""
-    times = np.linspace(0.0, plan.duration, samples)
-    pos = plan.sample(times)[0]
-    return monitor.PlanMessage(
-        t, plan.duration, zup_to_ned(plan.target).tolist(), math.degrees(plan.frame_yaw),
-        plan.compute_s * 1000,
-        [{"duration_s": ax.tf, "switch_times": [float(x) for x in ax.switch_times()], "jerk": lim.jerk}
-         for ax, lim in zip(plan.axes, plan.axis_limits)],
-        {"t": times.round(4).tolist(), "ned": zup_to_ned(pos).round(4).tolist()})

@@ -112,7 +112,10 @@ def test_duration_is_monotone_in_the_acceleration_bound(p0, v0, frac, jerk, hi, 
     small = solve(AxisProblem(p0, v0, a0, jerk, AccelBound.constant(-lo), AccelBound.constant(hi)))
     large = solve(AxisProblem(p0, v0, a0, jerk, AccelBound.constant(-lo * grow),
                               AccelBound.constant(hi * grow)))
-    assert large.tf <= small.tf * (1 + 1e-12) + 1e-12
+    # To the solver's precision: the switch time is a root found to 1e-14 m of final position,
+    # which for a motion of millimetres leaves the duration uncertain by about 1e-12 s
+    # (hypothesis found 1.4e-12 s between two identical profiles: p0 0, v0 2.5 mm/s, jerk 2).
+    assert large.tf <= small.tf * (1 + 1e-12) + 1e-10
 
 
 @pytest.mark.parametrize("kwargs, message", [
