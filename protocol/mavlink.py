@@ -83,6 +83,16 @@ class VehicleSnapshot:
     armed: bool
     custom_mode: int
     landed_state: int  #: MAV_LANDED_STATE_*
+    position_ok: bool = True  #: the position estimate is healthy (SYS_STATUS's GPS bit)
+
+
+SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+           | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+           | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+           | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+           | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+           | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+           | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)  #: what a PX4 quadrotor reports present
 
 
 class Codec:
@@ -141,7 +151,8 @@ class Codec:
                                       *(quat_to_rot(snap.quat).T @ snap.vel), *snap.rates, nan21,
                                       nan21, 0, 0, 100)
         elif msg_id == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-            msg = mav.sys_status_encode(0, 0, 0, 500, 12000, -1, -1, 0, 0, 0, 0, 0, 0)
+            health = SENSORS if snap.position_ok else SENSORS & ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
+            msg = mav.sys_status_encode(SENSORS, SENSORS, health, 500, 12000, -1, -1, 0, 0, 0, 0, 0, 0)
         elif msg_id == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             msg = mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, snap.landed_state)
         elif msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
@@ -152,6 +163,13 @@ class Codec:
         else:
             raise ValueError(f"no telemetry encoder for message id {msg_id}")
         return self._pack(msg)
+
+    def param_value(self, name: str, value: float, param_type: int, count: int, index: int) -> bytes:
+        return self._pack(self.mav.param_value_encode(name.encode(), float(value), param_type, count, index))
+
+    def param_request_read(self, target_system: int, name: str) -> bytes:
+        return self._pack(self.mav.param_request_read_encode(target_system, COMPONENT_AUTOPILOT,
+                                                             name.encode(), -1))
 
     def command_ack(self, command: int, result: int, target_system: int, target_component: int) -> bytes:
         return self._pack(self.mav.command_ack_encode(command, result, 0, 0, target_system,

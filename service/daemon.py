@@ -41,6 +41,7 @@ from .reporting import Schedule, csv_row, plan_message, state_message, status_me
 log = logging.getLogger("skylap.daemon")
 
 TickObserver = Callable[[float, Estimate | None, Output], None]
+OFFBOARD_LOSS_PARAM = "COM_OF_LOSS_T"  #: PX4's offboard loss timeout
 
 
 @dataclass(frozen=True)
@@ -129,12 +130,14 @@ class Service:
                                 cfg.target_system, tap=self._log_message)
         self.link.handlers = {"HEARTBEAT": self._on_heartbeat,
                               "EXTENDED_SYS_STATE": self._on_extended_sys_state,
+                              "PARAM_VALUE": self._on_param_value,
                               **{kind: self._on_estimate for kind in ESTIMATE_MESSAGES}}
         self.estimates = EstimateAssembler()
         self.session = OffboardSession(cfg.offboard())
         self.monitoring = Monitoring(cfg.zenoh_listen, cfg.zenoh_connect, self.counters)
         self.vehicle = VehicleView()
         self.vehicle_id = cfg.vehicle_id
+        self.autopilot_params: dict[str, float] = {}  #: PARAM_VALUEs the autopilot sent
         self.last_output: Output | None = None
         self.tick_observers: list[TickObserver] = []
         self._schedule = Schedule({"plan": cfg.plan_publish_hz, "state": cfg.state_publish_hz, "status": 1.0})
@@ -216,6 +219,28 @@ class Service:
 
     def _on_extended_sys_state(self, msg, now: float) -> None:
         self.vehicle = replace(self.vehicle, landed_state=msg.landed_state, landed_time=now)
+
+    def _on_param_value(self, msg, now: float) -> None:
+        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+        self.autopilot_params[name.rstrip("\x00")] = float(msg.param_value)
+
+    async def check_offboard_loss_timeout(self, wait: float = 1.0) -> float | None:
+        """Ask for the autopilot's COM_OF_LOSS_T: how long it flies on a held setpoint after
+        the daemon stops (its loss rule). Logged, and a warning when unknown or above 1 s."""
+        self.link.send(self.codec.param_request_read(self.target_system, OFFBOARD_LOSS_PARAM))
+        deadline = time.monotonic() + wait
+        while OFFBOARD_LOSS_PARAM not in self.autopilot_params and time.monotonic() < deadline:
+            await asyncio.sleep(0.02)
+        value = self.autopilot_params.get(OFFBOARD_LOSS_PARAM)
+        if value is None:
+            log.warning("the autopilot did not report %s: a held setpoint may be flown for an "
+                        "unknown time if the daemon stops", OFFBOARD_LOSS_PARAM)
+        elif value > 1.0:
+            log.warning("%s = %.1f s: the autopilot flies a held setpoint that long if the daemon "
+                        "stops (PX4's default is 1 s)", OFFBOARD_LOSS_PARAM, value)
+        else:
+            log.info("%s = %.2f s", OFFBOARD_LOSS_PARAM, value)
+        return value
 
     def _on_estimate(self, msg, now: float) -> None:
         rejected = self.estimates.update(msg, now)
@@ -304,6 +329,8 @@ class Service:
             raise RuntimeError("the autopilot signs its MAVLink messages and skylap has no key, so "
                                "its commands would be ignored: set [service] signing and "
                                "signing_key_file; not taking OFFBOARD")
+        if OFFBOARD_LOSS_PARAM not in self.autopilot_params:
+            await self.check_offboard_loss_timeout()
         if self.core.target is None:
             self.hold_here()
         self.session.engage(time.monotonic())

@@ -50,6 +50,12 @@ class _Link(asyncio.DatagramProtocol):
                 snapshot = vehicle.snapshot()
                 for mid in response.messages:
                     self.send(self.codec.telemetry(mid, snapshot), addr)
+            if response.params:
+                table = vehicle.parameters()
+                for name in response.params:
+                    value, kind = table[name]
+                    self.send(self.codec.param_value(name, value, kind, len(table), list(table).index(name)),
+                              addr)
             if response.result is not None:
                 self.send(self.codec.command_ack(msg.command, response.result, msg.get_srcSystem(),
                                                  msg.get_srcComponent()), addr)

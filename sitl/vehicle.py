@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from protocol.mavlink import (IGNORE_ROLL_PITCH_RATES, IGNORE_YAW_RATE, MAIN_OFFBOARD, RATES_AND_THRUST,
                               VehicleSnapshot)
+from protocol.frames import GRAVITY
 from protocol.signing import Policy, SigningSetup
 
 from .commander import Commander, Event
@@ -94,6 +95,7 @@ class Response:
 
     result: int | None = None  #: MAV_RESULT for a COMMAND_LONG
     messages: tuple[int, ...] = ()  #: message ids requested with MAV_CMD_REQUEST_MESSAGE
+    params: tuple[str, ...] = ()  #: parameters to send as PARAM_VALUE
 
 
 class SimVehicle:
@@ -159,6 +161,10 @@ class SimVehicle:
             return self._on_command(msg)
         elif kind == "HEARTBEAT":
             self.count("heartbeats_in")
+        elif kind == "PARAM_REQUEST_LIST":
+            return Response(params=tuple(self.parameters()))
+        elif kind == "PARAM_REQUEST_READ":
+            return self._on_param_read(msg)
         else:
             self.count("ignored_messages")
         return Response()
@@ -198,6 +204,9 @@ class SimVehicle:
             if result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED:
                 self.count("offboard_refused_no_stream")
             log.info("mode %d/%d requested: result %d", int(p2), int(p3), result)
+        elif cmd == mavlink.MAV_CMD_GET_HOME_POSITION:
+            self.count("commands")
+            return Response(mavlink.MAV_RESULT_ACCEPTED, (mavlink.MAVLINK_MSG_ID_HOME_POSITION,))
         elif cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
             if int(p1) in ON_REQUEST:
                 self.count("commands")
@@ -212,6 +221,26 @@ class SimVehicle:
             return Response(mavlink.MAV_RESULT_UNSUPPORTED)
         self.count("commands")
         return Response(result)
+
+    def parameters(self) -> dict[str, tuple[float, int]]:
+        """The PX4 parameters a ground station or the daemon asks for: name -> (value, type)."""
+        cfg, real, integer = self.config, mavlink.MAV_PARAM_TYPE_REAL32, mavlink.MAV_PARAM_TYPE_INT32
+        return {"COM_OF_LOSS_T": (cfg.offboard_loss_timeout, real),
+                "COM_OBL_RC_ACT": (0, integer),  # offboard loss: position hold, as PX4's default
+                "MPC_THR_HOVER": (GRAVITY / cfg.thrust_at_full, real),
+                "MAV_SYS_ID": (cfg.system_id, integer),
+                "SYS_FAILURE_EN": (1, integer)}
+
+    def _on_param_read(self, msg) -> Response:
+        names = list(self.parameters())
+        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else \
+            msg.param_id.decode(errors="replace").rstrip("\x00")
+        if msg.param_index >= 0:
+            name = names[msg.param_index] if msg.param_index < len(names) else ""
+        if name not in names:
+            self.count("unknown_params")
+            return Response()
+        return Response(params=(name,))
 
     def _restart_stream(self, msg_id: int) -> int:
         if msg_id in self._rates:
@@ -298,4 +327,5 @@ class SimVehicle:
             est.pos, est.vel = np.full(3, np.nan), np.full(3, np.nan)
         return VehicleSnapshot(self.sim_time, est.pos, est.vel, est.quat, est.rates,
                                self.commander.armed, self.commander.custom_mode(),
-                               self.landed_state(est.landed))
+                               self.landed_state(est.landed),
+                               self.position_fault == mavlink.FAILURE_TYPE_OK)

@@ -59,6 +59,7 @@ async def test_goto_from_hover_arrives_holds_and_publishes_plans(sitl, tmp_path)
     assert summary["final_pos_error_m"] < 0.1 and summary["final_speed_mps"] < 0.1
     assert summary["flight_time_s"] <= 1.25 * summary["first_plan_duration_s"], summary
     assert summary["hold"]["rms_speed_mps"] < 0.05 and summary["hold"]["rms_rates_radps"] < 1.5
+    assert service.autopilot_params["COM_OF_LOSS_T"] == 1.0  # read at engagement
     # An independent zenoh subscriber saw valid plans at >= 10 Hz while the service planned.
     stamps = [t for t, _ in plans]
     messages = [monitor.PlanMessage.from_json(p) for _, p in plans]  # each checked

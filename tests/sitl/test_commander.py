@@ -77,5 +77,5 @@ def test_unknown_messages_cost_one_counter_not_one_per_kind():
     mav = mavlink.MAVLink(None, srcSystem=9, srcComponent=1)
     for k in range(50):
         vehicle.handle(mav.named_value_int_encode(k, f"v{k}".encode(), k))
-        vehicle.handle(mav.param_request_read_encode(1, 1, f"P{k}".encode(), k))
+        vehicle.handle(mav.statustext_encode(6, f"message {k}".encode()))
     assert vehicle.stats == {"ignored_messages": 100}

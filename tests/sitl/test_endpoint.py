@@ -211,3 +211,28 @@ def test_estimate_noise_has_the_configured_spread():
     assert pos.std(axis=0) == pytest.approx([0.01] * 3, rel=0.1)
     assert vel.std(axis=0) == pytest.approx([0.02] * 3, rel=0.1)
     assert angles.std(axis=0) == pytest.approx([0.005] * 3, rel=0.1)
+
+
+def test_parameters_home_and_sensor_health_like_px4(sitl):
+    """Issue 15: a ground station asks for parameters and home and reads sensor health."""
+    vehicle, conn = sitl
+    conn.mav.param_request_list_send(1, 1)
+    values = {}
+    deadline = time.time() + 3
+    while len(values) < 5 and time.time() < deadline:
+        msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+        if msg is not None:
+            values[msg.param_id] = (msg.param_value, msg.param_count)
+    assert values["COM_OF_LOSS_T"] == (pytest.approx(1.0), 5)
+    assert values["MPC_THR_HOVER"][0] == pytest.approx(HOVER, rel=1e-6)
+    conn.mav.param_request_read_send(1, 1, b"MAV_SYS_ID", -1)
+    msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=2)
+    assert msg.param_id == "MAV_SYS_ID" and msg.param_value == 1.0
+    assert command(conn, mavlink.MAV_CMD_GET_HOME_POSITION).result == mavlink.MAV_RESULT_ACCEPTED
+    assert "HOME_POSITION" in conn.seen
+    status = latest(conn, "SYS_STATUS", timeout=2)
+    gps = mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    assert status.onboard_control_sensors_present & gps and status.onboard_control_sensors_health & gps
+    command(conn, mavlink.MAV_CMD_INJECT_FAILURE, mavlink.FAILURE_UNIT_SENSOR_GPS, mavlink.FAILURE_TYPE_OFF)
+    time.sleep(0.3)
+    assert not latest(conn, "SYS_STATUS", timeout=2).onboard_control_sensors_health & gps
