@@ -21,13 +21,19 @@ from sitl.vehicle import SimVehicle, VehicleConfig  # noqa: E402
 def vehicle_cost(offboard: bool, seconds: float = 5.0) -> float:
     """CPU [ms] per simulated second, the endpoint's per-millisecond work without sockets."""
     vehicle = SimVehicle.hovering(VehicleConfig())
+    hover = GRAVITY / vehicle.config.thrust_at_full
+    if offboard:
+        vehicle.accept_setpoint(np.zeros(3), hover)  # before the first step: no offboard loss
+    else:
+        vehicle.commander.set_mode(1, 4, 3, 0.0, vehicle.plant.state.pos)  # AUTO.LOITER
     vehicle.step(0.01)  # compile and settle
     start = time.process_time()
     for k in range(int(seconds * 1000)):
         if offboard and k % 10 == 0:
-            vehicle.accept_setpoint(np.zeros(3), GRAVITY / vehicle.config.thrust_at_full)
+            vehicle.accept_setpoint(np.zeros(3), hover)
         vehicle.step(0.001)
         vehicle.due_telemetry()
+    assert vehicle.commander.offboard == offboard, "measured the wrong mode"
     return (time.process_time() - start) / seconds * 1000
 
 
