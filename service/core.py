@@ -45,7 +45,8 @@ from protocol.frames import ned_to_zup, quat_to_rot, rot_ned_to_zup
 from .control.feedback import look_ahead_command, project, terminal_command, turn
 from .control.position import heading_of, heading_rate
 from .planning.decoupling import InitialStateError, VehicleLimits
-from .planning.generator import Generator, InitialState, Plan, PlannerSettings, sample_world, warm_up
+from .planning.generator import Generator, InitialState, PlannerSettings, warm_up
+from .planning.plan import Plan, sample_world
 from .planning.inputs import verify
 
 log = logging.getLogger("skylap.core")

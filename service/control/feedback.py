@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..planning.generator import sample_world
+from ..planning.plan import sample_world
 from .position import heading_rate
 
 

@@ -27,14 +27,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from functools import cached_property
 
 import numpy as np
 from numba import njit
 
-from .axis import AccelBound, AxisProfile, _sample, _solve_one
-from .decoupling import (AxisLimits, DecouplingParams, JerkBound, VehicleLimits, axis_bound_table,
+from .axis import _solve_one
+from .decoupling import (DecouplingParams, JerkBound, VehicleLimits, axis_bound_table,
                          check_initial_state, decouple, jerk_limit)
+from .plan import Plan
 
 _RTOL = 1e-14
 
@@ -81,70 +81,6 @@ class PlannerSettings:
             raise ValueError(f"frame_yaw must be finite, got {self.frame_yaw}")
 
 
-@dataclass(frozen=True, eq=False)
-class Plan:
-    """A feasible plan to rest at ``target`` (z-up world): three axes in the planning frame.
-
-    It holds the solver's arrays, which the compiled samplers and the verifier read directly;
-    the named views (:attr:`axes`, :attr:`axis_limits`) are built when first asked for.
-    """
-
-    target: np.ndarray
-    frame_yaw: float
-    initial: np.ndarray  #: (3, 3): per axis (p, v, a) relative to the target, planning frame
-    durations: np.ndarray  #: (3, 7): the seven pieces of each axis (:data:`axis.PIECES`)
-    piece_jerks: np.ndarray  #: (3, 7)
-    bounds: np.ndarray  #: (3, 6): per axis the lower and upper AccelBound (start, steady, ramp)
-    jerk_bounds: np.ndarray  #: (3,)
-    params: DecouplingParams
-    limits: VehicleLimits
-    jerk_bound: JerkBound
-    compute_s: float = 0.0
-    evaluations: int = 0
-
-    @cached_property
-    def duration(self) -> float:
-        """t_f of Eq. (63)."""
-        return max(sum(row) for row in self.durations.tolist())
-
-    @property
-    def jerks(self) -> tuple[float, float, float]:
-        return tuple(self.jerk_bounds.tolist())
-
-    @property
-    def pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The arrays of the compiled samplers: initial states, durations, jerks."""
-        return self.initial, self.durations, self.piece_jerks
-
-    @cached_property
-    def axes(self) -> tuple[AxisProfile, AxisProfile, AxisProfile]:
-        initial, dur, jrk = self.initial.tolist(), self.durations.tolist(), self.piece_jerks.tolist()
-        return tuple(AxisProfile(*initial[i], 1 if jrk[i][0] > 0 else -1 if jrk[i][0] < 0 else 0,
-                                 tuple(dur[i]), tuple(jrk[i])) for i in range(3))
-
-    @cached_property
-    def axis_limits(self) -> tuple[AxisLimits, AxisLimits, AxisLimits]:
-        bounds, jerks = self.bounds.tolist(), self.jerk_bounds.tolist()
-        return tuple(AxisLimits(jerks[i], AccelBound(*bounds[i][0:3]), AccelBound(*bounds[i][3:6]))
-                     for i in range(3))
-
-    def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Exact (pos, vel, acc, jerk), each (n, 3), in the z-up world frame."""
-        out = sample_world(*self.pieces, self.frame_yaw, self.target,
-                           np.atleast_1d(np.asarray(t, dtype=float)).ravel())
-        return out[0], out[1], out[2], out[3]
-
-    def segments(self) -> list[tuple[float, float, np.ndarray]]:
-        """Constant-jerk pieces of the whole plan: (start, end, world jerk), merged over axes."""
-        cuts = sorted({0.0, self.duration, *(ax.tf for ax in self.axes),
-                       *(t for ax in self.axes for t in ax.switch_times())})
-        pieces = [(t0, t1) for t0, t1 in zip(cuts[:-1], cuts[1:]) if t1 > t0]
-        if not pieces:
-            return []
-        _, _, _, jerks = self.sample([(t0 + t1) / 2 for t0, t1 in pieces])
-        return [(t0, t1, j) for (t0, t1), j in zip(pieces, jerks)]
-
-
 @njit(cache=True, nogil=True)
 def _to_frame(pos, target, vel, acc, yaw):
     """Rows (pos - target, vel, acc) turned by -yaw about the vertical: world -> planning frame."""
@@ -155,30 +91,6 @@ def _to_frame(pos, target, vel, acc, yaw):
         frame[row, 1] = -s * vec[0] + c * vec[1]
         frame[row, 2] = vec[2]
     return frame
-
-
-@njit(cache=True, nogil=True)
-def sample_axes(initial, durations, jerks, t):
-    """(p, v, a, j) of the three axes at times ``t`` in the planning frame: (4, n, 3)."""
-    out = np.empty((4, t.size, 3))
-    for i in range(3):
-        out[:, :, i] = _sample(initial[i, 0], initial[i, 1], initial[i, 2], durations[i], jerks[i], t)
-    return out
-
-
-@njit(cache=True, nogil=True)
-def sample_world(initial, durations, jerks, frame_yaw, target, t):
-    """(p, v, a, j) of a plan at times ``t`` in the z-up world: the planning frame turned by
-    ``frame_yaw`` about the vertical, positions about ``target``. (4, n, 3)."""
-    out = sample_axes(initial, durations, jerks, t)
-    c, s = np.cos(frame_yaw), np.sin(frame_yaw)
-    world = np.empty_like(out)
-    for k in range(4):
-        world[k, :, 0] = c * out[k, :, 0] - s * out[k, :, 1]
-        world[k, :, 1] = s * out[k, :, 0] + c * out[k, :, 1]
-        world[k, :, 2] = out[k, :, 2]
-    world[0] += target
-    return world
 
 
 # ---------------------------------------------------------------------------------------------

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from .axis import _sample
-from .generator import Plan
+from .plan import Plan
 
 _E3 = np.array([0.0, 0.0, 1.0])
 
