@@ -228,6 +228,12 @@ def position_of(msg) -> PositionNed | None:
     return None
 
 
+def param_name(msg) -> str:
+    """The parameter id of PARAM_VALUE / PARAM_REQUEST_READ, as text without padding."""
+    raw = msg.param_id
+    return (raw if isinstance(raw, str) else raw.decode(errors="replace")).rstrip("\x00")
+
+
 def euler_of(q) -> tuple[float, float, float]:
     """(roll, pitch, yaw) [rad], ZYX, of a quaternion body FRD -> NED (the ATTITUDE message's)."""
     R = quat_to_rot(q)

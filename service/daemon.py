@@ -23,7 +23,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from protocol import monitor
 from protocol.frames import flu_to_frd, ned_to_zup
-from protocol.mavlink import MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, SUB_LOITER, Codec, Endpoint, mode_name, mode_of
+from protocol.mavlink import (MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, SUB_LOITER, Codec, Endpoint, mode_name,
+                              mode_of, param_name)
 from protocol.signing import Policy, SigningSetup
 
 from .control.position import heading_of
@@ -221,8 +222,7 @@ class Service:
         self.vehicle = replace(self.vehicle, landed_state=msg.landed_state, landed_time=now)
 
     def _on_param_value(self, msg, now: float) -> None:
-        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
-        self.autopilot_params[name.rstrip("\x00")] = float(msg.param_value)
+        self.autopilot_params[param_name(msg)] = float(msg.param_value)
 
     async def check_offboard_loss_timeout(self, wait: float = 1.0) -> float | None:
         """Ask for the autopilot's COM_OF_LOSS_T: how long it flies on a held setpoint after
@@ -355,9 +355,7 @@ class Service:
             await asyncio.sleep(1.0)
 
     async def _control_loop(self) -> None:
-        missed = 0
-        async for now in fixed_rate(self.config.rate_hz, self.stats):
-            lost, missed = (self.stats.missed - missed) / self.config.rate_hz, self.stats.missed
+        async for now, lost in fixed_rate(self.config.rate_hz, self.stats):
             try:
                 self._tick(now, lost)
             except Exception:  # the loop must survive a bug in a tick
@@ -392,7 +390,8 @@ class Service:
         for observe in self.tick_observers:
             observe(now, est, out)
         if self.flightlog is not None:
-            self.flightlog.row(csv_row(now, est, out, thrust, done - now))
+            compute = done - now
+            self.flightlog.row(lambda: csv_row(now, est, out, thrust, compute))
         self._publish_periodic(now, out, est)
 
     def _publish_periodic(self, now: float, out: Output | None, est: Estimate | None) -> None:

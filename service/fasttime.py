@@ -27,7 +27,7 @@ class Controller(Protocol):
 
 
 @dataclass
-class FlightLog:
+class TickLog:
     """Per-tick samples: time, true NED position/velocity, command (FLU rates, m/s^2), mode."""
 
     t: list[float] = field(default_factory=list)
@@ -44,10 +44,10 @@ class FlightLog:
 
 
 def fly(controller: Controller, vehicle: SimVehicle, duration: float, rate_hz: float = 100.0,
-        log: FlightLog | None = None,
-        on_tick: Callable[[float, Output], bool] | None = None) -> FlightLog:
+        log: TickLog | None = None,
+        on_tick: Callable[[float, Output], bool] | None = None) -> TickLog:
     """Run ``duration`` seconds of simulated flight; ``on_tick(t, output)`` returning True stops."""
-    log = log if log is not None else FlightLog()
+    log = log if log is not None else TickLog()
     cfg = vehicle.config
     dt = vehicle.plant.config.dt
     tick_every = max(1, round(1.0 / (rate_hz * dt)))

@@ -1,7 +1,7 @@
 """Flight logs, written off the tick path: a MAVLink .tlog and a numeric .csv.
 
-The tick only puts raw bytes and a tuple of numbers on a bounded queue; a writer thread formats
-and writes them. If the disk stalls and the queue fills, records are dropped and counted, never
+The tick only puts raw bytes, or a function that builds a row from its immutable data, on a
+bounded queue; a writer thread builds, formats and writes them. If the disk stalls and the queue fills, records are dropped and counted, never
 waited for: a late command is worse than a gap in the log.
 """
 
@@ -13,6 +13,7 @@ import os
 import queue
 import threading
 import time
+from typing import Callable
 
 from protocol.mavlink import TlogWriter
 
@@ -61,20 +62,21 @@ class FlightLog:
         """A MAVLink message sent or received now."""
         self._put((time.time(), raw))
 
-    def row(self, values: tuple) -> None:
-        """One tick, in the order of :data:`CSV_COLUMNS` (floats, or None for empty)."""
-        self._put(values)
+    def row(self, build: Callable[[], tuple]) -> None:
+        """One tick: ``build()`` gives its values in the order of :data:`CSV_COLUMNS` (floats, or
+        None for empty), on the writer thread."""
+        self._put(build)
 
     def _write(self, tlog: TlogWriter, table) -> None:
         writer = csv.writer(table)
         writer.writerow(CSV_COLUMNS)
         try:
             while (record := self._queue.get()) is not None:
-                if isinstance(record[1], (bytes, bytearray)):
-                    tlog.write(record[1], record[0])
-                else:
+                if callable(record):
                     writer.writerow(["" if v is None else f"{v:.4f}" if isinstance(v, float) else v
-                                     for v in record])
+                                     for v in record()])
+                else:
+                    tlog.write(record[1], record[0])
         except OSError as exc:
             log.error("log writing failed: %s", exc)
         finally:

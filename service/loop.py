@@ -52,8 +52,9 @@ class LoopStats:
                 "compute_p50_ms": pct(computes, 50), "compute_p99_ms": pct(computes, 99)}
 
 
-async def fixed_rate(rate_hz: float, stats: LoopStats) -> AsyncIterator[float]:
-    """Yield the wake-up time of each tick on the ``rate_hz`` grid, recording periods and misses."""
+async def fixed_rate(rate_hz: float, stats: LoopStats) -> AsyncIterator[tuple[float, float]]:
+    """Yield (wake-up time, seconds of ticks skipped before it) for each tick on the ``rate_hz``
+    grid, recording periods and misses."""
     period = 1.0 / rate_hz
     start = time.monotonic()
     k, last = 0, None
@@ -64,11 +65,10 @@ async def fixed_rate(rate_hz: float, stats: LoopStats) -> AsyncIterator[float]:
         if delay > 0:
             await asyncio.sleep(delay)
         now = time.monotonic()
-        if now - wake > period:  # slots were lost: skip to the next one on the grid
-            missed = int((now - wake) / period)
-            stats.missed += missed
-            k += missed
+        missed = int((now - wake) / period)  # slots lost to lateness: skip to the next on the grid
+        stats.missed += missed
+        k += missed
         if last is not None:
             stats.periods.append(now - last)
         last = now
-        yield now
+        yield now, missed * period

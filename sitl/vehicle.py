@@ -15,7 +15,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from protocol.mavlink import (IGNORE_ROLL_PITCH_RATES, IGNORE_YAW_RATE, MAIN_OFFBOARD, RATES_AND_THRUST,
-                              VehicleSnapshot)
+                              VehicleSnapshot, param_name)
 from protocol.frames import GRAVITY
 from protocol.signing import Policy, SigningSetup
 
@@ -233,8 +233,7 @@ class SimVehicle:
 
     def _on_param_read(self, msg) -> Response:
         names = list(self.parameters())
-        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else \
-            msg.param_id.decode(errors="replace").rstrip("\x00")
+        name = param_name(msg)
         if msg.param_index >= 0:
             name = names[msg.param_index] if msg.param_index < len(names) else ""
         if name not in names:

@@ -10,15 +10,17 @@ OURS = {"protocol", "sitl", "service"}
 
 
 def imports_of(package: str) -> dict[str, set[str]]:
-    """Module path -> the modules it imports (absolute; relative ones resolved to the package)."""
+    """Module path -> the modules it imports, relative imports resolved to dotted names."""
     found = {}
     for path in (ROOT / package).rglob("*.py"):
+        here = list(path.relative_to(ROOT).parent.parts)  # the importing module's package
         names = set()
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
                 names |= {alias.name for alias in node.names}
             elif isinstance(node, ast.ImportFrom):
-                names.add(package if node.level else node.module)
+                base = here[:len(here) - node.level + 1] if node.level else []
+                names.add(".".join(base + ([node.module] if node.module else [])))
         found[str(path.relative_to(ROOT))] = names
     return found
 
@@ -32,6 +34,6 @@ def test_lower_layers_import_nothing_above_them(package, allowed):
 
 def test_the_planner_imports_only_numerics_and_the_units():
     for module, names in imports_of("service/planning").items():
-        outside = {n for n in names if n.split(".")[0] in OURS and n not in ("protocol.frames",)
-                   and not n.startswith("service/planning")}
+        outside = {n for n in names if n.split(".")[0] in OURS and n != "protocol.frames"
+                   and not n.startswith("service.planning")}
         assert not outside, f"{module} imports {sorted(outside)}"
