@@ -245,7 +245,7 @@ class Service:
     def _on_estimate(self, msg, now: float) -> None:
         rejected = self.estimates.update(msg, now)
         if rejected is not None:
-            self.counters.count("estimates_rejected_nonfinite", rejected)
+            self.counters.count(rejected.category, rejected.reason)
 
     # -- targets -----------------------------------------------------------------------------------
 

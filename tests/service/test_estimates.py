@@ -34,10 +34,10 @@ def test_position_and_attitude_messages_make_one_estimate_stamped_by_the_older()
 def test_odometry_is_preferred_while_it_streams():
     a = EstimateAssembler()
     a.update(odometry((1, 0, -2)), 1.0)
-    a.update(MAV.local_position_ned_encode(0, 9, 9, -9, 0, 0, 0), 1.1)  # ignored
+    a.update(MAV.local_position_ned_encode(0, 2, 1, -3, 0, 0, 0), 1.1)  # ignored
     np.testing.assert_allclose(a.estimate().pos, ned_to_zup([1, 0, -2]))
-    a.update(MAV.local_position_ned_encode(0, 9, 9, -9, 0, 0, 0), 1.6)  # ODOMETRY stopped
-    np.testing.assert_allclose(a.estimate().pos, ned_to_zup([9, 9, -9]))
+    a.update(MAV.local_position_ned_encode(0, 2, 1, -3, 0, 0, 0), 1.6)  # ODOMETRY stopped
+    np.testing.assert_allclose(a.estimate().pos, ned_to_zup([2, 1, -3]))
 
 
 def test_odometry_body_velocity_is_rotated_into_ned():
@@ -55,9 +55,48 @@ def test_odometry_body_velocity_is_rotated_into_ned():
 def test_bad_estimates_are_rejected_and_the_good_one_kept(message, word):
     a = EstimateAssembler()
     a.update(odometry((1, 2, -3)), 0.0)
-    reason = a.update(message, 0.6)
-    assert word in reason
+    rejection = a.update(message, 0.6)
+    assert rejection.category == "estimates_rejected_nonfinite" and word in rejection.reason
     np.testing.assert_allclose(a.estimate().pos, ned_to_zup([1, 2, -3]))
+
+
+def test_a_spoofed_estimate_off_the_truth_is_rejected_and_the_truth_flown_on():
+    """Issue 18: ODOMETRY 3 m off the truth, interleaved with the true stream of a vehicle at
+    8 m/s, is rejected every time; the true one passes the gate."""
+    a = EstimateAssembler()
+    rejected = 0
+    for k in range(100):
+        t = 0.01 * k
+        truth = (8.0 * t, 0.0, -5.0)
+        assert a.update(odometry(truth, vel_body=(8.0, 0, 0)), t) is None
+        if k % 2:
+            rejection = a.update(odometry((truth[0] + 3.0, 0.0, -5.0), vel_body=(8.0, 0, 0)), t + 0.005)
+            assert rejection.category == "estimates_rejected_jump" and "position jumped" in rejection.reason
+            rejected += 1
+        np.testing.assert_allclose(a.estimate().pos, ned_to_zup(truth))
+    assert rejected == 50
+
+
+@pytest.mark.parametrize("message,word", [
+    (odometry((0, 0, -5), vel_body=(15.0, 0, 0)), "velocity jumped"),
+    (odometry((0, 0, -5), q=(0, 1, 0, 0)), "attitude turned"),  # upside down in 20 ms
+    (MAV.attitude_quaternion_encode(0, 0, 1, 0, 0, 0, 0, 0), "attitude turned"),
+])
+def test_physically_impossible_changes_are_rejected(message, word):
+    a = EstimateAssembler()
+    a.update(MAV.local_position_ned_encode(0, 0, 0, -5, 0, 0, 0), 0.6)
+    a.update(MAV.attitude_quaternion_encode(0, 1, 0, 0, 0, 0, 0, 0), 0.6)
+    rejection = a.update(message, 0.62)
+    assert rejection is not None and word in rejection.reason, rejection
+
+
+def test_after_a_true_jump_the_gate_reopens_once_nothing_passed_it_for_a_while():
+    a = EstimateAssembler()
+    a.update(odometry((0, 0, -5)), 0.0)
+    assert a.update(odometry((0, 50, -5)), 0.02) is not None  # an estimator reset, 50 m east
+    assert a.update(odometry((0, 50, -5)), 0.99) is not None
+    assert a.update(odometry((0, 50, -5)), 1.01) is None  # nothing accepted for 1 s
+    np.testing.assert_allclose(a.estimate().pos, ned_to_zup([0, 50, -5]))
 
 
 def test_counters_are_per_category():
