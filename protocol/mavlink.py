@@ -25,9 +25,14 @@ MODE_NAMES = {(MAIN_MANUAL, 0): "MANUAL", (MAIN_POSCTL, 0): "POSCTL", (MAIN_OFFB
               (MAIN_AUTO, SUB_LOITER): "HOLD", (MAIN_AUTO, SUB_LAND): "LAND"}
 RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
                 4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}
-RATES_AND_THRUST = 128  #: SET_ATTITUDE_TARGET type_mask: attitude ignored, rates + thrust used
-IGNORE_ROLL_PITCH_RATES = 0b11  #: type_mask bits a rate setpoint must leave clear
+# SET_ATTITUDE_TARGET type_mask bits, and the two masks skylap sends.
+IGNORE_ROLL_PITCH_RATES = 0b11  #: bits a rate setpoint must leave clear
 IGNORE_YAW_RATE = 4
+ATTITUDE_IGNORE = 128
+RATES_AND_THRUST = ATTITUDE_IGNORE  #: body rates + thrust
+ATTITUDE_AND_THRUST = IGNORE_ROLL_PITCH_RATES | IGNORE_YAW_RATE  #: attitude + thrust (PX4 ignores rates then)
+#: PX4's attitude controller gains (roll, pitch, yaw) [1/s], which turn an attitude error into rates
+ATTITUDE_GAIN_PARAMS = ("MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P")
 FORCE_DISARM_MAGIC = 21196  #: MAV_CMD_COMPONENT_ARM_DISARM param2 that forces a disarm in flight
 COMPONENT_AUTOPILOT = 1
 COMPONENT_ONBOARD_COMPUTER = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
@@ -190,6 +195,19 @@ class Codec:
         return self._pack(self.mav.set_attitude_target_encode(
             self.time_boot_ms(), target_system, COMPONENT_AUTOPILOT, RATES_AND_THRUST,
             [1.0, 0.0, 0.0, 0.0], p, q, r, thrust))
+
+    def attitude_setpoint(self, target_system: int, q_ned_frd, thrust: float) -> bytes:
+        """SET_ATTITUDE_TARGET, attitude + thrust: a unit quaternion (w, x, y, z) NED -> FRD,
+        normalised thrust 0..1."""
+        q = [float(x) for x in q_ned_frd]
+        thrust = float(thrust)
+        if not all(math.isfinite(v) for v in (*q, thrust)) or not 0.0 <= thrust <= 1.0 \
+                or abs(math.hypot(*q) - 1.0) > 1e-3:
+            raise ValueError(f"setpoint must be a unit quaternion with thrust in [0, 1], got "
+                             f"q {q_ned_frd}, thrust {thrust}")
+        return self._pack(self.mav.set_attitude_target_encode(
+            self.time_boot_ms(), target_system, COMPONENT_AUTOPILOT, ATTITUDE_AND_THRUST, q, 0.0, 0.0, 0.0,
+            thrust))
 
     def command_long(self, target_system: int, command: int, params, confirmation: int = 0) -> bytes:
         params = list(params) + [0.0] * (7 - len(params))

@@ -171,6 +171,9 @@ class Output:
     mode: CoreMode
     plan: Plan | None = None  #: the plan made this tick (mode PLAN)
     failsafe: Failsafe | None = None  #: why, in mode FAILSAFE
+    #: the attitude (body FLU -> world z-up) the rates start from, for an attitude setpoint
+    #: (:mod:`service.control.setpoint`); None before any estimate
+    attitude: np.ndarray | None = None
 
 
 class FlightCore:
@@ -275,7 +278,8 @@ class FlightCore:
         dt = 0.0 if self._last_time is None else min(t - self._last_time, 0.1)
         self._last_time = t
         if self._terminal:
-            return self._record(t, Output(self._terminal_command(state, t, R, dt), CoreMode.TERMINAL))
+            return self._record(t, Output(self._terminal_command(state, t, R, dt), CoreMode.TERMINAL,
+                                          attitude=R))
         try:
             plan = self._replan(state, t)
         except (InitialStateError, ValueError) as exc:
@@ -283,10 +287,10 @@ class FlightCore:
             return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.REPLAN_FAILED, str(exc))))
         if plan is None:
             return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.UNVERIFIED)))
-        return self._record(t, Output(self._plan_command(plan, R), CoreMode.PLAN, plan=plan))
+        return self._record(t, Output(self._plan_command(plan, R), CoreMode.PLAN, plan=plan, attitude=R))
 
     def failsafe_output(self, failsafe: Failsafe) -> Output:
-        return Output(self.hover_command(), CoreMode.FAILSAFE, failsafe=failsafe)
+        return Output(self.hover_command(), CoreMode.FAILSAFE, failsafe=failsafe, attitude=self._last_attitude)
 
     # -- parts ----------------------------------------------------------------------------------
 
@@ -297,7 +301,7 @@ class FlightCore:
         rates[2] = float(np.clip(cmd.rates[2], -limits.omega_z_max, limits.omega_z_max))
         cmd = RateThrustCommand(rates, float(np.clip(cmd.thrust, limits.a_min, limits.a_max)))
         self.remember(t, cmd)
-        return Output(cmd, out.mode, out.plan, out.failsafe)
+        return replace(out, command=cmd)
 
     def remember(self, t: float, cmd: RateThrustCommand) -> None:
         """Add a command sent at ``t`` to the history the projection integrates (also for

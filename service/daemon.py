@@ -23,11 +23,12 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from protocol import monitor
 from protocol.frames import flu_to_frd, ned_to_zup
-from protocol.mavlink import (MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, SUB_LOITER, Codec, Endpoint, mode_name,
+from protocol.mavlink import (ATTITUDE_GAIN_PARAMS, MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, SUB_LOITER, Codec, Endpoint, mode_name,
                               mode_of, param_name)
 from protocol.signing import Policy, SigningSetup
 
 from .control.position import heading_of
+from .control.setpoint import SetpointKind, SetpointSettings
 from .core import CoreConfig, CoreMode, Estimate, FlightCore, Geofence, GeofenceError, Output
 from .counters import Counters
 from .estimates import ESTIMATE_MESSAGES, EstimateAssembler
@@ -43,6 +44,8 @@ log = logging.getLogger("skylap.daemon")
 
 TickObserver = Callable[[float, Estimate | None, Output], None]
 OFFBOARD_LOSS_PARAM = "COM_OF_LOSS_T"  #: PX4's offboard loss timeout
+#: The SITL profile's geofence (local NED): 100 m around home, from 0.3 m above the ground to 50 m.
+SITL_GEOFENCE_NED = ((-100.0, -100.0, -50.0), (100.0, 100.0, -0.3))
 
 
 @dataclass(frozen=True)
@@ -71,13 +74,19 @@ class ServiceConfig:
     offboard_prestream: float = 1.2  #: [s] of setpoints before asking for OFFBOARD (PX4: > 1 s)
     auto_arm: bool = False  #: a zenoh target may arm the vehicle and take OFFBOARD
     switch_radius: float = 1.0  #: waypoint switching radius [m]
-    #: Targets outside this box (local NED, around home) are rejected before planning: by default
-    #: 100 m around home, from 0.3 m above the ground to 50 m.
+    #: "attitude" (safe to hold: the autopilot holds an attitude if the daemon stops) or "rates"
+    #: (Paper II's interface); the lap runner always sends rates, which its learning models assume
+    setpoint: str = "attitude"
+    attitude_gains: tuple[float, float, float] = (6.5, 6.5, 2.8)  #: used when the autopilot does not report MC_*_P
     signing: str = "off"  #: MAVLink 2 signing policy: off, sign or require (protocol.signing)
     signing_key_file: str | None = None  #: 32 bytes (or 64 hex digits), mode 0600
     signing_link_id: int = 1
-    geofence_lower_ned: tuple[float, float, float] = (-100.0, -100.0, -50.0)
-    geofence_upper_ned: tuple[float, float, float] = (100.0, 100.0, -0.3)
+    #: "sitl": a simulated vehicle, flown inside SITL_GEOFENCE_NED unless a geofence is given;
+    #: "vehicle": a real one, which the daemon refuses to fly without an explicit geofence
+    profile: str = "sitl"
+    #: Targets outside this box (local NED metres, around home) are rejected before planning.
+    geofence_lower_ned: tuple[float, float, float] | None = None
+    geofence_upper_ned: tuple[float, float, float] | None = None
     core: CoreConfig = field(default_factory=CoreConfig)
 
     def __post_init__(self) -> None:
@@ -86,7 +95,15 @@ class ServiceConfig:
             raise ValueError(f"rate_hz must be within 50..100 Hz, got {self.rate_hz}")
         if not self.thrust_at_full > 0:
             raise ValueError(f"thrust_at_full must be > 0, got {self.thrust_at_full}")
-        lower, upper = np.array(self.geofence_lower_ned, float), np.array(self.geofence_upper_ned, float)
+        if self.profile not in ("sitl", "vehicle"):
+            raise ValueError(f"profile must be sitl or vehicle, got {self.profile!r}")
+        given = (self.geofence_lower_ned is not None, self.geofence_upper_ned is not None)
+        if given == (False, False) and self.profile == "vehicle":
+            raise ValueError("profile vehicle: a real vehicle needs a geofence: set geofence_lower_ned "
+                             "and geofence_upper_ned (local NED metres around home)")
+        if given in ((True, False), (False, True)):
+            raise ValueError("set both geofence_lower_ned and geofence_upper_ned, or neither")
+        lower, upper = (np.array(v, float) for v in self.fence_ned())
         if lower.shape != (3,) or upper.shape != (3,) or not np.all(np.isfinite([lower, upper])) \
                 or not np.all(lower < upper):
             raise ValueError("geofence_lower_ned and geofence_upper_ned must be 3 finite numbers "
@@ -94,14 +111,26 @@ class ServiceConfig:
                              f"and {self.geofence_upper_ned}")
         self.offboard()  # checks handback and the failsafe timings
         self.signing_setup()
+        self.setpoint_settings()
+
+    def setpoint_settings(self) -> SetpointSettings:
+        if self.setpoint not in tuple(SetpointKind):
+            raise ValueError(f"setpoint must be attitude or rates, got {self.setpoint!r}")
+        return SetpointSettings(SetpointKind(self.setpoint), self.attitude_gains)
+
+    def fence_ned(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """The geofence's (lower, upper) corners in local NED: the given ones, or the SITL's."""
+        if self.geofence_lower_ned is None:
+            return SITL_GEOFENCE_NED
+        return self.geofence_lower_ned, self.geofence_upper_ned
 
     def geofence(self) -> Geofence:
-        a, b = ned_to_zup(self.geofence_lower_ned), ned_to_zup(self.geofence_upper_ned)
+        a, b = (ned_to_zup(v) for v in self.fence_ned())
         return Geofence(np.minimum(a, b), np.maximum(a, b))
 
     def check_target_ned(self, point) -> None:
         """Raise GeofenceError, in the user's frame, for a target outside the box."""
-        p, lo, hi = np.asarray(point, float), self.geofence_lower_ned, self.geofence_upper_ned
+        (lo, hi), p = self.fence_ned(), np.asarray(point, float)
         if not (np.all(np.isfinite(p)) and np.all(p >= lo) and np.all(p <= hi)):
             raise GeofenceError(
                 f"target N,E,D [{', '.join(f'{v:.6g}' for v in p)}] is outside the geofence: N {lo[0]:g}..{hi[0]:g}, "
@@ -125,6 +154,7 @@ class Service:
         self.core = FlightCore(cfg.core, cfg.geofence())
         self.controller: Controller = self.core
         self.codec = Codec(cfg.system_id, cfg.component_id, cfg.signing_setup())
+        self.setpoint = cfg.setpoint_settings()
         self.stats = LoopStats(cfg.rate_hz)
         self.flightlog: FlightLog | None = None
         self.link = MavlinkLink(Endpoint.parse(cfg.connect), self.codec, self.counters,
@@ -224,12 +254,16 @@ class Service:
     def _on_param_value(self, msg, now: float) -> None:
         self.autopilot_params[param_name(msg)] = float(msg.param_value)
 
-    async def check_offboard_loss_timeout(self, wait: float = 1.0) -> float | None:
-        """Ask for the autopilot's COM_OF_LOSS_T: how long it flies on a held setpoint after
-        the daemon stops (its loss rule). Logged, and a warning when unknown or above 1 s."""
-        self.link.send(self.codec.param_request_read(self.target_system, OFFBOARD_LOSS_PARAM))
+    async def read_autopilot_params(self, wait: float = 1.0) -> None:
+        """Ask for the parameters that decide how a held setpoint is flown, and log them:
+        COM_OF_LOSS_T (how long the autopilot flies it after the daemon stops; a warning when
+        unknown or above 1 s) and, for attitude setpoints, the attitude gains MC_*_P, which the
+        daemon then uses (the configured ones, with a warning, when the autopilot does not say)."""
+        names = (OFFBOARD_LOSS_PARAM, *ATTITUDE_GAIN_PARAMS)
+        for name in names:
+            self.link.send(self.codec.param_request_read(self.target_system, name))
         deadline = time.monotonic() + wait
-        while OFFBOARD_LOSS_PARAM not in self.autopilot_params and time.monotonic() < deadline:
+        while any(n not in self.autopilot_params for n in names) and time.monotonic() < deadline:
             await asyncio.sleep(0.02)
         value = self.autopilot_params.get(OFFBOARD_LOSS_PARAM)
         if value is None:
@@ -240,7 +274,15 @@ class Service:
                         "stops (PX4's default is 1 s)", OFFBOARD_LOSS_PARAM, value)
         else:
             log.info("%s = %.2f s", OFFBOARD_LOSS_PARAM, value)
-        return value
+        if self.setpoint.kind is not SetpointKind.ATTITUDE:
+            return
+        gains = tuple(self.autopilot_params.get(n, math.nan) for n in ATTITUDE_GAIN_PARAMS)
+        try:
+            self.setpoint = replace(self.setpoint, gains=gains)
+            log.info("attitude setpoints with the autopilot's gains %s = %s", "/".join(ATTITUDE_GAIN_PARAMS), gains)
+        except ValueError:
+            log.warning("the autopilot did not report usable %s (%s): attitude setpoints assume "
+                        "%s", "/".join(ATTITUDE_GAIN_PARAMS), gains, self.setpoint.gains)
 
     def _on_estimate(self, msg, now: float) -> None:
         rejected = self.estimates.update(msg, now)
@@ -330,7 +372,7 @@ class Service:
                                "its commands would be ignored: set [service] signing and "
                                "signing_key_file; not taking OFFBOARD")
         if OFFBOARD_LOSS_PARAM not in self.autopilot_params:
-            await self.check_offboard_loss_timeout()
+            await self.read_autopilot_params()
         if self.core.target is None:
             self.hold_here()
         self.session.engage(time.monotonic())
@@ -370,7 +412,9 @@ class Service:
         est = self.estimate()
         out = self.controller.step(est, now)
         thrust = float(np.clip(out.command.thrust / self.config.thrust_at_full, 0.0, 1.0))
-        self.link.send(self.codec.rate_setpoint(self.target_system, flu_to_frd(out.command.rates), thrust))
+        attitude = self.setpoint.attitude(out.attitude, out.command.rates)
+        self.link.send(self.codec.rate_setpoint(self.target_system, flu_to_frd(out.command.rates), thrust)
+                       if attitude is None else self.codec.attitude_setpoint(self.target_system, attitude, thrust))
         done = time.monotonic()
         self.stats.ticks += 1
         self.stats.computes.append(done - now)

@@ -17,6 +17,7 @@ import numpy as np
 from protocol.frames import flu_to_frd
 from sitl.vehicle import SimVehicle
 
+from .control.setpoint import SetpointSettings
 from .core import Estimate, Output
 
 
@@ -45,8 +46,10 @@ class TickLog:
 
 def fly(controller: Controller, vehicle: SimVehicle, duration: float, rate_hz: float = 100.0,
         log: TickLog | None = None,
-        on_tick: Callable[[float, Output], bool] | None = None) -> TickLog:
-    """Run ``duration`` seconds of simulated flight; ``on_tick(t, output)`` returning True stops."""
+        on_tick: Callable[[float, Output], bool] | None = None,
+        setpoint: SetpointSettings = SetpointSettings()) -> TickLog:
+    """Run ``duration`` seconds of simulated flight, sending commands as ``setpoint`` says;
+    ``on_tick(t, output)`` returning True stops."""
     log = log if log is not None else TickLog()
     cfg = vehicle.config
     dt = vehicle.plant.config.dt
@@ -63,7 +66,8 @@ def fly(controller: Controller, vehicle: SimVehicle, duration: float, rate_hz: f
             out = controller.step(estimate, now)
             cmd = out.command
             vehicle.accept_setpoint(flu_to_frd(cmd.rates),
-                                    float(np.clip(cmd.thrust / cfg.thrust_at_full, 0.0, 1.0)))
+                                    float(np.clip(cmd.thrust / cfg.thrust_at_full, 0.0, 1.0)),
+                                    setpoint.attitude(out.attitude, cmd.rates))
             s = vehicle.plant.state
             log.t.append(now)
             log.pos_ned.append(s.pos.copy())

@@ -31,10 +31,13 @@ class LinkEffects:
 
 @dataclass(frozen=True)
 class Setpoint:
-    """A body-rate setpoint as the rate loop sees it: FRD [rad/s], mass-normalised thrust [m/s^2]."""
+    """A setpoint as the autopilot's controllers see it: body rates FRD [rad/s] or, when
+    ``attitude`` (NED -> FRD, w first) is given, that attitude, which takes precedence as in PX4;
+    mass-normalised thrust [m/s^2]."""
 
     rates: np.ndarray
     thrust: float
+    attitude: np.ndarray | None = None
 
 
 class Link:

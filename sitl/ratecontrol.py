@@ -77,3 +77,22 @@ def rate_loop(rates: np.ndarray, rates_cmd: np.ndarray, accel_cmd: float, inerti
         base = min(max(collective / 4, lo - diff.min()), hi - diff.max())
         thrusts = base + diff
     return np.minimum(np.maximum(thrusts, lo), hi)
+
+
+@njit(cache=True)
+def attitude_loop(q: np.ndarray, q_sp: np.ndarray, gains: np.ndarray) -> np.ndarray:
+    """Body-rate setpoint (FRD, rad/s) turning attitude ``q`` towards ``q_sp`` (both NED -> FRD,
+    w first): ``gains`` (roll, pitch, yaw; PX4's MC_ROLL_P, MC_PITCH_P, MC_YAW_P) times the
+    rotation vector of q^-1 q_sp, the shorter way round. A held attitude setpoint is thus a
+    stable attitude, not a spin."""
+    w1, x1, y1, z1 = q[0], -q[1], -q[2], -q[3]
+    w2, x2, y2, z2 = q_sp[0], q_sp[1], q_sp[2], q_sp[3]
+    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    v = np.array([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                  w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    if w < 0.0:
+        w, v = -w, -v
+    s = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if s < 1e-12:
+        return np.zeros(3)
+    return gains * (2.0 * np.arctan2(s, w) / s) * v

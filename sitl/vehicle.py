@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from protocol.mavlink import (IGNORE_ROLL_PITCH_RATES, IGNORE_YAW_RATE, MAIN_OFFBOARD, RATES_AND_THRUST,
-                              VehicleSnapshot, param_name)
+from protocol.mavlink import (ATTITUDE_GAIN_PARAMS, ATTITUDE_IGNORE, IGNORE_ROLL_PITCH_RATES, IGNORE_YAW_RATE,
+                              MAIN_OFFBOARD, VehicleSnapshot, param_name)
 from protocol.frames import GRAVITY
 from protocol.signing import Policy, SigningSetup
 
@@ -23,6 +23,7 @@ from .commander import Commander, Event
 from .holdcontrol import HoldGains, hold_command
 from .link import Link, LinkEffects, Setpoint
 from .plant import Plant, PlantConfig, PlantState
+from .ratecontrol import attitude_loop
 
 log = logging.getLogger("skylap.sitl")
 
@@ -59,6 +60,8 @@ class VehicleConfig:
     att_noise: float = 0.002  #: [rad]
     packet_loss: float = 0.02  #: probability a SET_ATTITUDE_TARGET is dropped
     thrust_at_full: float = 20.0  #: mass-normalised thrust [m/s^2] at normalised thrust 1
+    #: attitude controller gains [1/s] for attitude setpoints: PX4's MC_ROLL_P, MC_PITCH_P, MC_YAW_P
+    attitude_gains: tuple[float, float, float] = (6.5, 6.5, 2.8)
     seed: int = 0
     signing: str = "off"  #: MAVLink 2 signing policy: off, sign or require (protocol.signing)
     signing_key_file: str | None = None
@@ -67,6 +70,9 @@ class VehicleConfig:
 
     def __post_init__(self) -> None:
         self.signing_setup()  # a bad policy or link id is an error before anything runs
+        gains = np.asarray(self.attitude_gains, dtype=float)
+        if gains.shape != (3,) or not np.all(np.isfinite(gains)) or not np.all(gains > 0):
+            raise ValueError(f"attitude_gains must be 3 finite numbers > 0, got {self.attitude_gains}")
 
     def ports(self) -> dict[str, int]:
         def port(given: int | None, px4_base: int) -> int:
@@ -107,6 +113,7 @@ class SimVehicle:
         self.commander = Commander(self.config.offboard_loss_timeout)
         self.link = Link(self.config.link_effects(), self.config.seed)
         self.hold_gains = HoldGains()
+        self._attitude_gains = np.array(self.config.attitude_gains, dtype=float)
         self.stats: dict[str, int] = {}
         self.position_fault = mavlink.FAILURE_TYPE_OK  #: injected with MAV_CMD_INJECT_FAILURE
         self._setpoint: Setpoint | None = None
@@ -170,21 +177,33 @@ class SimVehicle:
         return Response()
 
     def _on_setpoint(self, msg) -> None:
-        if not msg.type_mask & RATES_AND_THRUST or msg.type_mask & IGNORE_ROLL_PITCH_RATES:
+        """Like PX4: the attitude, when not ignored, takes precedence over the rates."""
+        mask = msg.type_mask
+        attitude = None
+        if not mask & ATTITUDE_IGNORE:
+            attitude = np.array(msg.q, dtype=float)
+            if not (np.all(np.isfinite(attitude)) and abs(np.linalg.norm(attitude) - 1.0) < 0.01):
+                self.count("setpoint_out_of_range")
+                return
+            rates = np.zeros(3)
+        elif mask & IGNORE_ROLL_PITCH_RATES:
             self.count("setpoint_unsupported_mask")
             return
-        rates = np.array([msg.body_roll_rate, msg.body_pitch_rate,
-                          0.0 if msg.type_mask & IGNORE_YAW_RATE else msg.body_yaw_rate])
+        else:
+            rates = np.array([msg.body_roll_rate, msg.body_pitch_rate,
+                              0.0 if mask & IGNORE_YAW_RATE else msg.body_yaw_rate])
         if not (np.all(np.isfinite(rates)) and math.isfinite(msg.thrust)) \
                 or np.any(np.abs(rates) > MAX_BODY_RATE) or not 0.0 <= msg.thrust <= 1.0:
             self.count("setpoint_out_of_range")
             return
-        self.accept_setpoint(rates, msg.thrust)
+        self.accept_setpoint(rates, msg.thrust, attitude)
 
-    def accept_setpoint(self, rates_frd: np.ndarray, thrust: float) -> None:
-        """A valid rate setpoint (FRD rad/s, normalised thrust) arriving now: it may be lost, and
-        acts after the command latency. The fast-time harness feeds setpoints in here."""
-        setpoint = Setpoint(np.asarray(rates_frd, dtype=float), thrust * self.config.thrust_at_full)
+    def accept_setpoint(self, rates_frd: np.ndarray, thrust: float, attitude: np.ndarray | None = None) -> None:
+        """A valid setpoint (FRD rad/s or an attitude NED -> FRD, normalised thrust) arriving now:
+        it may be lost, and acts after the command latency. The fast-time harness feeds
+        setpoints in here."""
+        setpoint = Setpoint(np.asarray(rates_frd, dtype=float), thrust * self.config.thrust_at_full,
+                            None if attitude is None else np.asarray(attitude, dtype=float) / np.linalg.norm(attitude))
         if not self.link.send_setpoint(self.sim_time, setpoint):
             self.count("setpoint_dropped")
             return
@@ -228,6 +247,7 @@ class SimVehicle:
         return {"COM_OF_LOSS_T": (cfg.offboard_loss_timeout, real),
                 "COM_OBL_RC_ACT": (0, integer),  # offboard loss: position hold, as PX4's default
                 "MPC_THR_HOVER": (GRAVITY / cfg.thrust_at_full, real),
+                **{name: (gain, real) for name, gain in zip(ATTITUDE_GAIN_PARAMS, cfg.attitude_gains)},
                 "MAV_SYS_ID": (cfg.system_id, integer),
                 "SYS_FAILURE_EN": (1, integer)}
 
@@ -288,7 +308,9 @@ class SimVehicle:
         if not commander.armed:
             rates, thrust, motors_on = np.zeros(3), 0.0, False
         elif commander.offboard and self._setpoint is not None:
-            rates, thrust, motors_on = self._setpoint.rates, self._setpoint.thrust, True
+            sp = self._setpoint
+            rates = sp.rates if sp.attitude is None else attitude_loop(state.quat, sp.attitude, self._attitude_gains)
+            thrust, motors_on = sp.thrust, True
         elif state.landed and not commander.landing:
             rates, thrust, motors_on = np.zeros(3), 0.0, True  # armed, idling on the ground
         else:

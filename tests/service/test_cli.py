@@ -68,7 +68,11 @@ def test_sitl_rejects_a_bad_config_file(tmp_path):
     ("[core]\nlatency = -1\n", "latency"),
     ("[limits]\na_max = 0.5\n", "a_max"),
     ("[servce]\n", "unknown tables"),
-    ("[service]\ngeofence_lower_ned = [0, 0, 0]\n", "geofence"),
+    ("[service]\ngeofence_lower_ned = [0, 0, 0]\n", "or neither"),
+    ("[service]\ngeofence_lower_ned = [0, 0, 0]\ngeofence_upper_ned = [10, 10, 0]\n", "lower < upper"),
+    ("[service]\nprofile = \"vehicle\"\n", "a real vehicle needs a geofence"),
+    ("[service]\nprofile = \"drone\"\n", "profile"),
+    ("[service]\nsetpoint = \"velocity\"\n", "setpoint"),
 ])
 def test_service_rejects_bad_config_before_flying(tmp_path, toml, word):
     bad = tmp_path / "service.toml"
