@@ -280,5 +280,8 @@ class TlogWriter:
         stamp = int((time.time() if when is None else when) * 1e6)
         self._file.write(struct.pack(">Q", stamp) + raw)
 
+    def tell(self) -> int:
+        return self._file.tell()
+
     def close(self) -> None:
         self._file.close()

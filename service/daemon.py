@@ -33,7 +33,7 @@ from .core import CoreConfig, CoreMode, Estimate, FlightCore, Geofence, Geofence
 from .counters import Counters
 from .estimates import ESTIMATE_MESSAGES, EstimateAssembler
 from .fasttime import Controller
-from .flightlog import FlightLog
+from .flightlog import FlightLog, LogLimits
 from .link import MavlinkLink, is_autopilot_heartbeat
 from .loop import LoopStats, fixed_rate
 from .monitoring import Monitoring
@@ -65,6 +65,8 @@ class ServiceConfig:
     plan_publish_hz: float = 20.0
     state_publish_hz: float = 10.0
     log_dir: str | None = "logs"
+    log_part_mb: float = 100.0  #: each .tlog / .csv part, before the next one starts
+    log_keep_mb: float = 2000.0  #: all skylap logs in log_dir; the oldest are deleted beyond it
     failsafe_grace: float = 0.5  #: [s] of failsafe within failsafe_window before handing back
     failsafe_window: float = 2.0  #: [s]
     handback: str = "hold"  #: "hold" or "land", on exit and after a failsafe
@@ -112,6 +114,10 @@ class ServiceConfig:
         self.offboard()  # checks handback and the failsafe timings
         self.signing_setup()
         self.setpoint_settings()
+        self.log_limits()
+
+    def log_limits(self) -> LogLimits:
+        return LogLimits(int(self.log_part_mb * 1e6), int(self.log_keep_mb * 1e6))
 
     def setpoint_settings(self) -> SetpointSettings:
         if self.setpoint not in tuple(SetpointKind):
@@ -204,7 +210,7 @@ class Service:
     # -- lifecycle ---------------------------------------------------------------------------------
 
     async def start(self) -> None:
-        self.flightlog = FlightLog(self.config.log_dir, self.counters)
+        self.flightlog = FlightLog(self.config.log_dir, self.counters, self.config.log_limits())
         await self.link.open()
         log.info("MAVLink on %s", self.config.connect)
         self._tasks = [asyncio.create_task(self._heartbeat_loop()),
