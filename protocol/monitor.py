@@ -33,6 +33,21 @@ def key(vehicle: str, topic: str) -> str:
     return f"skylap/{vehicle}/{topic}"
 
 
+def session_config(listen: Iterable[str] = (), connect: Iterable[str] = (), config_file: str | None = None):
+    """The zenoh.Config of a skylap session: the loopback default of :func:`zenoh_config_json`,
+    or, given ``config_file``, that zenoh JSON5 file as it is (its mode, endpoints,
+    authentication, access control and TLS). Raises ValueError naming the file if it cannot be
+    used."""
+    import zenoh
+
+    if config_file is None:
+        return zenoh.Config.from_json5(zenoh_config_json(listen, connect))
+    try:
+        return zenoh.Config.from_file(config_file)
+    except Exception as exc:  # zenoh.ZError, a missing file, bad JSON5
+        raise ValueError(f"zenoh config {config_file}: {exc}") from None
+
+
 def zenoh_config_json(listen: Iterable[str] = (), connect: Iterable[str] = ()) -> str:
     """Peer mode, multicast and gossip scouting off, explicit endpoints (JSON5 for zenoh.Config)."""
     return json.dumps({

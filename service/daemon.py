@@ -62,6 +62,9 @@ class ServiceConfig:
     zenoh: bool = True
     zenoh_listen: tuple[str, ...] = (monitor.DEFAULT_LISTEN,)
     zenoh_connect: tuple[str, ...] = ()
+    #: a zenoh JSON5 session config (authentication, access control, TLS), used instead of the
+    #: loopback peer on zenoh_listen / zenoh_connect
+    zenoh_config: str | None = None
     plan_publish_hz: float = 20.0
     state_publish_hz: float = 10.0
     log_dir: str | None = "logs"
@@ -115,6 +118,8 @@ class ServiceConfig:
         self.signing_setup()
         self.setpoint_settings()
         self.log_limits()
+        if self.zenoh and self.zenoh_config is not None:
+            monitor.session_config(config_file=self.zenoh_config)
 
     def log_limits(self) -> LogLimits:
         return LogLimits(int(self.log_part_mb * 1e6), int(self.log_keep_mb * 1e6))
@@ -171,7 +176,7 @@ class Service:
                               **{kind: self._on_estimate for kind in ESTIMATE_MESSAGES}}
         self.estimates = EstimateAssembler()
         self.session = OffboardSession(cfg.offboard())
-        self.monitoring = Monitoring(cfg.zenoh_listen, cfg.zenoh_connect, self.counters)
+        self.monitoring = Monitoring(cfg.zenoh_listen, cfg.zenoh_connect, self.counters, cfg.zenoh_config)
         self.vehicle = VehicleView()
         self.vehicle_id = cfg.vehicle_id
         self.autopilot_params: dict[str, float] = {}  #: PARAM_VALUEs the autopilot sent

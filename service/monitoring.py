@@ -6,6 +6,10 @@ neither the JSON nor zenoh runs inside the tick's deadline. A full queue drops t
 counts it. Target payloads arrive on zenoh's threads and are handed to the asyncio loop with
 ``call_soon_threadsafe``; the daemon answers every one on ``ack`` (accepted, or rejected with the
 reason). The session is optional: if zenoh cannot open, the daemon flies without monitoring.
+
+Who may send targets is zenoh's to decide, through a session config file (``zenoh_config``):
+with user/password authentication (or TLS) only authenticated peers connect, and an access
+control list can allow ``put`` on ``skylap/*/target`` to some users only (docs/zenoh-security.md).
 """
 
 from __future__ import annotations
@@ -28,8 +32,9 @@ QUEUE_SIZE = 256
 
 
 class Monitoring:
-    def __init__(self, listen, connect, counters: Counters):
+    def __init__(self, listen, connect, counters: Counters, config_file: str | None = None):
         self.listen, self.connect = tuple(listen), tuple(connect)
+        self.config_file = config_file
         self.counters = counters
         self._session = None
         self._publishers: dict[str, object] = {}
@@ -56,8 +61,7 @@ class Monitoring:
         try:
             import zenoh
 
-            self._session = zenoh.open(zenoh.Config.from_json5(
-                monitor.zenoh_config_json(self.listen, self.connect)))
+            self._session = zenoh.open(monitor.session_config(self.listen, self.connect, self.config_file))
             for topic in PUBLISHED:
                 self._publishers[topic] = self._session.declare_publisher(monitor.key(vehicle_id, topic))
             self._subscriber = self._session.declare_subscriber(
@@ -68,8 +72,11 @@ class Monitoring:
             self.counters.count("zenoh_errors")
             self._session, self._publishers = None, {}
             return
-        log.info("zenoh: publishing under skylap/%s/, listen %s, connect %s", vehicle_id,
-                 list(self.listen), list(self.connect))
+        if self.config_file:
+            log.info("zenoh: publishing under skylap/%s/, session config %s", vehicle_id, self.config_file)
+        else:
+            log.info("zenoh: publishing under skylap/%s/, listen %s, connect %s", vehicle_id,
+                     list(self.listen), list(self.connect))
         self._publish_loop()
 
     def publish(self, topic: str, build: Callable[[], monitor.Message]) -> None:

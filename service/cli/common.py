@@ -57,6 +57,8 @@ def add_service_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log-dir", default=None, help="where .tlog and .csv logs go (logs)")
     p.add_argument("--zenoh-listen", action="append", default=None)
     p.add_argument("--zenoh-connect", action="append", default=None)
+    p.add_argument("--zenoh-config", default=None,
+                   help="zenoh JSON5 session config (authentication, access control); replaces --zenoh-listen/--zenoh-connect")
     p.add_argument("--no-zenoh", action="store_true")
     p.add_argument("--realtime", action="store_true",
                    help="ask for a real-time scheduling class and locked memory (see the README)")
@@ -69,7 +71,8 @@ def service_config(args):
 
     overrides = {key: value for key, value in (
         ("connect", args.connect), ("rate_hz", args.rate), ("log_dir", args.log_dir),
-        ("zenoh_listen", args.zenoh_listen), ("zenoh_connect", args.zenoh_connect))
+        ("zenoh_listen", args.zenoh_listen), ("zenoh_connect", args.zenoh_connect),
+        ("zenoh_config", args.zenoh_config))
         if value is not None}
     if args.no_zenoh:
         overrides["zenoh"] = False

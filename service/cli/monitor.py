@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 
@@ -18,6 +19,8 @@ def add_parser(sub) -> None:
     p.add_argument("--zenoh-connect", action="append", default=None,
                    help=f"endpoint to connect to (default {monitor.DEFAULT_LISTEN})")
     p.add_argument("--zenoh-listen", action="append", default=[])
+    p.add_argument("--zenoh-config", default=None,
+                   help="zenoh JSON5 session config, e.g. with the credentials the daemon requires")
     p.add_argument("--duration", type=positive("--duration"), default=None,
                    help="stop after this many seconds")
 
@@ -55,7 +58,12 @@ def run(args) -> int:
     import zenoh
 
     connect = args.zenoh_connect or [monitor.DEFAULT_LISTEN]
-    session = zenoh.open(zenoh.Config.from_json5(monitor.zenoh_config_json(args.zenoh_listen, connect)))
+    try:
+        config = monitor.session_config(args.zenoh_listen, connect, args.zenoh_config)
+    except ValueError as exc:
+        print(f"skylap monitor: error: {exc}", file=sys.stderr)
+        return 2
+    session = zenoh.open(config)
     counts: dict[str, int] = {}
     last: dict[str, dict] = {}
     received: dict[str, float] = {}
