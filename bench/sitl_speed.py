@@ -18,19 +18,21 @@ from service.fasttime import fly  # noqa: E402
 from sitl.vehicle import SimVehicle, VehicleConfig  # noqa: E402
 
 
-def vehicle_cost(offboard: bool, seconds: float = 5.0) -> float:
-    """CPU [ms] per simulated second, the endpoint's per-millisecond work without sockets."""
+def vehicle_cost(offboard: bool, attitude: bool = False, seconds: float = 5.0) -> float:
+    """CPU [ms] per simulated second, the endpoint's per-millisecond work without sockets; in
+    OFFBOARD on rate setpoints or, with ``attitude``, attitude setpoints (the daemon's default)."""
     vehicle = SimVehicle.hovering(VehicleConfig())
     hover = GRAVITY / vehicle.config.thrust_at_full
+    level = np.array([1.0, 0.0, 0.0, 0.0]) if attitude else None
     if offboard:
-        vehicle.accept_setpoint(np.zeros(3), hover)  # before the first step: no offboard loss
+        vehicle.accept_setpoint(np.zeros(3), hover, level)  # before the first step: no offboard loss
     else:
         vehicle.commander.set_mode(1, 4, 3, 0.0, vehicle.plant.state.pos)  # AUTO.LOITER
     vehicle.step(0.01)  # compile and settle
     start = time.process_time()
     for k in range(int(seconds * 1000)):
         if offboard and k % 10 == 0:
-            vehicle.accept_setpoint(np.zeros(3), hover)
+            vehicle.accept_setpoint(np.zeros(3), hover, level)
         vehicle.step(0.001)
         vehicle.due_telemetry()
     assert vehicle.commander.offboard == offboard, "measured the wrong mode"
@@ -49,10 +51,10 @@ def fast_time_factor(seconds: float = 8.0) -> float:
 
 
 def main() -> None:
-    runs = [(vehicle_cost(True), vehicle_cost(False)) for _ in range(5)]
-    offboard, hold = (float(np.median(x)) for x in zip(*runs))
-    print(f"SITL CPU per simulated second: OFFBOARD {offboard:.1f} ms, HOLD {hold:.1f} ms "
-          f"(target <= 30 ms: ratio {offboard / 30:.2f})")
+    runs = [(vehicle_cost(True), vehicle_cost(True, attitude=True), vehicle_cost(False)) for _ in range(5)]
+    rates, attitude, hold = (float(np.median(x)) for x in zip(*runs))
+    print(f"SITL CPU per simulated second: OFFBOARD on rates {rates:.1f} ms, on attitudes "
+          f"{attitude:.1f} ms, HOLD {hold:.1f} ms (target <= 30 ms: ratio {max(rates, attitude) / 30:.2f})")
     factor = float(np.median([fast_time_factor() for _ in range(3)]))
     print(f"fast time, core at 100 Hz + SITL: {factor:.1f}x real time (target >= 20x: ratio "
           f"{factor / 20:.2f})")
