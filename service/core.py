@@ -33,6 +33,7 @@ FLU body (:mod:`protocol.frames` converts at the boundary).
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from dataclasses import dataclass, field, replace
@@ -48,6 +49,7 @@ from .planning.decoupling import InitialStateError, VehicleLimits
 from .planning.generator import Generator, InitialState, PlannerSettings, warm_up
 from .planning.plan import Plan, sample_world
 from .planning.inputs import verify
+from .planning.speedlimit import StoppingDistances
 
 log = logging.getLogger("skylap.core")
 
@@ -122,6 +124,8 @@ class CoreConfig:
     heading_gain: float = 2.0  #: [1/s]
     stale_after: float = 0.2  #: an estimate older than this [s] triggers the failsafe
     verify_plans: bool = True  #: run the rigorous verifier on every plan
+    #: [m/s] speed limit (:mod:`service.planning.speedlimit`); None: the plans' own speeds
+    max_speed: float | None = 15.0
 
     def __post_init__(self) -> None:
         for name in ("plan_deadline", "horizon", "projection_step", "capture_radius",
@@ -130,6 +134,8 @@ class CoreConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value}")
+        if self.max_speed is not None and not (math.isfinite(self.max_speed) and self.max_speed > 0):
+            raise ValueError(f"max_speed must be a finite number > 0 or absent, got {self.max_speed}")
         for name in ("latency", "lag", "terminal_integral", "integral_limit"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
@@ -187,6 +193,8 @@ class FlightCore:
         self.config = config or CoreConfig()
         self.geofence = geofence
         self.generator = Generator(self.config.limits, self.config.planner)
+        self.speed_limit = None if self.config.max_speed is None else _stopping_distances(
+            self.config.limits, self.config.planner, self.config.max_speed)
         _warm_up()  # compile or load every kernel now, never inside a tick's deadline
         self.target: np.ndarray | None = None
         self.heading: float | None = None
@@ -339,14 +347,15 @@ class FlightCore:
             self._retarget(self.mission.pop(0))
 
     def _replan(self, state: InitialState, t: float) -> Plan | None:
+        goal = self.target if self.speed_limit is None else self.speed_limit.look_ahead_point(state.pos, self.target)
         try:
-            plan = self.generator.plan(state, self.target, deadline_s=self.config.plan_deadline,
+            plan = self.generator.plan(state, goal, deadline_s=self.config.plan_deadline,
                                        warm_start=self._plan)
         except InitialStateError:
             # The projected thrust is outside what a plan may start from (e.g. tilted beyond the
             # zdd_min range): start from the closest admissible acceleration, rest.
             state = InitialState(state.pos, state.vel, np.zeros(3))
-            plan = self.generator.plan(state, self.target, deadline_s=self.config.plan_deadline)
+            plan = self.generator.plan(state, goal, deadline_s=self.config.plan_deadline)
         if self.config.verify_plans:
             verdict = verify(replace(plan, limits=self.config.limits))  # against *our* limits
             if not verdict.feasible:
@@ -380,6 +389,12 @@ class FlightCore:
             t + cfg.lag - self._plan_start, dt, self._integral, self._terminal_gains, cfg.limits.g,
             cfg.horizon, cfg.heading_gain, self.heading)
         return RateThrustCommand(rates, thrust)
+
+
+@functools.lru_cache(maxsize=8)
+def _stopping_distances(limits: VehicleLimits, planner: PlannerSettings, max_speed: float) -> StoppingDistances:
+    """Measured once per vehicle and limit (half a second), shared by every core."""
+    return StoppingDistances.measure(Generator(limits, planner), max_speed)
 
 
 _warmed_up = False

@@ -126,7 +126,30 @@ def test_geofence_rejects_targets_outside_and_keeps_the_old_one():
     np.testing.assert_allclose(core.target, [1.0, 1.0, 2.0])
 
 
-@pytest.mark.parametrize("bad", [dict(latency=-0.01), dict(horizon=0.0), dict(stale_after=float("nan"))])
+@pytest.mark.parametrize("bad", [dict(latency=-0.01), dict(horizon=0.0), dict(stale_after=float("nan")),
+                                 dict(max_speed=0.0)])
 def test_bad_config_is_rejected(bad):
     with pytest.raises(ValueError):
         CoreConfig(**bad)
+
+
+def _peak_speed_and_arrival(target_ned, max_speed, duration=25.0):
+    core = FlightCore(CoreConfig(max_speed=max_speed))
+    core.set_target(ned_to_zup(target_ned))
+    a = fly(core, _vehicle(0), duration).arrays()
+    err = np.linalg.norm(a["pos_ned"] - np.asarray(target_ned), axis=1)
+    speed = np.linalg.norm(a["vel_ned"], axis=1)
+    return speed.max(), bool(np.any((err < 0.1) & (speed < 0.1)))
+
+
+@pytest.mark.parametrize("target_ned", [(90.0, 0.0, -5.0), (60.0, 60.0, -45.0), (0.0, 0.0, -45.0)])
+def test_the_speed_limit_bounds_long_moves_which_still_arrive(target_ned):
+    """Issue 18: a far target was flown at 24.8 m/s. With max_speed 8 m/s the speed stays below it
+    (the look-ahead point is conservative: about 6 m/s in cruise) and the target is reached."""
+    peak, arrived = _peak_speed_and_arrival(target_ned, 8.0)
+    assert peak <= 8.0 and arrived, (peak, arrived)
+
+
+def test_without_the_speed_limit_a_far_target_is_flown_fast():
+    peak, _ = _peak_speed_and_arrival((90.0, 0.0, -5.0), None, duration=8.0)
+    assert peak > 20.0
