@@ -8,6 +8,7 @@ stops it on exit.
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -90,6 +91,29 @@ def running_sitl(vehicle: dict | None = None, plant: dict | None = None,
             yield SitlProcess(ports, process, gcs)
         finally:
             gcs.close()
+            process.terminate()
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+            log.close()
+
+
+@contextmanager
+def serving(sitl: SitlProcess, hold_ned, *args: str) -> Iterator[subprocess.Popen]:
+    """``skylap serve --mission N,E,D`` against ``sitl`` in its own process (no zenoh, logs in a
+    temporary directory, stderr to ``serve.log`` there); stopped (SIGTERM, then SIGKILL) on exit."""
+    with tempfile.TemporaryDirectory(prefix="skylap-serve-") as tmp:
+        log = open(os.path.join(tmp, "serve.log"), "w")
+        process = subprocess.Popen(
+            [sys.executable, "-m", "service.cli", "serve", "--connect", sitl.connect,
+             "--mission", ",".join(f"{v:g}" for v in hold_ned), "--no-zenoh", "--log-dir", tmp, *args],
+            stdout=subprocess.DEVNULL, stderr=log)
+        try:
+            yield process
+        finally:
+            process.send_signal(signal.SIGCONT)
             process.terminate()
             try:
                 process.wait(timeout=10)
