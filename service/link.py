@@ -2,8 +2,10 @@
 
 The link binds to the first autopilot it hears (a HEARTBEAT from component 1 of a vehicle, or of
 the configured ``target_system``): its system id and, for ``udpin``, the address it speaks from.
-From then on everything from another address or system is dropped and counted, so a second
-sender can neither take the link nor feed estimates. Messages from the bound autopilot go to the
+The socket is then connected to that address, so the kernel drops every datagram from another
+one before it is queued; messages of another system or component are dropped and counted. A
+second sender can neither take the link nor feed estimates, nor crowd the autopilot's datagrams
+out of the socket's buffer. Messages from the bound autopilot go to the
 handler registered for their type. COMMAND_LONGs are resent until a COMMAND_ACK arrives.
 """
 
@@ -44,13 +46,17 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.last_heard: float | None = None  #: when the bound autopilot last sent anything
         self.peer_signs = False  #: the bound autopilot's frames carry MAVLink 2 signatures
         self._bound = False
+        self._socket: socket.socket | None = None
         self._acks: dict[int, asyncio.Future] = {}
 
     async def open(self) -> None:
-        loop = asyncio.get_running_loop()
         local = (self.endpoint.host, self.endpoint.port) if self.endpoint.mode == "udpin" \
             else ("0.0.0.0", 0)
-        await loop.create_datagram_endpoint(lambda: self, local_addr=local, family=socket.AF_INET)
+        self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._socket.bind(local)
+        if self.remote is not None:
+            self._socket.connect(self.remote)
+        await asyncio.get_running_loop().create_datagram_endpoint(lambda: self, sock=self._socket)
 
     def close(self) -> None:
         if self.transport is not None:
@@ -105,6 +111,9 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.target_system = msg.get_srcSystem()
         if self.endpoint.mode == "udpin":
             self.remote = addr  # reply where the autopilot speaks from
+            # From now on the kernel drops datagrams from any other address before they reach
+            # the socket's buffer: a flood costs no CPU and cannot crowd out the autopilot's.
+            self._socket.connect(addr)
         self._bound = True
         log.info("autopilot found: system %d at %s:%d", self.target_system, *addr)
 

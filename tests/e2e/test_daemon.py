@@ -135,6 +135,21 @@ async def test_lost_or_nan_estimates_hand_the_vehicle_back_in_hold(sitl, tmp_pat
         assert service.counters["estimates_rejected_nonfinite"] > 0
 
 
+def _send_from_elsewhere(port: int, datagrams, pause: float = 0.0) -> int:
+    """Send each datagram to the daemon from another address; how many sends reported the
+    kernel's refusal (ICMP port unreachable for an earlier datagram, rate-limited by the kernel)."""
+    refused = 0
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.connect(("127.0.0.1", port))
+        for raw in datagrams:
+            try:
+                s.send(raw)
+            except ConnectionRefusedError:
+                refused += 1
+            time.sleep(pause or 0.001)
+    return refused
+
+
 def _serve(sitl, tmp_path, zport):
     return subprocess.Popen(
         [sys.executable, "-m", "service.cli", "serve", "--connect", sitl.connect, "--mission", "0,0,-3",
@@ -204,7 +219,8 @@ def test_fly_lap_over_udp_with_the_daemon_learns(sitl, tmp_path, skylap):
 
 async def test_daemon_ignores_every_other_sender_once_bound(sitl, tmp_path):
     """Garbage, NaN or degenerate estimates and heartbeats of other systems, all from another
-    address: dropped before decoding, counted, and the estimate and the binding untouched."""
+    address: refused by the kernel (the daemon's socket is connected to the autopilot once
+    bound), never seen by the daemon, and the estimate and the binding untouched."""
     service = _service(sitl, tmp_path, zenoh=False)
     await service.start()
     try:
@@ -221,16 +237,14 @@ async def test_daemon_ignores_every_other_sender_once_bound(sitl, tmp_path):
                                            0, 0, 0, [0, 0, 0, 0], 0, 0, 0, 0, 0, 0, [nan] * 21,
                                            [nan] * 21, 0, 0, 100).pack(spoof),
                      other.heartbeat_encode(2, 12, 0, 0, 0).pack(other)]
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            for raw in datagrams * 5:
-                s.sendto(raw, ("127.0.0.1", port))
+        refused = await asyncio.to_thread(_send_from_elsewhere, port, datagrams * 5)
         await asyncio.sleep(0.5)
         est = service.estimate()
         alive = all(not task.done() for task in service._tasks)
     finally:
         await service.stop()
     assert alive and est is not None and est.finite()
-    assert service.counters["other_addresses"] == 5 * len(datagrams)
+    assert refused >= 1 and "other_addresses" not in service.counters
     assert "estimates_rejected_nonfinite" not in service.counters
     assert service.target_system == 1
 
@@ -249,26 +263,25 @@ async def test_spoofed_estimates_and_heartbeats_do_not_move_the_vehicle(sitl, tm
         spoof = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
         nan = float("nan")
         worst = 0.0
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            for k in range(100):  # 2 s at 50 Hz
-                lie = spoof.odometry_encode(k * 20000, mavlink.MAV_FRAME_LOCAL_NED,
-                                            mavlink.MAV_FRAME_BODY_FRD, 3.0, 0, -3.0, [1, 0, 0, 0],
-                                            0, 0, 0, 0, 0, 0, [nan] * 21, [nan] * 21, 0, 0, 100)
-                hold = spoof.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
-                                              mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-                                              | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
-                                              (MAIN_AUTO << 16) | (SUB_LOITER << 24), 4)
-                s.sendto(lie.pack(spoof), ("127.0.0.1", port))
-                s.sendto(hold.pack(spoof), ("127.0.0.1", port))
-                await asyncio.sleep(0.02)
-                truth = -np.array([-1, 1, 1]) * service.estimate().pos  # z-up -> NED
-                worst = max(worst, float(np.linalg.norm(truth - goal)))
+        refused = 0
+        for k in range(100):  # 2 s at 50 Hz
+            lie = spoof.odometry_encode(k * 20000, mavlink.MAV_FRAME_LOCAL_NED,
+                                        mavlink.MAV_FRAME_BODY_FRD, 3.0, 0, -3.0, [1, 0, 0, 0],
+                                        0, 0, 0, 0, 0, 0, [nan] * 21, [nan] * 21, 0, 0, 100)
+            hold = spoof.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
+                                          mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                                          | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+                                          (MAIN_AUTO << 16) | (SUB_LOITER << 24), 4)
+            refused += await asyncio.to_thread(_send_from_elsewhere, port,
+                                               [lie.pack(spoof), hold.pack(spoof)], 0.01)
+            truth = -np.array([-1, 1, 1]) * service.estimate().pos  # z-up -> NED
+            worst = max(worst, float(np.linalg.norm(truth - goal)))
         engaged = service.engaged
     finally:
         await service.stop()
     assert engaged and service.handed_back is not None and "stopping" in service.handed_back
     assert worst < 0.1, worst
-    assert service.counters["other_addresses"] >= 190
+    assert refused >= 1 and "other_addresses" not in service.counters
 
 
 async def test_zenoh_targets_are_fenced_acknowledged_and_never_launch_an_idle_vehicle(sitl, tmp_path):
