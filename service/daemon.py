@@ -14,6 +14,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import socket
 import time
 from dataclasses import dataclass, field, replace
 from typing import Callable
@@ -56,7 +57,9 @@ class ServiceConfig:
     rate_hz: float = 100.0
     system_id: int = 1  #: our MAVLink system id (a companion shares the vehicle's)
     component_id: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
-    target_system: int | None = None  #: None: the first autopilot heard
+    target_system: int | None = None  #: None: the first autopilot that answers the handshake
+    #: "host" or "host:port" the autopilot must speak from; None: any address (loopback by default)
+    autopilot_address: str | None = None
     thrust_at_full: float = 20.0  #: mass-normalised thrust [m/s^2] at normalised thrust 1
     vehicle_id: str | None = None  #: zenoh name; None: sysid<N>
     zenoh: bool = True
@@ -96,6 +99,7 @@ class ServiceConfig:
 
     def __post_init__(self) -> None:
         Endpoint.parse(self.connect)
+        self.autopilot()
         if not 50.0 <= self.rate_hz <= 100.0:
             raise ValueError(f"rate_hz must be within 50..100 Hz, got {self.rate_hz}")
         if not self.thrust_at_full > 0:
@@ -128,6 +132,20 @@ class ServiceConfig:
         if self.setpoint not in tuple(SetpointKind):
             raise ValueError(f"setpoint must be attitude or rates, got {self.setpoint!r}")
         return SetpointSettings(SetpointKind(self.setpoint), self.attitude_gains)
+
+    def autopilot(self) -> tuple[str, int | None] | None:
+        """``autopilot_address`` as (host, port or None)."""
+        if self.autopilot_address is None:
+            return None
+        host, _, port = self.autopilot_address.partition(":")
+        try:
+            socket.inet_aton(host)
+            number = int(port) if port else None
+        except (OSError, ValueError):
+            number = -1
+        if number is not None and not 0 < number < 65536:
+            raise ValueError(f"autopilot_address must be an IPv4 host or host:port, got {self.autopilot_address!r}")
+        return host, number
 
     def fence_ned(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """The geofence's (lower, upper) corners in local NED: the given ones, or the SITL's."""
@@ -169,7 +187,7 @@ class Service:
         self.stats = LoopStats(cfg.rate_hz)
         self.flightlog: FlightLog | None = None
         self.link = MavlinkLink(Endpoint.parse(cfg.connect), self.codec, self.counters,
-                                cfg.target_system, tap=self._log_message)
+                                cfg.target_system, tap=self._log_message, autopilot_address=cfg.autopilot())
         self.link.handlers = {"HEARTBEAT": self._on_heartbeat,
                               "EXTENDED_SYS_STATE": self._on_extended_sys_state,
                               "PARAM_VALUE": self._on_param_value,

@@ -1,7 +1,10 @@
 """The MAVLink link to the autopilot: UDP transport, binding, per-message dispatch, commands.
 
-The link binds to the first autopilot it hears (a HEARTBEAT from component 1 of a vehicle, or of
-the configured ``target_system``): its system id and, for ``udpin``, the address it speaks from.
+The link binds to the first autopilot that answers a handshake, never to whoever speaks first:
+a HEARTBEAT from component 1 of a vehicle (of the configured ``target_system``, and from the
+configured ``autopilot_address`` when set) makes it ask that address for AUTOPILOT_VERSION
+(MAV_CMD_REQUEST_MESSAGE, as MAVSDK does), and the first address whose autopilot answers is bound:
+its system id and, for ``udpin``, the address it speaks from.
 The socket is then connected to that address, so the kernel drops every datagram from another
 one before it is queued; messages of another system or component are dropped and counted. A
 second sender can neither take the link nor feed estimates, nor crowd the autopilot's datagrams
@@ -34,11 +37,19 @@ def is_autopilot_heartbeat(msg) -> bool:
             and msg.type != mavlink.MAV_TYPE_GCS and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID)
 
 
+HANDSHAKE_EVERY = 0.5  #: [s] between handshakes to one candidate address
+MAX_CANDIDATES = 16  #: addresses remembered before binding (the oldest is forgotten)
+
+
 class MavlinkLink(asyncio.DatagramProtocol):
     def __init__(self, endpoint: Endpoint, codec: Codec, counters: Counters,
-                 target_system: int | None = None, tap: Callable[[bytes], None] | None = None):
+                 target_system: int | None = None, tap: Callable[[bytes], None] | None = None,
+                 autopilot_address: tuple[str, int | None] | None = None):
         self.endpoint, self.codec, self.counters = endpoint, codec, counters
         self.target_system = target_system
+        self.autopilot_address = autopilot_address  #: (host, port or None for any port)
+        #: before binding: address -> (system, when last asked, its last heartbeat)
+        self._candidates: dict[tuple, tuple[int, float, object]] = {}
         self.remote: tuple[str, int] | None = None if endpoint.mode == "udpin" else (endpoint.host, endpoint.port)
         self.tap = tap  #: sees every raw message sent and accepted (the tlog)
         self.handlers: dict[str, Handler] = {}
@@ -86,26 +97,57 @@ class MavlinkLink(asyncio.DatagramProtocol):
                     self.counters.count("bad_data")
                 continue
             if not self._bound:
-                if not (is_autopilot_heartbeat(msg) and self.target_system in (None, msg.get_srcSystem())):
-                    self.counters.count("before_autopilot")
+                heartbeat = self._handshake(msg, addr, now)
+                if heartbeat is None:
                     continue
                 self._bind(msg, addr)
+                self._accept(heartbeat, now)  # the announcement, so its mode is known at once
             if msg.get_srcSystem() != self.target_system:
                 self.counters.count("other_systems")
                 continue
             if msg.get_srcComponent() != COMPONENT_AUTOPILOT:
                 self.counters.count("other_components")
                 continue
-            self.last_heard = now
-            self.peer_signs = self.peer_signs or frame_is_signed(msg.get_msgbuf())
-            if self.tap is not None:
-                self.tap(msg.get_msgbuf())
-            kind = msg.get_type()
-            if kind == "COMMAND_ACK":
-                self._on_ack(msg)
-            handler = self.handlers.get(kind)
-            if handler is not None:
-                handler(msg, now)
+            self._accept(msg, now)
+
+    def _accept(self, msg, now: float) -> None:
+        """A message of the bound autopilot: to its handler."""
+        self.last_heard = now
+        self.peer_signs = self.peer_signs or frame_is_signed(msg.get_msgbuf())
+        if self.tap is not None:
+            self.tap(msg.get_msgbuf())
+        kind = msg.get_type()
+        if kind == "COMMAND_ACK":
+            self._on_ack(msg)
+        handler = self.handlers.get(kind)
+        if handler is not None:
+            handler(msg, now)
+
+    def _handshake(self, msg, addr, now: float):
+        """Before binding: ask autopilots that announce themselves; when ``msg`` is the answer
+        that binds ``addr``, the heartbeat that announced it, else None."""
+        system = msg.get_srcSystem()
+        if is_autopilot_heartbeat(msg) and self.target_system in (None, system):
+            if self.autopilot_address is not None and (
+                    addr[0] != self.autopilot_address[0] or self.autopilot_address[1] not in (None, addr[1])):
+                self.counters.count("unexpected_autopilot_address", f"autopilot heartbeat from {addr}")
+                return None
+            asked = self._candidates.get(addr)
+            if asked is None or asked[0] != system or now - asked[1] >= HANDSHAKE_EVERY:
+                if asked is None and len(self._candidates) >= MAX_CANDIDATES:
+                    self._candidates.pop(next(iter(self._candidates)))
+                self._send_to(self.codec.command_long(system, mavlink.MAV_CMD_REQUEST_MESSAGE,
+                                                      [mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION]), addr)
+                asked = (system, now)
+            self._candidates[addr] = (*asked[:2], msg)
+            return None
+        asked = self._candidates.get(addr)
+        if asked is not None and asked[0] == system and msg.get_srcComponent() == COMPONENT_AUTOPILOT \
+                and msg.get_type() == "AUTOPILOT_VERSION":
+            self._candidates.clear()
+            return asked[2]
+        self.counters.count("before_autopilot")
+        return None
 
     def _bind(self, msg, addr) -> None:
         self.target_system = msg.get_srcSystem()
@@ -125,9 +167,13 @@ class MavlinkLink(asyncio.DatagramProtocol):
     # -- outbound ---------------------------------------------------------------------------------
 
     def send(self, raw: bytes) -> None:
-        if self.transport is None or self.remote is None:
+        if self.remote is not None:
+            self._send_to(raw, self.remote)
+
+    def _send_to(self, raw: bytes, addr) -> None:
+        if self.transport is None:
             return
-        self.transport.sendto(raw, self.remote)
+        self.transport.sendto(raw, addr)
         if self.tap is not None:
             self.tap(raw)
 

@@ -313,3 +313,46 @@ async def test_zenoh_targets_are_fenced_acknowledged_and_never_launch_an_idle_ve
         assert not answer.accepted and "outside the geofence" in answer.reason
     assert not streaming and not service.vehicle_armed
     assert service.counters["targets_rejected"] == 3
+
+
+def _fake_autopilot(port: int, stop, system: int = 99) -> None:
+    """Heartbeats of a PX4 autopilot, system ``system``, from another address, at 50 Hz; it never
+    answers anything."""
+    fake = mavlink.MAVLink(None, srcSystem=system, srcComponent=1)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        while not stop.is_set():
+            s.sendto(fake.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0,
+                                           0, mavlink.MAV_STATE_STANDBY).pack(fake), ("127.0.0.1", port))
+            time.sleep(0.02)
+
+
+async def test_discovery_binds_the_autopilot_that_answers_not_the_first_that_speaks(sitl, tmp_path):
+    """Issue 18: fake heartbeats sent before and among the real ones once won the discovery
+    ("autopilot found: system 99"). Only the real autopilot answers the handshake."""
+    import threading
+
+    stop = threading.Event()
+    port = int(sitl.connect.rsplit(":", 1)[1])
+    faker = threading.Thread(target=_fake_autopilot, args=(port, stop), daemon=True)
+    faker.start()
+    service = _service(sitl, tmp_path, zenoh=False)
+    try:
+        await asyncio.sleep(0.3)  # the fake speaks first
+        await service.start()
+        await service.wait_vehicle()
+        bound = service.target_system
+    finally:
+        stop.set()
+        await service.stop()
+    assert bound == 1
+
+
+async def test_an_autopilot_at_another_address_than_the_configured_one_is_not_bound(sitl, tmp_path):
+    service = _service(sitl, tmp_path, zenoh=False, autopilot_address="127.0.0.1:1")
+    await service.start()
+    try:
+        await asyncio.sleep(2.5)  # two or three of the SITL's 1 Hz heartbeats
+        bound = service.target_system
+    finally:
+        await service.stop()
+    assert bound is None and service.counters["unexpected_autopilot_address"] >= 2

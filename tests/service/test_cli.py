@@ -73,6 +73,7 @@ def test_sitl_rejects_a_bad_config_file(tmp_path):
     ("[service]\nprofile = \"vehicle\"\n", "a real vehicle needs a geofence"),
     ("[service]\nprofile = \"drone\"\n", "profile"),
     ("[service]\nsetpoint = \"velocity\"\n", "setpoint"),
+    ("[service]\nautopilot_address = \"px4:14580\"\n", "autopilot_address"),
 ])
 def test_service_rejects_bad_config_before_flying(tmp_path, toml, word):
     bad = tmp_path / "service.toml"
