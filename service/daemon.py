@@ -45,6 +45,8 @@ log = logging.getLogger("skylap.daemon")
 
 TickObserver = Callable[[float, Estimate | None, Output], None]
 OFFBOARD_LOSS_PARAM = "COM_OF_LOSS_T"  #: PX4's offboard loss timeout
+NO_KEY = ("the autopilot signs its MAVLink messages and skylap has no key, so its commands would "
+          "be ignored: set [service] signing and signing_key_file; not taking OFFBOARD")
 #: The SITL profile's geofence (local NED): 100 m around home, from 0.3 m above the ground to 50 m.
 SITL_GEOFENCE_NED = ((-100.0, -100.0, -50.0), (100.0, 100.0, -0.3))
 
@@ -384,9 +386,12 @@ class Service:
             task.add_done_callback(self._requests.discard)
 
     async def wait_vehicle(self, timeout: float = 10.0) -> None:
-        """Until the autopilot's heartbeat and a complete estimate have arrived."""
+        """Until the autopilot's heartbeat and a complete estimate have arrived; raises
+        RuntimeError with the reason if they do not."""
         deadline = time.monotonic() + timeout
         while self.vehicle.mode is None or self.estimate() is None:
+            if self.link.candidate_signs and not self.config.signing_setup().enabled:
+                raise RuntimeError(NO_KEY)
             if time.monotonic() > deadline:
                 raise RuntimeError(f"no autopilot heartbeat and estimate on {self.config.connect} "
                                    f"within {timeout:.0f} s")
@@ -397,9 +402,7 @@ class Service:
         with the autopilot's reason if it refuses."""
         await self.wait_vehicle()
         if self.link.peer_signs and not self.config.signing_setup().enabled:
-            raise RuntimeError("the autopilot signs its MAVLink messages and skylap has no key, so "
-                               "its commands would be ignored: set [service] signing and "
-                               "signing_key_file; not taking OFFBOARD")
+            raise RuntimeError(NO_KEY)
         if OFFBOARD_LOSS_PARAM not in self.autopilot_params:
             await self.read_autopilot_params()
         if self.core.target is None:

@@ -100,6 +100,23 @@ def flood(count: int, seed: int = 0) -> Injector:
     return inject
 
 
+def sitl_restart(settle: float = 3.0) -> Injector:
+    """The autopilot reboots mid-flight: the SITL killed and started again on the same ports (the
+    new vehicle on the ground, disarmed)."""
+    def inject(sitl, daemon):
+        sitl.restart()
+        yield settle
+    return inject
+
+
+def process_killed(process) -> Injector:
+    """Another process the flight depends on (a zenoh router) killed."""
+    def inject(sitl, daemon):
+        process.kill()
+        yield 0.0
+    return inject
+
+
 @dataclass(frozen=True)
 class Outcome:
     held: bool  #: within ``hold_radius`` throughout, never handed back
@@ -109,6 +126,7 @@ class Outcome:
     lowest_m: float
     worst_tilt_deg: float
     modes: tuple[str, ...]
+    armed_at_end: bool | None
 
     @property
     def kind(self) -> str:
@@ -124,6 +142,7 @@ class FlightWatch:
         self.mode: tuple[int, int] | None = None
         self.pos: np.ndarray | None = None
         self.speed = math.inf
+        self.armed: bool | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -159,6 +178,7 @@ class FlightWatch:
         kind = msg.get_type()
         if kind == "HEARTBEAT":
             self.mode = mode_of(msg.custom_mode)
+            self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             if not self.modes or self.modes[-1] != self.mode:
                 self.modes.append(self.mode)
         elif kind == "LOCAL_POSITION_NED":
@@ -174,4 +194,5 @@ class FlightWatch:
         handed_back = any(m != (MAIN_OFFBOARD, 0) for m in self.modes)
         return Outcome(held=self.worst_off < hold_radius and not handed_back, handed_back=handed_back,
                        impact=self.lowest < ground, worst_off_m=self.worst_off, lowest_m=self.lowest,
-                       worst_tilt_deg=self.worst_tilt, modes=tuple(mode_name(*m) for m in self.modes))
+                       worst_tilt_deg=self.worst_tilt, modes=tuple(mode_name(*m) for m in self.modes),
+                       armed_at_end=self.armed)

@@ -55,6 +55,15 @@ class SitlProcess:
     ports: dict[str, int]
     process: subprocess.Popen
     gcs: mavutil.mavfile  #: listening on the ground-station port, as QGroundControl would
+    command: list[str]
+    log: object  #: the process's output file
+
+    def restart(self) -> None:
+        """Kill the SITL and start a new one on the same ports (a reboot: the new vehicle
+        starts disarmed on the ground)."""
+        self.process.kill()
+        self.process.wait()
+        self.process = subprocess.Popen(self.command, stdout=self.log, stderr=subprocess.STDOUT)
 
     @property
     def connect(self) -> str:
@@ -77,38 +86,42 @@ def running_sitl(vehicle: dict | None = None, plant: dict | None = None,
         gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['gcs_remote_port']}",
                                          source_system=255, source_component=190)
         log = open(os.path.join(tmp, "sitl.log"), "w+")
-        process = subprocess.Popen([sys.executable, "-m", "service.cli", "sitl", "--config", config],
-                                   stdout=log, stderr=subprocess.STDOUT)
+        command = [sys.executable, "-m", "service.cli", "sitl", "--config", config]
+        sitl = SitlProcess(ports, subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT), gcs,
+                           command, log)
         try:
             started = time.monotonic()
             while gcs.wait_heartbeat(timeout=1.0) is None:
-                if process.poll() is not None:
+                if sitl.process.poll() is not None:
                     log.seek(0)
-                    raise RuntimeError(f"skylap sitl exited with {process.returncode}: "
+                    raise RuntimeError(f"skylap sitl exited with {sitl.process.returncode}: "
                                        f"{log.read()[-2000:]}")
                 if time.monotonic() - started > start_timeout:
                     raise RuntimeError(f"skylap sitl sent no heartbeat within {start_timeout:.0f} s")
-            yield SitlProcess(ports, process, gcs)
+            yield sitl
         finally:
             gcs.close()
-            process.terminate()
+            sitl.process.terminate()
             try:
-                process.wait(timeout=10)
+                sitl.process.wait(timeout=10)
             except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+                sitl.process.kill()
+                sitl.process.wait()
             log.close()
 
 
 @contextmanager
-def serving(sitl: SitlProcess, hold_ned, *args: str) -> Iterator[subprocess.Popen]:
-    """``skylap serve --mission N,E,D`` against ``sitl`` in its own process (no zenoh, logs in a
-    temporary directory, stderr to ``serve.log`` there); stopped (SIGTERM, then SIGKILL) on exit."""
+def serving(sitl: SitlProcess, hold_ned, *args: str, zenoh_connect: str | None = None) -> Iterator[subprocess.Popen]:
+    """``skylap serve --mission N,E,D`` against ``sitl`` in its own process (zenoh only when
+    ``zenoh_connect`` is given, logs in a temporary directory, stderr to ``serve.log`` there);
+    stopped (SIGTERM, then SIGKILL) on exit."""
+    zenoh = ["--no-zenoh"] if zenoh_connect is None else [
+        "--zenoh-connect", zenoh_connect, "--zenoh-listen", f"tcp/127.0.0.1:{free_tcp_port()}"]
     with tempfile.TemporaryDirectory(prefix="skylap-serve-") as tmp:
         log = open(os.path.join(tmp, "serve.log"), "w")
         process = subprocess.Popen(
             [sys.executable, "-m", "service.cli", "serve", "--connect", sitl.connect,
-             "--mission", ",".join(f"{v:g}" for v in hold_ned), "--no-zenoh", "--log-dir", tmp, *args],
+             "--mission", ",".join(f"{v:g}" for v in hold_ned), *zenoh, "--log-dir", tmp, *args],
             stdout=subprocess.DEVNULL, stderr=log)
         try:
             yield process

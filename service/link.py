@@ -50,6 +50,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.autopilot_address = autopilot_address  #: (host, port or None for any port)
         #: before binding: address -> (system, when last asked, its last heartbeat)
         self._candidates: dict[tuple, tuple[int, float, object]] = {}
+        self.candidate_signs = False  #: an unbound autopilot's heartbeats carry signatures
         self.remote: tuple[str, int] | None = None if endpoint.mode == "udpin" else (endpoint.host, endpoint.port)
         self.tap = tap  #: sees every raw message sent and accepted (the tlog)
         self.handlers: dict[str, Handler] = {}
@@ -132,6 +133,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
                     addr[0] != self.autopilot_address[0] or self.autopilot_address[1] not in (None, addr[1])):
                 self.counters.count("unexpected_autopilot_address", f"autopilot heartbeat from {addr}")
                 return None
+            self.candidate_signs = self.candidate_signs or frame_is_signed(msg.get_msgbuf())
             asked = self._candidates.get(addr)
             if asked is None or asked[0] != system or now - asked[1] >= HANDSHAKE_EVERY:
                 if asked is None and len(self._candidates) >= MAX_CANDIDATES:

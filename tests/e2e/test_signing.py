@@ -4,9 +4,11 @@ import asyncio
 import socket
 import time
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from protocol.frames import ned_to_zup
 from protocol.mavlink import MAIN_OFFBOARD, Codec
 from protocol.signing import Policy, SigningSetup
 from service.daemon import Service, ServiceConfig
@@ -53,6 +55,12 @@ async def test_signed_goto_and_unsigned_or_replayed_commands_are_ignored(signed_
             signed_ack = await asyncio.to_thread(ack_for, sock, signer, mavlink.MAV_CMD_REQUEST_MESSAGE)
             sock.sendto(request, ("127.0.0.1", port))  # the same bytes again: a replay
             replay_ack = await asyncio.to_thread(ack_for, sock, signer, mavlink.MAV_CMD_REQUEST_MESSAGE)
+            roll = unsigned.rate_setpoint(1, (8.0, 0.0, 0.0), 0.9)  # a foreign setpoint stream
+            worst = 0.0
+            for _ in range(50):
+                sock.sendto(roll, ("127.0.0.1", port))
+                await asyncio.sleep(0.01)
+                worst = max(worst, float(np.linalg.norm(service.estimate().pos - ned_to_zup([3, 0, -4]))))
         mode = await asyncio.to_thread(signed_sitl.mode)
         engaged = service.engaged
     finally:
@@ -61,6 +69,7 @@ async def test_signed_goto_and_unsigned_or_replayed_commands_are_ignored(signed_
     assert summary["flight_time_s"] <= 1.25 * summary["first_plan_duration_s"], summary
     assert service.link.peer_signs and "signature_rejected" not in service.counters
     assert unsigned_ack is None and replay_ack is None
+    assert worst < 0.1, worst  # the unsigned roll-rate stream did not move it
     assert signed_ack is not None and signed_ack.result == mavlink.MAV_RESULT_ACCEPTED
     assert engaged and mode == (MAIN_OFFBOARD, 0)
 
@@ -69,9 +78,8 @@ async def test_a_daemon_without_the_key_refuses_offboard_and_says_why(signed_sit
     service = Service(ServiceConfig(connect=signed_sitl.connect, zenoh=False, log_dir=None))
     await service.start()
     try:
-        await service.wait_vehicle()
         with pytest.raises(RuntimeError, match="signs its MAVLink messages"):
-            await service.engage()
+            await service.engage()  # its handshake goes unanswered: it says why at once
     finally:
         await service.stop()
     assert not service.vehicle_armed
