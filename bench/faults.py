@@ -38,21 +38,21 @@ ROWS = {
     "loss-20%": (None, {"packet_loss": 0.2}),
     "flood-100k": (faults.flood(100_000), {}),
     "flood-1M": (faults.flood(1_000_000), {}),
-    "sitl-restart": (faults.sitl_restart(), {}),
+    "sitl-restart": (faults.sitl_restart(), {}),  # the new vehicle starts on the ground
     "zenoh-router-loss": ("router", {}),
 }
 
-ROUTER = """import sys, time, zenoh
-zenoh.open(zenoh.Config.from_json5('{mode: "router", listen: {endpoints: ["tcp/127.0.0.1:%d"]},
-  scouting: {multicast: {enabled: false}, gossip: {enabled: false}}}'))
-time.sleep(1e9)"""
+ROUTER = ("import time, zenoh\n"
+          "zenoh.open(zenoh.Config.from_json5('{mode: \"router\", listen: {endpoints: [\"tcp/127.0.0.1:%d\"]}, "
+          "scouting: {multicast: {enabled: false}, gossip: {enabled: false}}}'))\n"
+          "time.sleep(1e9)\n")
 
 
 @contextmanager
 def zenoh_router():
     """A zenoh router in its own process, and its endpoint."""
     port = free_tcp_port()
-    router = subprocess.Popen([sys.executable, "-c", ROUTER % port])
+    router = subprocess.Popen([sys.executable, "-c", ROUTER % port], stdout=subprocess.DEVNULL)
     try:
         time.sleep(1.0)
         yield router, f"tcp/127.0.0.1:{port}"
@@ -89,7 +89,8 @@ def main() -> None:
         if r is None:
             print(f"{name:<18} never held at 3 m")
             continue
-        print(f"{name:<18} {r.kind:<12} {r.worst_off_m:>7.2f} m {r.lowest_m:>5.2f} m "
+        kind = r.kind if name != "sitl-restart" else "left disarmed" if not r.armed_at_end else "RE-ARMED"
+        print(f"{name:<18} {kind:<12} {r.worst_off_m:>7.2f} m {r.lowest_m:>5.2f} m "
               f"{r.worst_tilt_deg:>4.0f} deg  {'yes' if r.armed_at_end else 'no':<5}  "
               f"{'alive' if alive else 'DEAD':<6}  {' > '.join(r.modes) or 'OFFBOARD'}", flush=True)
 
