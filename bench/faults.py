@@ -83,7 +83,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", default=",".join(ROWS), help="comma-separated: " + ", ".join(ROWS))
     args = parser.parse_args()
-    print(f"{'row':<18} {'outcome':<12} {'worst off':>9} {'lowest':>7} {'tilt':>6}  armed  daemon  modes after the fault")
+    print(f"{'row':<18} {'outcome':<12} {'worst off':>9} {'lowest':>7} {'tilt':>6}  armed  daemon  "
+          "modes after the fault")
     for name in args.rows.split(","):
         r, alive = run_row(name)
         if r is None:

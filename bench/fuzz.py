@@ -37,7 +37,8 @@ def rss_mb(pid: int) -> float:
 
 
 def sender(port: int, count: int) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, os.path.abspath(__file__), "--send", str(port), "--count", str(count)])
+    return subprocess.Popen([sys.executable, os.path.abspath(__file__), "--send", str(port),
+                             "--count", str(count)])
 
 
 def send(port: int, count: int) -> None:

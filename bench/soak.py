@@ -93,12 +93,13 @@ def realtime(minutes: float) -> None:
             with open(table) as fh:
                 t = np.array([float(r["t"]) for r in csv.DictReader(fh)])
             recent = np.diff(t[t >= t[-1] - 60.0]) * 1000
-            print(f"  minute {k + 1}: daemon RSS {rss_mb(daemon.pid):.1f} MB, CPU "
-                  f"{(cpu[daemon.pid] - last[daemon.pid]) / 60 * 100:.0f} %; SITL RSS "
-                  f"{rss_mb(sitl.process.pid):.1f} MB, CPU {(cpu[sitl.process.pid] - last[sitl.process.pid]) / 60 * 100:.0f} %; "
-                  f"tick period p99 {np.percentile(recent, 99):.1f} ms, late (> 15 ms) {int(np.sum(recent > 15))}; "
-                  f"worst {watch.worst_off:.3f} m off, logs {sum(os.path.getsize(p) for p in glob.glob(os.path.join(logs, '*'))) / 1e6:.1f} MB",
-                  flush=True)
+            daemon_cpu = (cpu[daemon.pid] - last[daemon.pid]) / 60 * 100
+            sitl_cpu = (cpu[sitl.process.pid] - last[sitl.process.pid]) / 60 * 100
+            log_mb = sum(os.path.getsize(p) for p in glob.glob(os.path.join(logs, "*"))) / 1e6
+            print(f"  minute {k + 1}: daemon RSS {rss_mb(daemon.pid):.1f} MB, CPU {daemon_cpu:.0f} %; "
+                  f"SITL RSS {rss_mb(sitl.process.pid):.1f} MB, CPU {sitl_cpu:.0f} %; tick period p99 "
+                  f"{np.percentile(recent, 99):.1f} ms, late (> 15 ms) {int(np.sum(recent > 15))}; "
+                  f"worst {watch.worst_off:.3f} m off, logs {log_mb:.1f} MB", flush=True)
             last = cpu
 
 

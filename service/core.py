@@ -298,7 +298,8 @@ class FlightCore:
         return self._record(t, Output(self._plan_command(plan, R), CoreMode.PLAN, plan=plan, attitude=R))
 
     def failsafe_output(self, failsafe: Failsafe) -> Output:
-        return Output(self.hover_command(), CoreMode.FAILSAFE, failsafe=failsafe, attitude=self._last_attitude)
+        return Output(self.hover_command(), CoreMode.FAILSAFE, failsafe=failsafe,
+                      attitude=self._last_attitude)
 
     # -- parts ----------------------------------------------------------------------------------
 
@@ -347,7 +348,9 @@ class FlightCore:
             self._retarget(self.mission.pop(0))
 
     def _replan(self, state: InitialState, t: float) -> Plan | None:
-        goal = self.target if self.speed_limit is None else self.speed_limit.look_ahead_point(state.pos, self.target)
+        goal = self.target
+        if self.speed_limit is not None:
+            goal = self.speed_limit.look_ahead_point(state.pos, self.target)
         try:
             plan = self.generator.plan(state, goal, deadline_s=self.config.plan_deadline,
                                        warm_start=self._plan)
@@ -392,7 +395,8 @@ class FlightCore:
 
 
 @functools.lru_cache(maxsize=8)
-def _stopping_distances(limits: VehicleLimits, planner: PlannerSettings, max_speed: float) -> StoppingDistances:
+def _stopping_distances(limits: VehicleLimits, planner: PlannerSettings,
+                        max_speed: float) -> StoppingDistances:
     """Measured once per vehicle and limit (half a second), shared by every core."""
     return StoppingDistances.measure(Generator(limits, planner), max_speed)
 

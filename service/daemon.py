@@ -24,8 +24,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from protocol import monitor
 from protocol.frames import flu_to_frd, ned_to_zup
-from protocol.mavlink import (ATTITUDE_GAIN_PARAMS, MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, SUB_LOITER, Codec, Endpoint, mode_name,
-                              mode_of, param_name)
+from protocol.mavlink import (ATTITUDE_GAIN_PARAMS, MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, SUB_LOITER, Codec,
+                              Endpoint, mode_name, mode_of, param_name)
 from protocol.signing import Policy, SigningSetup
 
 from .control.position import heading_of
@@ -87,7 +87,8 @@ class ServiceConfig:
     #: "attitude" (safe to hold: the autopilot holds an attitude if the daemon stops) or "rates"
     #: (Paper II's interface); the lap runner always sends rates, which its learning models assume
     setpoint: str = "attitude"
-    attitude_gains: tuple[float, float, float] = (6.5, 6.5, 2.8)  #: used when the autopilot does not report MC_*_P
+    #: MC_ROLL_P, MC_PITCH_P, MC_YAW_P, used when the autopilot does not report them
+    attitude_gains: tuple[float, float, float] = (6.5, 6.5, 2.8)
     signing: str = "off"  #: MAVLink 2 signing policy: off, sign or require (protocol.signing)
     signing_key_file: str | None = None  #: 32 bytes (or 64 hex digits), mode 0600
     signing_link_id: int = 1
@@ -146,7 +147,8 @@ class ServiceConfig:
         except (OSError, ValueError):
             number = -1
         if number is not None and not 0 < number < 65536:
-            raise ValueError(f"autopilot_address must be an IPv4 host or host:port, got {self.autopilot_address!r}")
+            raise ValueError("autopilot_address must be an IPv4 host or host:port, got "
+                             f"{self.autopilot_address!r}")
         return host, number
 
     def fence_ned(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
@@ -310,7 +312,8 @@ class Service:
         gains = tuple(self.autopilot_params.get(n, math.nan) for n in ATTITUDE_GAIN_PARAMS)
         try:
             self.setpoint = replace(self.setpoint, gains=gains)
-            log.info("attitude setpoints with the autopilot's gains %s = %s", "/".join(ATTITUDE_GAIN_PARAMS), gains)
+            log.info("attitude setpoints with the autopilot's gains %s = %s",
+                     "/".join(ATTITUDE_GAIN_PARAMS), gains)
         except ValueError:
             log.warning("the autopilot did not report usable %s (%s): attitude setpoints assume "
                         "%s", "/".join(ATTITUDE_GAIN_PARAMS), gains, self.setpoint.gains)
@@ -445,8 +448,10 @@ class Service:
         out = self.controller.step(est, now)
         thrust = float(np.clip(out.command.thrust / self.config.thrust_at_full, 0.0, 1.0))
         attitude = self.setpoint.attitude(out.attitude, out.command.rates)
-        self.link.send(self.codec.rate_setpoint(self.target_system, flu_to_frd(out.command.rates), thrust)
-                       if attitude is None else self.codec.attitude_setpoint(self.target_system, attitude, thrust))
+        if attitude is None:
+            self.link.send(self.codec.rate_setpoint(self.target_system, flu_to_frd(out.command.rates), thrust))
+        else:
+            self.link.send(self.codec.attitude_setpoint(self.target_system, attitude, thrust))
         done = time.monotonic()
         self.stats.ticks += 1
         self.stats.computes.append(done - now)

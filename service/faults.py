@@ -130,7 +130,9 @@ class Outcome:
 
     @property
     def kind(self) -> str:
-        return "IMPACT" if self.impact else "held" if self.held else "handed back" if self.handed_back else "drifted"
+        if self.impact:
+            return "IMPACT"
+        return "held" if self.held else "handed back" if self.handed_back else "drifted"
 
 
 class FlightWatch:

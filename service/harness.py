@@ -111,7 +111,8 @@ def running_sitl(vehicle: dict | None = None, plant: dict | None = None,
 
 
 @contextmanager
-def serving(sitl: SitlProcess, hold_ned, *args: str, zenoh_connect: str | None = None) -> Iterator[subprocess.Popen]:
+def serving(sitl: SitlProcess, hold_ned, *args: str,
+            zenoh_connect: str | None = None) -> Iterator[subprocess.Popen]:
     """``skylap serve --mission N,E,D`` against ``sitl`` in its own process (zenoh only when
     ``zenoh_connect`` is given, logs in a temporary directory, stderr to ``serve.log`` there);
     stopped (SIGTERM, then SIGKILL) on exit."""

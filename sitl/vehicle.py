@@ -198,12 +198,14 @@ class SimVehicle:
             return
         self.accept_setpoint(rates, msg.thrust, attitude)
 
-    def accept_setpoint(self, rates_frd: np.ndarray, thrust: float, attitude: np.ndarray | None = None) -> None:
+    def accept_setpoint(self, rates_frd: np.ndarray, thrust: float,
+                        attitude: np.ndarray | None = None) -> None:
         """A valid setpoint (FRD rad/s or an attitude NED -> FRD, normalised thrust) arriving now:
         it may be lost, and acts after the command latency. The fast-time harness feeds
         setpoints in here."""
-        setpoint = Setpoint(np.asarray(rates_frd, dtype=float), thrust * self.config.thrust_at_full,
-                            None if attitude is None else np.asarray(attitude, dtype=float) / np.linalg.norm(attitude))
+        if attitude is not None:
+            attitude = np.asarray(attitude, dtype=float) / np.linalg.norm(attitude)
+        setpoint = Setpoint(np.asarray(rates_frd, dtype=float), thrust * self.config.thrust_at_full, attitude)
         if not self.link.send_setpoint(self.sim_time, setpoint):
             self.count("setpoint_dropped")
             return
@@ -309,7 +311,8 @@ class SimVehicle:
             rates, thrust, motors_on = np.zeros(3), 0.0, False
         elif commander.offboard and self._setpoint is not None:
             sp = self._setpoint
-            rates = sp.rates if sp.attitude is None else attitude_loop(state.quat, sp.attitude, self._attitude_gains)
+            rates = sp.rates if sp.attitude is None else attitude_loop(state.quat, sp.attitude,
+                                                                        self._attitude_gains)
             thrust, motors_on = sp.thrust, True
         elif state.landed and not commander.landing:
             rates, thrust, motors_on = np.zeros(3), 0.0, True  # armed, idling on the ground

@@ -58,7 +58,8 @@ def add_service_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zenoh-listen", action="append", default=None)
     p.add_argument("--zenoh-connect", action="append", default=None)
     p.add_argument("--zenoh-config", default=None,
-                   help="zenoh JSON5 session config (authentication, access control); replaces --zenoh-listen/--zenoh-connect")
+                   help="zenoh JSON5 session config (authentication, access control); "
+                        "replaces --zenoh-listen/--zenoh-connect")
     p.add_argument("--no-zenoh", action="store_true")
     p.add_argument("--realtime", action="store_true",
                    help="ask for a real-time scheduling class and locked memory (see the README)")

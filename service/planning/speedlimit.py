@@ -50,7 +50,8 @@ class StoppingDistances:
             for v in speeds[1:]:
                 plan = generator.plan(InitialState(np.zeros(3), v * e, np.zeros(3)), np.zeros(3))
                 t = np.linspace(0.0, plan.duration, 400)
-                distances.append(float(np.max(sample_world(*plan.pieces, plan.frame_yaw, plan.target, t)[0] @ e)))
+                positions = sample_world(*plan.pieces, plan.frame_yaw, plan.target, t)[0]
+                distances.append(float(np.max(positions @ e)))
             tables.append(np.maximum.accumulate(distances))
         return cls(max_speed, speeds, *tables)
 
@@ -63,7 +64,8 @@ class StoppingDistances:
         h = d[:2]
         h_len = float(np.linalg.norm(h))
         reach_h = np.interp(self.max_speed * h_len / dist, self.speeds, self.horizontal)
-        reach_z = np.interp(self.max_speed * abs(d[2]) / dist, self.speeds, self.up if d[2] > 0 else self.down)
+        reach_z = np.interp(self.max_speed * abs(d[2]) / dist, self.speeds,
+                            self.up if d[2] > 0 else self.down)
         step = np.empty(3)
         step[:2] = h * min(1.0, reach_h / h_len) if h_len > 0 else 0.0
         step[2] = math.copysign(min(abs(d[2]), reach_z), d[2])

@@ -225,7 +225,8 @@ def test_parameters_home_and_sensor_health_like_px4(sitl):
             values[msg.param_id] = (msg.param_value, msg.param_count)
     assert values["COM_OF_LOSS_T"] == (pytest.approx(1.0), 8)
     assert values["MPC_THR_HOVER"][0] == pytest.approx(HOVER, rel=1e-6)
-    assert [values[name][0] for name in ("MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P")] == pytest.approx([6.5, 6.5, 2.8])
+    gains = [values[name][0] for name in ("MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P")]
+    assert gains == pytest.approx([6.5, 6.5, 2.8])
     conn.mav.param_request_read_send(1, 1, b"MAV_SYS_ID", -1)
     msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=2)
     assert msg.param_id == "MAV_SYS_ID" and msg.param_value == 1.0
