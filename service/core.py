@@ -109,7 +109,10 @@ class CoreConfig:
     limits: VehicleLimits = field(default_factory=lambda: VehicleLimits(
         a_min=1.5, a_max=18.0, omega_xy_max=8.0, omega_z_max=3.0))  #: margins below the airframe's
     planner: PlannerSettings = field(default_factory=PlannerSettings)
-    plan_deadline: float = 0.001  #: anytime optimisation budget per tick [s]
+    #: anytime optimisation budget per tick: wall-clock seconds and/or plan evaluations (None: no
+    #: limit of that kind). A budget in evaluations alone makes fast-time flights reproducible.
+    plan_deadline: float | None = 0.001
+    plan_evaluations: int | None = 300
     latency: float = 0.03  #: estimate age + command delay [s]; overestimating is harmless
     lag: float = 0.045  #: actuator lags, modelled as a delay [s] (rate loop + motors)
     horizon: float = 0.08  #: look-ahead over which a command is built [s]
@@ -128,7 +131,11 @@ class CoreConfig:
     max_speed: float | None = 15.0
 
     def __post_init__(self) -> None:
-        for name in ("plan_deadline", "horizon", "projection_step", "capture_radius",
+        if self.plan_deadline is not None and not (math.isfinite(self.plan_deadline) and self.plan_deadline > 0):
+            raise ValueError(f"plan_deadline must be a finite number > 0 or absent, got {self.plan_deadline}")
+        if self.plan_evaluations is not None and not self.plan_evaluations >= 1:
+            raise ValueError(f"plan_evaluations must be >= 1 or absent, got {self.plan_evaluations}")
+        for name in ("horizon", "projection_step", "capture_radius",
                      "capture_speed", "terminal_natural_freq", "terminal_damping",
                      "attitude_gain", "heading_gain", "stale_after"):
             value = getattr(self, name)
@@ -353,12 +360,13 @@ class FlightCore:
             goal = self.speed_limit.look_ahead_point(state.pos, self.target)
         try:
             plan = self.generator.plan(state, goal, deadline_s=self.config.plan_deadline,
-                                       warm_start=self._plan)
+                                       warm_start=self._plan, max_evaluations=self.config.plan_evaluations)
         except InitialStateError:
             # The projected thrust is outside what a plan may start from (e.g. tilted beyond the
             # zdd_min range): start from the closest admissible acceleration, rest.
             state = InitialState(state.pos, state.vel, np.zeros(3))
-            plan = self.generator.plan(state, goal, deadline_s=self.config.plan_deadline)
+            plan = self.generator.plan(state, goal, deadline_s=self.config.plan_deadline,
+                                       max_evaluations=self.config.plan_evaluations)
         if self.config.verify_plans:
             verdict = verify(replace(plan, limits=self.config.limits))  # against *our* limits
             if not verdict.feasible:

@@ -180,6 +180,18 @@ def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best):
     return evals
 
 
+@dataclass(frozen=True)
+class _Budget:
+    """When the anytime search stops: a wall-clock deadline and/or a number of evaluations."""
+
+    stop_at: float | None  #: time.perf_counter() value
+    evaluations: int | None
+
+    def spent(self, evaluations: int) -> bool:
+        return ((self.evaluations is not None and evaluations >= self.evaluations)
+                or (self.stop_at is not None and time.perf_counter() >= self.stop_at))
+
+
 class Generator:
     """Plans to rest at a target under :class:`VehicleLimits` and :class:`PlannerSettings`."""
 
@@ -190,14 +202,16 @@ class Generator:
     # -- public ---------------------------------------------------------------------------------
 
     def plan(self, initial: InitialState, target, deadline_s: float | None = None,
-             warm_start: Plan | None = None) -> Plan:
-        """The best feasible plan found before ``deadline_s`` seconds (always at least one).
+             warm_start: Plan | None = None, max_evaluations: int | None = None) -> Plan:
+        """The best feasible plan found before ``deadline_s`` seconds or ``max_evaluations``
+        plan evaluations, whichever comes first (always at least one plan).
 
         ``warm_start`` (e.g. the previous tick's plan) is evaluated first, so its parameters bound
-        the search from the start.
+        the search from the start. A budget in evaluations makes the result depend on the inputs
+        alone; a deadline in seconds also on how fast the machine was at that moment.
         """
         started = time.perf_counter()
-        stop_at = None if deadline_s is None else started + deadline_s
+        budget = _Budget(None if deadline_s is None else started + deadline_s, max_evaluations)
         target = np.asarray(target, dtype=float)
         if target.shape != (3,) or not np.all(np.isfinite(target)):
             raise ValueError(f"target must be 3 finite numbers, got {target}")
@@ -214,9 +228,9 @@ class Generator:
                 best = cand
         assert best is not None
         if s.optimize != "none":
-            best = self._optimize(initial, target, best, stop_at)
+            best = self._optimize(initial, target, best, budget)
         if s.jerk_bound is JerkBound.VERIFIED:
-            best = self._raise_jerk(initial, target, best, stop_at)
+            best = self._raise_jerk(initial, target, best, budget)
         plan = self._build(initial, target, best)
         return replace(plan, compute_s=time.perf_counter() - started, evaluations=best.evaluations)
 
@@ -282,7 +296,7 @@ class Generator:
         frame = self._frame_problem(initial, target, yaw)
         return _Candidate(yaw, params, jerks, self._evaluate(frame, params, jerks), 1)
 
-    def _optimize(self, initial, target, best: "_Candidate", stop_at) -> "_Candidate":
+    def _optimize(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
         s, lim = self.settings, self.limits
         frame = self._frame_problem(initial, target, best.frame_yaw)
         rel, vel, acc = frame
@@ -293,7 +307,7 @@ class Generator:
         order = np.argsort(np.where(bounds < 0, -np.inf, bounds), kind="stable")
         evals = best.evaluations
         for idx in order.tolist():
-            if stop_at is not None and time.perf_counter() >= stop_at:
+            if budget.spent(evals):
                 break
             if 0 <= bounds[idx] >= best.duration:
                 continue
@@ -306,7 +320,7 @@ class Generator:
                                   jerks, float(slot[0]), evals)
         return replace(best, evaluations=evals)
 
-    def _raise_jerk(self, initial, target, best: "_Candidate", stop_at) -> "_Candidate":
+    def _raise_jerk(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
         """Bisection on a common jerk scale factor k >= 1, kept while the verifier passes."""
         from .inputs import verify
 
@@ -316,7 +330,7 @@ class Generator:
         k_ok, k_bad = 1.0, 4.0
         evals = best.evaluations
         for _ in range(12):
-            if stop_at is not None and time.perf_counter() >= stop_at:
+            if budget.spent(evals):
                 break
             k = 0.5 * (k_ok + k_bad)
             jerks = np.full(3, self._base_jerk(best.params.zdd_min) * k)

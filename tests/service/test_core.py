@@ -153,3 +153,16 @@ def test_the_speed_limit_bounds_long_moves_which_still_arrive(target_ned):
 def test_without_the_speed_limit_a_far_target_is_flown_fast():
     peak, _ = _peak_speed_and_arrival((90.0, 0.0, -5.0), None, duration=8.0)
     assert peak > 20.0
+
+
+def test_fast_time_is_reproducible_with_a_budget_in_evaluations_only():
+    """Issue 17: the 1 ms wall-clock deadline made the same seed fly different plans. With the
+    budget in plan evaluations alone, two flights of one seed are identical to the bit."""
+    config = CoreConfig(plan_deadline=None)
+    runs = []
+    for _ in range(2):
+        core = FlightCore(config)
+        core.set_target(ned_to_zup(TARGET_NED))
+        runs.append(fly(core, _vehicle(1), 3.0).arrays())
+    for key in ("pos_ned", "rates", "thrust"):
+        assert np.array_equal(runs[0][key], runs[1][key]), key
