@@ -44,6 +44,7 @@ import numpy as np
 from protocol.frames import ned_to_zup, quat_to_rot, rot_ned_to_zup
 
 from .control.feedback import look_ahead_command, project, terminal_command, turn
+from .control.guard import GuardSettings, LimitCycleGuard, Verdict
 from .control.position import heading_of, heading_rate
 from .planning.decoupling import InitialStateError, VehicleLimits
 from .planning.generator import Generator, InitialState, PlannerSettings, warm_up
@@ -127,6 +128,7 @@ class CoreConfig:
     heading_gain: float = 2.0  #: [1/s]
     stale_after: float = 0.2  #: an estimate older than this [s] triggers the failsafe
     verify_plans: bool = True  #: run the rigorous verifier on every plan
+    guard: GuardSettings = field(default_factory=GuardSettings)  #: limit-cycle guard (control.guard)
     #: [m/s] speed limit (:mod:`service.planning.speedlimit`); None: the plans' own speeds
     max_speed: float | None = 15.0
 
@@ -165,6 +167,7 @@ class FailsafeReason(StrEnum):
     NO_TARGET = "no target"
     REPLAN_FAILED = "replanning failed"
     UNVERIFIED = "plan failed verification"
+    LIMIT_CYCLE = "limit cycle in the hold"
 
 
 @dataclass(frozen=True)
@@ -217,6 +220,7 @@ class FlightCore:
                                          self.config.terminal_integral, self.config.integral_limit])
         self._last_time: float | None = None
         self._last_attitude: np.ndarray | None = None
+        self.guard = LimitCycleGuard(self.config.guard, self.config.horizon)
 
     # -- targets ------------------------------------------------------------------------------
 
@@ -293,16 +297,30 @@ class FlightCore:
         dt = 0.0 if self._last_time is None else min(t - self._last_time, 0.1)
         self._last_time = t
         if self._terminal:
-            return self._record(t, Output(self._terminal_command(state, t, R, dt), CoreMode.TERMINAL,
-                                          attitude=R))
-        try:
-            plan = self._replan(state, t)
-        except (InitialStateError, ValueError) as exc:
-            log.warning("replanning failed: %s", exc)
-            return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.REPLAN_FAILED, str(exc))))
-        if plan is None:
-            return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.UNVERIFIED)))
-        return self._record(t, Output(self._plan_command(plan, R), CoreMode.PLAN, plan=plan, attitude=R))
+            out = Output(self._terminal_command(state, t, R, dt), CoreMode.TERMINAL, attitude=R)
+        else:
+            try:
+                plan = self._replan(state, t)
+            except (InitialStateError, ValueError) as exc:
+                log.warning("replanning failed: %s", exc)
+                return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.REPLAN_FAILED, str(exc))))
+            if plan is None:
+                return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.UNVERIFIED)))
+            out = Output(self._plan_command(plan, R), CoreMode.PLAN, plan=plan, attitude=R)
+        return self._record(t, self._guarded(t, float(np.linalg.norm(estimate.pos - self.target)), out))
+
+    def _guarded(self, t: float, distance: float, out: Output) -> Output:
+        """The output, unless the limit-cycle guard gives up (then the failsafe's)."""
+        rms = self.guard.rms
+        verdict = self.guard.update(t, distance, out.command.rates)
+        if verdict is Verdict.SOFTENED:
+            log.warning("limit cycle in the hold (RMS commanded rates %.1f rad/s): look-ahead "
+                        "horizon lengthened to %.0f ms", max(rms, self.config.guard.rates_rms),
+                        self.guard.horizon * 1000)
+        elif verdict is Verdict.GAVE_UP:
+            return self.failsafe_output(Failsafe(FailsafeReason.LIMIT_CYCLE,
+                                                 f"{self.guard.rms:.1f} rad/s RMS at the longest horizon"))
+        return out
 
     def failsafe_output(self, failsafe: Failsafe) -> Output:
         return Output(self.hover_command(), CoreMode.FAILSAFE, failsafe=failsafe,
@@ -383,9 +401,9 @@ class FlightCore:
         """Thrust at the horizon's midpoint; body rates turning the thrust axis onto the thrust
         direction at the horizon's end within the horizon; wz holds the heading."""
         cfg = self.config
-        acc = sample_world(*plan.pieces, plan.frame_yaw, plan.target,
-                            np.array([cfg.horizon / 2, cfg.horizon]))[2]
-        rates, thrust = look_ahead_command(R, acc[0], acc[1], cfg.limits.g, cfg.horizon,
+        horizon = self.guard.horizon
+        acc = sample_world(*plan.pieces, plan.frame_yaw, plan.target, np.array([horizon / 2, horizon]))[2]
+        rates, thrust = look_ahead_command(R, acc[0], acc[1], cfg.limits.g, horizon,
                                            cfg.heading_gain, self.heading)
         return RateThrustCommand(rates, thrust)
 
@@ -398,7 +416,7 @@ class FlightCore:
         rates, thrust = terminal_command(
             state.pos, state.vel, R, *plan.pieces, plan.frame_yaw, plan.target, plan.duration,
             t + cfg.lag - self._plan_start, dt, self._integral, self._terminal_gains, cfg.limits.g,
-            cfg.horizon, cfg.heading_gain, self.heading)
+            self.guard.horizon, cfg.heading_gain, self.heading)
         return RateThrustCommand(rates, thrust)
 
 

@@ -73,8 +73,9 @@ class SitlProcess:
 
 @contextmanager
 def running_sitl(vehicle: dict | None = None, plant: dict | None = None,
-                 start_timeout: float = 30.0) -> Iterator[SitlProcess]:
-    """``skylap sitl`` on free loopback ports with ``[vehicle]``/``[plant]`` overrides."""
+                 start_timeout: float = 30.0, airframe: str | None = None) -> Iterator[SitlProcess]:
+    """``skylap sitl`` on free loopback ports with ``[vehicle]``/``[plant]`` overrides and
+    optionally an ``--airframe`` profile."""
     ports = loopback_ports()
     with tempfile.TemporaryDirectory(prefix="skylap-sitl-") as tmp:
         config = os.path.join(tmp, "sitl.toml")
@@ -86,7 +87,8 @@ def running_sitl(vehicle: dict | None = None, plant: dict | None = None,
         gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['gcs_remote_port']}",
                                          source_system=255, source_component=190)
         log = open(os.path.join(tmp, "sitl.log"), "w+")
-        command = [sys.executable, "-m", "service.cli", "sitl", "--config", config]
+        command = [sys.executable, "-m", "service.cli", "sitl", "--config", config,
+                   *(["--airframe", airframe] if airframe else [])]
         sitl = SitlProcess(ports, subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT), gcs,
                            command, log)
         try:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import signal
+import sys
 
 from .common import positive
 
@@ -16,15 +17,32 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--instance", type=int, default=None, help="PX4-style port/sysid offset")
     p.add_argument("--host", default=None, help="address to bind and send to (127.0.0.1)")
+    p.add_argument("--airframe", default=None, metavar="default|micro|heavy",
+                   help="airframe profile (sitl/airframes.py), replacing the [plant] airframe, its "
+                        "rate and motor lags, the link latencies and thrust_at_full")
 
 
 def run(args) -> int:
+    from protocol.frames import GRAVITY
     from service.config import vehicle_config
+    from sitl.airframes import PROFILES
     from sitl.endpoint import VehicleEndpoint
 
+    if args.airframe is not None and args.airframe not in PROFILES:
+        print(f"skylap sitl: error: --airframe must be one of {', '.join(PROFILES)}, got {args.airframe!r}",
+              file=sys.stderr)
+        return 2
     config = vehicle_config(args.config, {key: getattr(args, key) for key in ("speed", "seed", "instance", "host")
                                           if getattr(args, key) is not None})
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    if args.airframe is not None:
+        profile = PROFILES[args.airframe]
+        config = profile.apply(config)
+        af = profile.airframe
+        logging.getLogger("skylap.sitl").info(
+            "airframe %s: %.3f kg, thrust-to-weight %.2f; fly it with [service] thrust_at_full = %.2f "
+            "and [limits] a_max <= %.2f, a_min >= %.2f", args.airframe, af.mass,
+            profile.thrust_to_weight(GRAVITY), af.a_max, af.a_max, af.a_min)
     endpoint = VehicleEndpoint(config)
 
     async def main():

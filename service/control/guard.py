@@ -1,0 +1,86 @@
+"""A guard against a limit cycle in the hold (issue 17).
+
+The feedback law's defaults were tuned on the SITL's default airframe. On one with other
+dynamics (the ``micro`` profile: 72 ms motors and an underdamped rate loop) the hold can turn into
+a limit cycle: measured in fast time, 5.1 rad/s RMS of commanded rates and 0.25 m/s RMS speed
+around the target, for as long as the flight lasts. A circling vehicle is one motor failure or
+gust away from a crash, and it never arrives.
+
+The guard watches the commanded body rates while the vehicle stays near its target. When their
+RMS over ``window`` exceeds ``rates_rms`` (the default airframe holds at about 0.2 rad/s) it
+*softens* the law: it lengthens the look-ahead horizon over which the thrust axis is turned, by
+``soften`` each time, up to ``horizon_max``. That lowers the attitude loop's gain (about
+1 / horizon), which is what the underdamped airframe needs; on the micro profile an 80 ms
+horizon cycles and 120 ms holds at 0.15 rad/s. If it still cycles at ``horizon_max`` it gives
+up, and the core commands its failsafe, so the session hands the vehicle back.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class GuardSettings:
+    rates_rms: float = 2.0  #: [rad/s] RMS commanded rates over ``window`` taken for a limit cycle
+    window: float = 1.0  #: [s]
+    radius: float = 0.5  #: [m] the vehicle must stay this near its target for the whole window
+    soften: float = 1.5  #: horizon factor per detection
+    horizon_max: float = 0.24  #: [s]
+
+    def __post_init__(self) -> None:
+        for name in ("rates_rms", "window", "radius", "horizon_max"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"guard {name} must be a finite number > 0, got {value}")
+        if not self.soften > 1:
+            raise ValueError(f"guard soften must be > 1, got {self.soften}")
+
+
+class Verdict(Enum):
+    SOFTENED = "softened"
+    GAVE_UP = "gave up"
+
+
+class LimitCycleGuard:
+    def __init__(self, settings: GuardSettings, horizon: float):
+        self.settings = settings
+        self.horizon = horizon  #: the look-ahead horizon [s] the law is to use now
+        self._ticks: deque[tuple[float, float]] = deque()  #: (time, |rates|^2) while near
+
+    def reset(self) -> None:
+        self._ticks.clear()
+
+    def update(self, t: float, distance: float, rates: np.ndarray) -> Verdict | None:
+        """One tick's command ``rates`` at ``distance`` [m] from the target: None while no
+        limit cycle is seen; SOFTENED when the horizon was lengthened (a new window starts);
+        GAVE_UP, on every tick of a limit cycle, once the horizon is at its maximum."""
+        s = self.settings
+        if distance > s.radius:
+            self._ticks.clear()
+            return None
+        self._ticks.append((t, float(np.dot(rates, rates))))
+        while self._ticks[0][0] < t - s.window:
+            self._ticks.popleft()
+        if t - self._ticks[0][0] < 0.9 * s.window:
+            return None  # not a full window yet
+        rms = math.sqrt(sum(r for _, r in self._ticks) / len(self._ticks))
+        if rms <= s.rates_rms:
+            return None
+        if self.horizon < s.horizon_max:
+            self.horizon = min(self.horizon * s.soften, s.horizon_max)
+            self._ticks.clear()
+            return Verdict.SOFTENED
+        return Verdict.GAVE_UP
+
+    @property
+    def rms(self) -> float:
+        """RMS commanded rates [rad/s] over the current window (0 when empty)."""
+        if not self._ticks:
+            return 0.0
+        return math.sqrt(sum(r for _, r in self._ticks) / len(self._ticks))

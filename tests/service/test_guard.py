@@ -1,0 +1,70 @@
+"""The limit-cycle guard (issue 17): on an airframe the defaults were not tuned for, the hold's
+limit cycle is softened away within seconds; on the default airframe the guard never acts."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from protocol.frames import ned_to_zup
+from service.control.guard import GuardSettings, LimitCycleGuard, Verdict
+from service.core import CoreConfig, FlightCore
+from service.fasttime import fly
+from service.planning.decoupling import VehicleLimits
+from sitl.airframes import PROFILES
+from sitl.vehicle import SimVehicle, VehicleConfig
+
+TARGET_NED = np.array([3.0, 0.0, -6.0])
+
+
+def _oscillating(guard, start, seconds, distance=0.1, amplitude=5.0):
+    verdicts = []
+    for k in range(int(seconds * 100)):
+        t = start + k * 0.01
+        verdicts.append(guard.update(t, distance, np.array([amplitude * math.sin(2 * math.pi * 5 * t), 0, 0])))
+    return [v for v in verdicts if v is not None]
+
+
+def test_the_guard_softens_then_gives_up_and_ignores_what_is_far_or_calm():
+    guard = LimitCycleGuard(GuardSettings(), horizon=0.08)
+    assert _oscillating(guard, 0.0, 3.0, distance=2.0) == []  # far from the target: manoeuvring
+    assert _oscillating(guard, 3.0, 3.0, amplitude=0.5) == []  # near, calm: a good hold
+    verdicts = _oscillating(guard, 6.0, 4.0)
+    assert verdicts[:3] == [Verdict.SOFTENED] * 3 and guard.horizon == pytest.approx(0.24)
+    assert set(verdicts[3:]) == {Verdict.GAVE_UP}
+
+
+def _fly(profile_name, seed=0, duration=10.0):
+    profile = PROFILES[profile_name]
+    af = profile.airframe
+    config = profile.apply(VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed)))
+    limits = VehicleLimits(a_min=max(1.5 * af.a_min, 0.5), a_max=0.9 * af.a_max, omega_xy_max=8.0, omega_z_max=3.0)
+    core = FlightCore(CoreConfig(limits=limits))  # the default law, limits with the usual margins
+    core.set_target(ned_to_zup(TARGET_NED))
+    softened: list[float] = []
+
+    def watch(t, out):
+        if not softened or core.guard.horizon != softened[-1][1]:
+            softened.append((t, core.guard.horizon))
+
+    log = fly(core, SimVehicle.hovering(config, (0.0, 0.0, -5.0)), duration, on_tick=watch).arrays()
+    return core, log, softened[1:]
+
+
+def test_on_the_micro_airframe_the_default_laws_limit_cycle_is_softened_and_the_flight_ends_at_rest():
+    """Without the guard this vehicle circles the target at 0.25 m/s RMS with 5.1 rad/s RMS rates
+    for as long as it flies (see the module docstring)."""
+    core, log, softened = _fly("micro")
+    assert softened, "the guard never acted"
+    assert softened[-1][0] - softened[0][0] <= 3.0, softened  # no cycle survives 3 s of softening
+    late = log["t"] > log["t"][-1] - 2.0
+    speed = np.linalg.norm(log["vel_ned"][late], axis=1)
+    error = np.linalg.norm(log["pos_ned"][late] - TARGET_NED, axis=1)
+    assert np.sqrt(np.mean(speed ** 2)) < 0.05 and error.max() < 0.1
+    assert "failsafe" not in set(log["mode"])
+
+
+def test_on_the_default_airframe_the_guard_never_acts():
+    core, _, softened = _fly("default")
+    assert softened == [] and core.guard.horizon == CoreConfig().horizon
