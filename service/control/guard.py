@@ -69,8 +69,7 @@ class LimitCycleGuard:
             self._ticks.popleft()
         if t - self._ticks[0][0] < 0.9 * s.window:
             return None  # not a full window yet
-        rms = math.sqrt(sum(r for _, r in self._ticks) / len(self._ticks))
-        if rms <= s.rates_rms:
+        if self.rms <= s.rates_rms:
             return None
         if self.horizon < s.horizon_max:
             self.horizon = min(self.horizon * s.soften, s.horizon_max)
