@@ -315,8 +315,7 @@ class FlightCore:
         verdict = self.guard.update(t, distance, out.command.rates)
         if verdict is Verdict.SOFTENED:
             log.warning("limit cycle in the hold (RMS commanded rates %.1f rad/s): look-ahead "
-                        "horizon lengthened to %.0f ms", max(rms, self.config.guard.rates_rms),
-                        self.guard.horizon * 1000)
+                        "horizon lengthened to %.0f ms", rms, self.guard.horizon * 1000)
         elif verdict is Verdict.GAVE_UP:
             return self.failsafe_output(Failsafe(FailsafeReason.LIMIT_CYCLE,
                                                  f"{self.guard.rms:.1f} rad/s RMS at the longest horizon"))
