@@ -30,21 +30,23 @@ def _gps(sitl, kind: int) -> None:
                                    mavlink.FAILURE_UNIT_SENSOR_GPS, kind, 0, 0, 0, 0, 0)
 
 
-def dropout(seconds: float) -> Injector:
-    """Position estimates off for ``seconds``."""
+def estimate_failure(kind: int, seconds: float) -> Injector:
+    """The SITL's position estimate failed (MAV_CMD_INJECT_FAILURE ``kind``) for ``seconds``."""
     def inject(sitl, daemon):
-        _gps(sitl, mavlink.FAILURE_TYPE_OFF)
+        _gps(sitl, kind)
         yield seconds
         _gps(sitl, mavlink.FAILURE_TYPE_OK)
     return inject
+
+
+def dropout(seconds: float) -> Injector:
+    """Position estimates off for ``seconds``."""
+    return estimate_failure(mavlink.FAILURE_TYPE_OFF, seconds)
 
 
 def nan_estimates(seconds: float) -> Injector:
-    def inject(sitl, daemon):
-        _gps(sitl, mavlink.FAILURE_TYPE_GARBAGE)
-        yield seconds
-        _gps(sitl, mavlink.FAILURE_TYPE_OK)
-    return inject
+    """Position estimates NaN for ``seconds``."""
+    return estimate_failure(mavlink.FAILURE_TYPE_GARBAGE, seconds)
 
 
 def flapping(cycles: int = 10, off: float = 0.15, on: float = 0.15) -> Injector:
