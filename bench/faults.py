@@ -2,7 +2,7 @@
 
 Each row: ``skylap sitl`` in its own process, ``skylap serve --mission 0,0,-3`` (take off, hold
 3 m up), the fault (:mod:`service.faults`) injected once the vehicle holds within 0.1 m and
-0.1 m/s, and the outcome watched on the ground-station link for 8 s: the worst distance from
+0.1 m/s for 1 s, and the outcome watched on the ground-station link for 8 s: the worst distance from
 the hold point, the lowest height, the worst tilt, the modes, and whether anything touched the
 ground. A defined outcome is "held" (within 0.5 m throughout) or "handed back" (the autopilot's
 HOLD), never an impact.

@@ -22,6 +22,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from protocol.frames import quat_to_rot
 from protocol.mavlink import MAIN_OFFBOARD, mode_name, mode_of
 
+STEADY = 1.0  #: [s] within the hold bounds before :meth:`FlightWatch.holding` says so
 Injector = Callable[[object, object], Iterator[float]]  #: (SitlProcess, daemon Popen) -> pauses
 
 
@@ -146,6 +147,7 @@ class FlightWatch:
         self.mode: tuple[int, int] | None = None
         self.pos: np.ndarray | None = None
         self.speed = math.inf
+        self._steady_since: float | None = None
         self.armed: bool | None = None
         self.reset()
 
@@ -157,7 +159,11 @@ class FlightWatch:
         return math.inf if self.pos is None else float(np.linalg.norm(self.pos - self.hold_ned))
 
     def holding(self) -> bool:
-        return self.mode == (MAIN_OFFBOARD, 0) and self.off() < 0.1 and self.speed < 0.1
+        """In OFFBOARD, within 0.1 m and 0.1 m/s of the hold point for the last ``STEADY``
+        seconds: a hold, not the apex of the arrival, where the command is anything but
+        hover (a stall caught there sank the vehicle by 1.5 m)."""
+        return (self.mode == (MAIN_OFFBOARD, 0) and self._steady_since is not None
+                and time.monotonic() - self._steady_since >= STEADY)
 
     def watch(self, seconds: float, until: Callable[["FlightWatch"], bool] | None = None) -> bool:
         """Read the link for ``seconds``, or until ``until(self)``; whether it came true."""
@@ -188,6 +194,10 @@ class FlightWatch:
         elif kind == "LOCAL_POSITION_NED":
             self.pos = np.array([msg.x, msg.y, msg.z])
             self.speed = math.hypot(msg.vx, msg.vy, msg.vz)
+            if self.off() < 0.1 and self.speed < 0.1:
+                self._steady_since = self._steady_since or time.monotonic()
+            else:
+                self._steady_since = None
             self.worst_off = max(self.worst_off, self.off())
             self.lowest = min(self.lowest, -msg.z)
         elif kind == "ATTITUDE_QUATERNION":
