@@ -40,7 +40,9 @@ def _fly(profile_name, seed=0, duration=10.0):
     af = profile.airframe
     config = profile.apply(VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed)))
     limits = VehicleLimits(a_min=max(1.5 * af.a_min, 0.5), a_max=0.9 * af.a_max, omega_xy_max=8.0, omega_z_max=3.0)
-    core = FlightCore(CoreConfig(limits=limits))  # the default law, limits with the usual margins
+    # The default law, limits with the usual margins; planning budgeted in evaluations only, so the
+    # flight does not depend on how busy the machine is (see test_core: reproducible for a seed).
+    core = FlightCore(CoreConfig(limits=limits, plan_deadline=None))
     core.set_target(ned_to_zup(TARGET_NED))
     softened: list[float] = []
 
