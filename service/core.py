@@ -311,11 +311,10 @@ class FlightCore:
 
     def _guarded(self, t: float, distance: float, out: Output) -> Output:
         """The output, unless the limit-cycle guard gives up (then the failsafe's)."""
-        rms = self.guard.rms
         verdict = self.guard.update(t, distance, out.command.rates)
         if verdict is Verdict.SOFTENED:
             log.warning("limit cycle in the hold (RMS commanded rates %.1f rad/s): look-ahead "
-                        "horizon lengthened to %.0f ms", rms, self.guard.horizon * 1000)
+                        "horizon lengthened to %.0f ms", self.guard.rms, self.guard.horizon * 1000)
         elif verdict is Verdict.GAVE_UP:
             return self.failsafe_output(Failsafe(FailsafeReason.LIMIT_CYCLE,
                                                  f"{self.guard.rms:.1f} rad/s RMS at the longest horizon"))

@@ -144,11 +144,11 @@ class ServiceConfig:
         try:
             socket.inet_aton(host)
             number = int(port) if port else None
+            if number is not None and not 0 < number < 65536:
+                raise ValueError
         except (OSError, ValueError):
-            number = -1
-        if number is not None and not 0 < number < 65536:
             raise ValueError("autopilot_address must be an IPv4 host or host:port, got "
-                             f"{self.autopilot_address!r}")
+                             f"{self.autopilot_address!r}") from None
         return host, number
 
     def fence_ned(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:

@@ -87,9 +87,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
             log.exception("error handling a datagram from %s", addr)
 
     def _receive(self, data: bytes, addr, now: float) -> None:
-        if self._bound and self.endpoint.mode == "udpin" and addr != self.remote:
-            self.counters.count("other_addresses", f"datagram from {addr}, bound to {self.remote}")
-            return
+        # Once bound, the connected socket only delivers the autopilot's datagrams.
         for msg in self.codec.decode(data):
             if msg.get_type() == "BAD_DATA":
                 if "signature" in str(getattr(msg, "reason", "")).lower():

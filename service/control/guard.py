@@ -52,34 +52,32 @@ class LimitCycleGuard:
         self.settings = settings
         self.horizon = horizon  #: the look-ahead horizon [s] the law is to use now
         self._ticks: deque[tuple[float, float]] = deque()  #: (time, |rates|^2) while near
-
-    def reset(self) -> None:
-        self._ticks.clear()
+        self._sum = 0.0  #: of the squares in ``_ticks``
+        self.rms = 0.0  #: RMS commanded rates [rad/s] over the window, as of the last update
 
     def update(self, t: float, distance: float, rates: np.ndarray) -> Verdict | None:
         """One tick's command ``rates`` at ``distance`` [m] from the target: None while no
         limit cycle is seen; SOFTENED when the horizon was lengthened (a new window starts);
-        GAVE_UP, on every tick of a limit cycle, once the horizon is at its maximum."""
+        GAVE_UP, on every tick of a limit cycle, once the horizon is at its maximum. The RMS
+        that decided is :attr:`rms`."""
         s = self.settings
         if distance > s.radius:
-            self._ticks.clear()
+            self._clear()
             return None
-        self._ticks.append((t, float(np.dot(rates, rates))))
+        square = float(np.dot(rates, rates))
+        self._ticks.append((t, square))
+        self._sum += square
         while self._ticks[0][0] < t - s.window:
-            self._ticks.popleft()
-        if t - self._ticks[0][0] < 0.9 * s.window:
-            return None  # not a full window yet
-        if self.rms <= s.rates_rms:
-            return None
+            self._sum -= self._ticks.popleft()[1]
+        self.rms = math.sqrt(max(self._sum, 0.0) / len(self._ticks))
+        if t - self._ticks[0][0] < 0.9 * s.window or self.rms <= s.rates_rms:
+            return None  # not a full window yet, or calm
         if self.horizon < s.horizon_max:
             self.horizon = min(self.horizon * s.soften, s.horizon_max)
-            self._ticks.clear()
+            self._clear()
             return Verdict.SOFTENED
         return Verdict.GAVE_UP
 
-    @property
-    def rms(self) -> float:
-        """RMS commanded rates [rad/s] over the current window (0 when empty)."""
-        if not self._ticks:
-            return 0.0
-        return math.sqrt(sum(r for _, r in self._ticks) / len(self._ticks))
+    def _clear(self) -> None:
+        self._ticks.clear()
+        self._sum = 0.0

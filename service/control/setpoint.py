@@ -54,4 +54,4 @@ class SetpointSettings:
         attitude known yet)."""
         if self.kind is SetpointKind.RATES or R_zup_flu is None:
             return None
-        return attitude_setpoint(R_zup_flu, rates_flu, np.asarray(self.gains, dtype=float))
+        return attitude_setpoint(R_zup_flu, rates_flu, self.gains)

@@ -67,7 +67,7 @@ async def test_the_daemon_takes_targets_only_from_authenticated_peers(tmp_path):
     monitoring = Monitoring((), (), Counters(), str(config))
     monitoring.start("v", received.append)
     try:
-        await _wait_for([], b"", timeout=1.0)  # the session opens on its thread
+        await asyncio.sleep(1.0)  # the session opens on its thread
         await asyncio.to_thread(_put_from, port, b"anonymous")
         await asyncio.to_thread(_put_from, port, b"wrong password", user="operator", password="nope")
         await asyncio.to_thread(_put_from, port, b"operator", user="operator", password="o1")
