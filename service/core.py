@@ -8,13 +8,20 @@ all configurable in :class:`CoreConfig`:
 
 1. **Projection** (the thesis' observer, Paper II Sec. 9): the estimate describes the vehicle
    ``latency`` seconds ago, and a command sent now acts only after the latency and the actuator
-   lags. The estimate is carried forward over ``latency + lag`` with the commands already sent,
-   modelling the lags as a delay. The plan starts from the projected state with a0 = the thrust
-   last commanded (Eq. (35)).
-2. **Look-ahead command**: with a0 = the last command the plan's thrust at t = 0+ *is* the last
-   command, so sampling there never corrects anything. The command is built from the next
-   ``horizon`` seconds of the plan instead: the thrust at the horizon's midpoint and the body rates
-   that turn the thrust axis onto the plan's thrust direction at the horizon.
+   lags. The estimate is carried forward with the commands already sent, over ``latency +
+   rate_lag``, to when the command sent now starts to turn the vehicle. Each path's lag is
+   modelled as a delay of its own: the attitude path's (the rate loop's response) and the thrust
+   path's (the motors'). The equivalent delay of a lag is the first moment of its impulse
+   response, the coefficient of s in its denominator: tau_r for a rate loop
+   1 / (tau_r tau_m s^2 + tau_r s + 1) however slow its motors, tau_m for the motors' thrust
+   (:mod:`service.identify` measures both). The plan starts from the projected state with a0 =
+   the thrust in force then (Eq. (35)).
+2. **Look-ahead command**: with a0 = the thrust in force the plan's thrust at t = 0+ *is* that
+   thrust, so sampling there never corrects anything. The command is built from the next
+   ``horizon`` seconds of the plan instead: the thrust at the middle of the horizon over which
+   the command's thrust will act (``thrust_lag - rate_lag`` later than its rates) and the body
+   rates that turn the thrust axis onto the plan's thrust direction at the horizon. An attitude
+   setpoint is built on the attitude projected to the setpoint's arrival.
 3. **Terminal controller**: within ``capture_radius`` and ``capture_speed`` of the target, the
    last plan is frozen and a linear controller with integral action tracks it (its acceleration
    as feed-forward, on the projected state), then holds the target where it ends. It releases
@@ -114,8 +121,9 @@ class CoreConfig:
     #: limit of that kind). A budget in evaluations alone makes fast-time flights reproducible.
     plan_deadline: float | None = 0.001
     plan_evaluations: int | None = 300
-    latency: float = 0.03  #: estimate age + command delay [s]; overestimating is harmless
-    lag: float = 0.045  #: actuator lags, modelled as a delay [s] (rate loop + motors)
+    latency: float = 0.03  #: estimate age + command delay [s]
+    rate_lag: float = 0.045  #: the attitude path's lag, modelled as a delay [s] (the rate loop's)
+    thrust_lag: float = 0.045  #: the thrust path's lag, modelled as a delay [s] (the motors')
     horizon: float = 0.08  #: look-ahead over which a command is built [s]
     projection_step: float = 0.005  #: integration step of the projection [s]
     capture_radius: float = 0.15  #: terminal controller engages within this [m] ...
@@ -145,7 +153,7 @@ class CoreConfig:
                 raise ValueError(f"{name} must be a finite number > 0, got {value}")
         if self.max_speed is not None and not (math.isfinite(self.max_speed) and self.max_speed > 0):
             raise ValueError(f"max_speed must be a finite number > 0 or absent, got {self.max_speed}")
-        for name in ("latency", "lag", "terminal_integral", "integral_limit"):
+        for name in ("latency", "rate_lag", "thrust_lag", "terminal_integral", "integral_limit"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value}")
@@ -213,7 +221,7 @@ class FlightCore:
         self._history = np.empty((HISTORY_ROWS, 5))  #: sent commands (t, wx, wy, wz, thrust), ascending
         self._sent = 0  #: rows of ``_history`` in use
         self._plan: Plan | None = None
-        self._plan_start = 0.0  #: the time ``t + lag`` of the tick that made ``_plan``
+        self._plan_start = 0.0  #: the time ``t + rate_lag`` of the tick that made ``_plan``
         self._terminal = False
         self._integral = np.zeros(3)
         self._terminal_gains = np.array([self.config.terminal_natural_freq, self.config.terminal_damping,
@@ -286,7 +294,7 @@ class FlightCore:
         if self.heading is None:
             self.heading = heading_of(estimate.attitude)
         self._advance_mission(estimate.pos)
-        state, R = self._project(estimate, t)
+        state, R, R_arrival = self._project(estimate, t)
         err, vel = state.pos - self.target, state.vel
         if self._terminal:
             if np.linalg.norm(err) > 2 * cfg.capture_radius or np.linalg.norm(vel) > 2 * cfg.capture_speed:
@@ -297,7 +305,7 @@ class FlightCore:
         dt = 0.0 if self._last_time is None else min(t - self._last_time, 0.1)
         self._last_time = t
         if self._terminal:
-            out = Output(self._terminal_command(state, t, R, dt), CoreMode.TERMINAL, attitude=R)
+            out = Output(self._terminal_command(state, t, R, dt), CoreMode.TERMINAL, attitude=R_arrival)
         else:
             try:
                 plan = self._replan(state, t)
@@ -306,7 +314,7 @@ class FlightCore:
                 return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.REPLAN_FAILED, str(exc))))
             if plan is None:
                 return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.UNVERIFIED)))
-            out = Output(self._plan_command(plan, R), CoreMode.PLAN, plan=plan, attitude=R)
+            out = Output(self._plan_command(plan, R), CoreMode.PLAN, plan=plan, attitude=R_arrival)
         return self._record(t, self._guarded(t, float(np.linalg.norm(estimate.pos - self.target)), out))
 
     def _guarded(self, t: float, distance: float, out: Output) -> Output:
@@ -340,28 +348,31 @@ class FlightCore:
         commands another controller sent, so a hand-over to this core starts informed)."""
         if self._sent == HISTORY_ROWS:  # keep what the projection can reach back to
             cfg = self.config
-            oldest = t - cfg.stale_after - cfg.latency - cfg.lag
+            oldest = t - cfg.stale_after - cfg.latency - max(cfg.rate_lag, cfg.thrust_lag)
             keep = max(1, int(np.searchsorted(self._history[:, 0], oldest)) - 1)
             self._history[:HISTORY_ROWS - keep] = self._history[keep:]
             self._sent -= keep
         self._history[self._sent] = (t, *cmd.rates, cmd.thrust)
         self._sent += 1
 
-    def _project(self, est: Estimate, t: float) -> tuple[InitialState, np.ndarray]:
-        """Carry the estimate from (receive time - latency) to (t + lag) with the sent commands.
+    def _project(self, est: Estimate, t: float) -> tuple[InitialState, np.ndarray, np.ndarray]:
+        """Carry the estimate from (receive time - latency) to (t + rate_lag) with the sent
+        commands: the initial state of this tick's plan, its attitude, and the attitude at ``t``,
+        when a setpoint sent now arrives.
 
-        On a time axis shifted by the command delay, a command sent at s acts from s + lag until
-        the next one, the estimate describes time ``est.time - latency``, and the command sent now
-        acts from ``t + lag``. Before the first command the vehicle is taken to be at rest.
+        On a time axis shifted by the command delay, a command sent at s arrives at s, its rates
+        act from s + rate_lag and its thrust from s + thrust_lag, until the next one's; the
+        estimate describes time ``est.time - latency``. Before the first command the vehicle is
+        taken to be at rest.
         """
         cfg = self.config
         g = cfg.limits.g
-        pos, vel, R = project(
+        pos, vel, R, R_arrival, thrust = project(
             np.asarray(est.pos, dtype=float), np.asarray(est.vel, dtype=float),
-            np.ascontiguousarray(est.attitude, dtype=float), est.time - cfg.latency, t + cfg.lag,
-            self._history[:self._sent], cfg.lag, cfg.projection_step, g)
-        acc0 = R[:, 2] * self._history[self._sent - 1, 4] - g * _E3 if self._sent else np.zeros(3)
-        return InitialState(pos, vel, acc0), R
+            np.ascontiguousarray(est.attitude, dtype=float), est.time - cfg.latency, t + cfg.rate_lag,
+            t, self._history[:self._sent], cfg.rate_lag, cfg.thrust_lag, cfg.projection_step, g)
+        acc0 = R[:, 2] * thrust - g * _E3 if self._sent else np.zeros(3)
+        return InitialState(pos, vel, acc0), R, R_arrival
 
     def _advance_mission(self, measured: np.ndarray) -> None:
         """Switch on the measured position, so the radius means what a user expects."""
@@ -388,19 +399,26 @@ class FlightCore:
             if not verdict.feasible:
                 log.error("plan failed verification: %s", "; ".join(verdict.reasons))
                 return None
-        self._plan, self._plan_start = plan, t + self.config.lag
+        self._plan, self._plan_start = plan, t + self.config.rate_lag
         return plan
 
     def _align(self, R: np.ndarray, direction: np.ndarray) -> np.ndarray:
         """Body rates turning the thrust axis onto ``direction`` at ``attitude_gain``."""
         return R.T @ turn(R[:, 2], direction) * self.config.attitude_gain
 
+    def _thrust_at(self) -> float:
+        """Plan time [s] at which the thrust of a command sent now is sampled: the middle of
+        the horizon over which it acts, ``thrust_lag - rate_lag`` after the plan's start."""
+        cfg = self.config
+        return max(cfg.thrust_lag - cfg.rate_lag, 0.0) + self.guard.horizon / 2
+
     def _plan_command(self, plan: Plan, R: np.ndarray) -> RateThrustCommand:
-        """Thrust at the horizon's midpoint; body rates turning the thrust axis onto the thrust
+        """Thrust at :meth:`_thrust_at`; body rates turning the thrust axis onto the thrust
         direction at the horizon's end within the horizon; wz holds the heading."""
         cfg = self.config
         horizon = self.guard.horizon
-        acc = sample_world(*plan.pieces, plan.frame_yaw, plan.target, np.array([horizon / 2, horizon]))[2]
+        acc = sample_world(*plan.pieces, plan.frame_yaw, plan.target,
+                           np.array([self._thrust_at(), horizon]))[2]
         rates, thrust = look_ahead_command(R, acc[0], acc[1], cfg.limits.g, horizon,
                                            cfg.heading_gain, self.heading)
         return RateThrustCommand(rates, thrust)
@@ -413,8 +431,8 @@ class FlightCore:
         cfg, plan = self.config, self._plan
         rates, thrust = terminal_command(
             state.pos, state.vel, R, *plan.pieces, plan.frame_yaw, plan.target, plan.duration,
-            t + cfg.lag - self._plan_start, dt, self._integral, self._terminal_gains, cfg.limits.g,
-            self.guard.horizon, cfg.heading_gain, self.heading)
+            t + cfg.rate_lag - self._plan_start, dt, self._integral, self._terminal_gains, cfg.limits.g,
+            self.guard.horizon, self._thrust_at(), cfg.heading_gain, self.heading)
         return RateThrustCommand(rates, thrust)
 
 

@@ -30,17 +30,30 @@ def _rotation(wx: float, wy: float, wz: float, dt: float) -> np.ndarray:
 
 @njit(cache=True)
 def project(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: float,
-                    history: np.ndarray, lag: float, step: float, g: float):
-    """The projection of :meth:`service.core.FlightCore._project`: ``history`` rows are (send time, wx, wy, wz,
-    thrust), ascending; each command acts from its send time + ``lag`` until the next one.
-    Exact rotation per step, the thrust direction taken at each step's midpoint."""
+            checkpoint: float, history: np.ndarray, rate_lag: float, thrust_lag: float,
+            step: float, g: float):
+    """The projection of :meth:`service.core.FlightCore._project`: ``history`` rows are (send
+    time, wx, wy, wz, thrust), ascending; a command's rates act from its send time + ``rate_lag``
+    and its thrust from its send time + ``thrust_lag``, each until the next command's do. Exact
+    rotation per step, the thrust direction taken at each step's midpoint. Returns the position,
+    velocity and attitude at ``end``, the attitude at ``checkpoint`` (clipped into [start, end])
+    and the thrust in force at ``end`` (the earliest command's while none is yet). Until both paths have a command in force the vehicle is taken to be at rest."""
     n = history.shape[0]
-    k = np.searchsorted(history[:, 0], start - lag, side="right") - 1  # in force at ``start``
+    kr = np.searchsorted(history[:, 0], start - rate_lag, side="right") - 1  # rates in force
+    kt = np.searchsorted(history[:, 0], start - thrust_lag, side="right") - 1  # thrust in force
+    checkpoint = min(max(checkpoint, start), end)
+    R_checkpoint = R
     u = start
     while u < end - 1e-12:
-        piece_end = end if k + 1 >= n else min(end, history[k + 1, 0] + lag)
-        if k >= 0:
-            wx, wy, wz, thrust = history[k, 1], history[k, 2], history[k, 3], history[k, 4]
+        piece_end = end
+        if kr + 1 < n:
+            piece_end = min(piece_end, history[kr + 1, 0] + rate_lag)
+        if kt + 1 < n:
+            piece_end = min(piece_end, history[kt + 1, 0] + thrust_lag)
+        if u < checkpoint:
+            piece_end = min(piece_end, checkpoint)
+        if kr >= 0 and kt >= 0 and piece_end > u:
+            wx, wy, wz, thrust = history[kr, 1], history[kr, 2], history[kr, 3], history[kt, 4]
             steps = max(1, int(math.ceil((piece_end - u) / step)))
             h = (piece_end - u) / steps
             half, full = _rotation(wx, wy, wz, h / 2), _rotation(wx, wy, wz, h)
@@ -50,8 +63,17 @@ def project(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: 
                 pos = pos + vel * h + 0.5 * acc * h * h
                 vel = vel + acc * h
                 R = R @ full
-        u, k = piece_end, k + 1
-    return pos, vel, R
+        u = piece_end
+        if u == checkpoint:
+            R_checkpoint = R
+        while kr + 1 < n and history[kr + 1, 0] + rate_lag <= u + 1e-12:
+            kr += 1
+        while kt + 1 < n and history[kt + 1, 0] + thrust_lag <= u + 1e-12:
+            kt += 1
+    while kt + 1 < n and history[kt + 1, 0] + thrust_lag <= end + 1e-12:
+        kt += 1
+    thrust_at_end = history[max(kt, 0), 4] if n > 0 else g
+    return pos, vel, R, R_checkpoint, thrust_at_end
 
 
 @njit(cache=True)
@@ -65,9 +87,10 @@ def turn(z: np.ndarray, direction: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def look_ahead_command(R, acc_mid, acc_end, g, horizon, heading_gain, heading):
-    """The look-ahead command: the thrust at the horizon's midpoint, and body rates that turn the
-    thrust axis onto the thrust direction at the horizon's end within the horizon (FLU, and
-    mass-normalised thrust); wz holds the heading."""
+    """The look-ahead command: the thrust at ``acc_mid`` (the plan's at the middle of the
+    horizon over which the command's thrust acts), and body rates that turn the thrust axis onto
+    the thrust direction at the horizon's end within the horizon (FLU, and mass-normalised
+    thrust); wz holds the heading."""
     f_mid, f_end = acc_mid.copy(), acc_end.copy()
     f_mid[2] += g
     f_end[2] += g
@@ -78,13 +101,13 @@ def look_ahead_command(R, acc_mid, acc_end, g, horizon, heading_gain, heading):
 
 @njit(cache=True)
 def terminal_command(pos, vel, R, initial, durations, jerks, frame_yaw, target, duration, tau, dt,
-                     integral, gains, g, horizon, heading_gain, heading):
+                     integral, gains, g, horizon, thrust_at, heading_gain, heading):
     """The terminal controller: PID on the projected state around the frozen plan at ``tau``
-    (rest at its end), the plan's acceleration over the horizon as feed-forward, then the
-    look-ahead command. ``integral`` is updated in place; ``gains`` = (natural frequency, damping,
-    integral gain, integral limit)."""
+    (rest at its end), the plan's acceleration over the horizon as feed-forward (the thrust's
+    ``thrust_at`` into it), then the look-ahead command. ``integral`` is updated in place;
+    ``gains`` = (natural frequency, damping, integral gain, integral limit)."""
     wn, zeta, ki, limit = gains[0], gains[1], gains[2], gains[3]
-    times = np.minimum(np.maximum(np.array([tau, tau + horizon / 2, tau + horizon]), 0.0), duration)
+    times = np.minimum(np.maximum(np.array([tau, tau + thrust_at, tau + horizon]), 0.0), duration)
     ref = sample_world(initial, durations, jerks, frame_yaw, target, times)
     err, verr = pos - ref[0, 0], vel - ref[1, 0]
     integral[:] = np.minimum(np.maximum(integral + ki * err * dt, -limit), limit)

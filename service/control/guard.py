@@ -1,10 +1,11 @@
 """A guard against a limit cycle in the hold (issue 17).
 
-The feedback law's defaults were tuned on the SITL's default airframe. On one with other
-dynamics (the ``micro`` profile: 72 ms motors and an underdamped rate loop) the hold can turn into
-a limit cycle: measured in fast time, 5.1 rad/s RMS of commanded rates and 0.25 m/s RMS speed
-around the target, for as long as the flight lasts. A circling vehicle is one motor failure or
-gust away from a crash, and it never arrives.
+The feedback law's lags and horizon are a model of the airframe. Where they are wrong for it, the
+hold can turn into a limit cycle: on the ``micro`` profile (72 ms motors, an underdamped rate
+loop) flown with lags of 77 ms (rate loop plus motors, the wrong recipe), measured in fast time,
+5.5 rad/s RMS of commanded rates and 0.2 m/s RMS speed around the target, for as long as the
+flight lasts. A circling vehicle is one motor failure or gust away from a crash, and it never
+arrives. ``skylap identify`` measures the lags; the guard is for when nobody did.
 
 The guard watches the commanded body rates while the vehicle stays near its target. When their
 RMS over ``window`` exceeds ``rates_rms`` (the default airframe holds at about 0.2 rad/s) it

@@ -1,5 +1,6 @@
-"""The limit-cycle guard (issue 17): on an airframe the defaults were not tuned for, the hold's
-limit cycle is softened away within seconds; on the default airframe the guard never acts."""
+"""The limit-cycle guard (issue 17): on an airframe the law's lags were not set for, the hold's
+limit cycle is softened away within seconds; on the default airframe the guard never acts. And
+the default law holds on the micro airframe without it."""
 
 import dataclasses
 import math
@@ -35,14 +36,14 @@ def test_the_guard_softens_then_gives_up_and_ignores_what_is_far_or_calm():
     assert set(verdicts[3:]) == {Verdict.GAVE_UP}
 
 
-def _fly(profile_name, seed=0, duration=10.0):
+def _fly(profile_name, seed=0, duration=10.0, **core_settings):
     profile = PROFILES[profile_name]
     af = profile.airframe
     config = profile.apply(VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed)))
     limits = VehicleLimits(a_min=max(1.5 * af.a_min, 0.5), a_max=0.9 * af.a_max, omega_xy_max=8.0, omega_z_max=3.0)
     # The default law, limits with the usual margins; planning budgeted in evaluations only, so the
     # flight does not depend on how busy the machine is (see test_core: reproducible for a seed).
-    core = FlightCore(CoreConfig(limits=limits, plan_deadline=None))
+    core = FlightCore(CoreConfig(limits=limits, plan_deadline=None, **core_settings))
     core.set_target(ned_to_zup(TARGET_NED))
     softened: list[float] = []
 
@@ -54,17 +55,36 @@ def _fly(profile_name, seed=0, duration=10.0):
     return core, log, softened[1:]
 
 
-def test_on_the_micro_airframe_the_default_laws_limit_cycle_is_softened_and_the_flight_ends_at_rest():
-    """Without the guard this vehicle circles the target at 0.25 m/s RMS with 5.1 rad/s RMS rates
-    for as long as it flies (see the module docstring)."""
-    core, log, softened = _fly("micro")
-    assert softened, "the guard never acted"
-    assert softened[-1][0] - softened[0][0] <= 3.0, softened  # no cycle survives 3 s of softening
-    late = log["t"] > log["t"][-1] - 2.0
+def _hold(log, seconds=2.0):
+    """RMS speed, max error and RMS commanded rates over the last ``seconds``."""
+    late = log["t"] > log["t"][-1] - seconds
     speed = np.linalg.norm(log["vel_ned"][late], axis=1)
     error = np.linalg.norm(log["pos_ned"][late] - TARGET_NED, axis=1)
-    assert np.sqrt(np.mean(speed ** 2)) < 0.05 and error.max() < 0.1
+    rates = np.linalg.norm(log["rates"][late], axis=1)
+    return np.sqrt(np.mean(speed ** 2)), error.max(), np.sqrt(np.mean(rates ** 2))
+
+
+# The lags of the sum recipe (rate loop + motors, 20 + 72 ms): without the guard this vehicle
+# circles the target at about 0.2 m/s RMS with 5.5 rad/s RMS rates for as long as it flies.
+MISTUNED = {"rate_lag": 0.077, "thrust_lag": 0.077}
+
+
+def test_on_the_micro_airframe_a_mistuned_laws_limit_cycle_is_softened_and_the_flight_ends_at_rest():
+    core, log, softened = _fly("micro", **MISTUNED)
+    assert softened, "the guard never acted"
+    assert softened[-1][0] - softened[0][0] <= 3.0, softened  # no cycle survives 3 s of softening
+    rms_speed, max_error, _ = _hold(log)
+    assert rms_speed < 0.05 and max_error < 0.1
     assert "failsafe" not in set(log["mode"])
+
+
+def test_the_default_law_holds_on_the_micro_airframe_without_the_guard():
+    """The attitude setpoint is built on the attitude projected to its arrival. Built on the one
+    a rate lag later (the plan's start) it over-turned by about K_p * rate_lag (1.3x here), and
+    this vehicle circled at 0.25 m/s RMS and 5.3 rad/s RMS rates."""
+    core, log, _ = _fly("micro", guard=GuardSettings(rates_rms=1e9))
+    rms_speed, max_error, rms_rates = _hold(log)
+    assert rms_speed < 0.05 and max_error < 0.1 and rms_rates < 1.5, (rms_speed, max_error, rms_rates)
 
 
 def test_on_the_default_airframe_the_guard_never_acts():
