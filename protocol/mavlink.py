@@ -269,6 +269,14 @@ def attitude_of(msg) -> np.ndarray | None:
     return None
 
 
+def body_rates_of(msg) -> np.ndarray | None:
+    """Body rates FRD [rad/s] from ATTITUDE_QUATERNION or ODOMETRY (the gyro's, filtered)."""
+    if msg.get_type() == "ATTITUDE_QUATERNION" or (
+            msg.get_type() == "ODOMETRY" and msg.frame_id == mavlink.MAV_FRAME_LOCAL_NED):
+        return np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float)
+    return None
+
+
 class TlogWriter:
     """A MAVLink telemetry log: each message as a big-endian uint64 microsecond UNIX time followed
     by its raw bytes (the format of MAVProxy / QGroundControl .tlog files)."""

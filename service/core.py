@@ -48,7 +48,7 @@ from enum import StrEnum
 
 import numpy as np
 
-from protocol.frames import ned_to_zup, quat_to_rot, rot_ned_to_zup
+from protocol.frames import frd_to_flu, ned_to_zup, quat_to_rot, rot_ned_to_zup
 
 from .control.feedback import look_ahead_command, project, terminal_command, turn
 from .control.guard import GuardSettings, LimitCycleGuard, Verdict
@@ -73,14 +73,17 @@ class Estimate:
     pos: np.ndarray
     vel: np.ndarray
     attitude: np.ndarray  #: rotation body FLU -> world z-up
+    rates: np.ndarray | None = None  #: measured body rates FLU [rad/s], when the autopilot sends them
 
     @classmethod
-    def from_ned(cls, time: float, pos_ned, vel_ned, quat_ned_frd) -> "Estimate":
-        """From MAVLink's frames: local NED position/velocity, quaternion body FRD -> NED."""
+    def from_ned(cls, time: float, pos_ned, vel_ned, quat_ned_frd, rates_frd=None) -> "Estimate":
+        """From MAVLink's frames: local NED position/velocity, quaternion body FRD -> NED, body
+        rates FRD."""
         q = np.asarray(quat_ned_frd, dtype=float)
         R = rot_ned_to_zup(quat_to_rot(q)) if np.all(np.isfinite(q)) and np.any(q) \
             else np.full((3, 3), np.nan)
-        return cls(time, ned_to_zup(pos_ned), ned_to_zup(vel_ned), R)
+        rates = None if rates_frd is None else frd_to_flu(np.asarray(rates_frd, dtype=float))
+        return cls(time, ned_to_zup(pos_ned), ned_to_zup(vel_ned), R, rates)
 
     def finite(self) -> bool:
         return bool(np.all(np.isfinite(self.pos)) and np.all(np.isfinite(self.vel))
@@ -176,6 +179,7 @@ class FailsafeReason(StrEnum):
     REPLAN_FAILED = "replanning failed"
     UNVERIFIED = "plan failed verification"
     LIMIT_CYCLE = "limit cycle in the hold"
+    OUT_OF_BOX = "left the identification box"  #: :mod:`service.identify`
 
 
 @dataclass(frozen=True)

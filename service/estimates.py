@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from protocol.mavlink import PositionNed, attitude_of, position_of
+from protocol.mavlink import PositionNed, attitude_of, body_rates_of, position_of
 
 from .core import Estimate
 
@@ -85,6 +85,7 @@ class EstimateAssembler:
         self.gate = gate or EstimateGate()
         self._position: tuple[float, PositionNed] | None = None
         self._attitude: tuple[float, np.ndarray] | None = None
+        self._rates: np.ndarray | None = None  #: FRD, from the message of ``_attitude``
         self._odometry_time = -np.inf
         self._estimate: Estimate | None = None  #: built on demand, until a part changes
 
@@ -111,6 +112,8 @@ class EstimateAssembler:
             self._position = (now, pos)
         if att is not None:
             self._attitude = (now, att)
+            rates = body_rates_of(msg)
+            self._rates = rates if rates is not None and np.all(np.isfinite(rates)) else None
         self._estimate = None
         return None
 
@@ -121,5 +124,5 @@ class EstimateAssembler:
         """The newest complete estimate, stamped with the older part's receive time."""
         if self._estimate is None and self._position is not None and self._attitude is not None:
             (tp, pos), (ta, q) = self._position, self._attitude
-            self._estimate = Estimate.from_ned(min(tp, ta), pos.pos, pos.vel, q)
+            self._estimate = Estimate.from_ned(min(tp, ta), pos.pos, pos.vel, q, self._rates)
         return self._estimate

@@ -54,3 +54,15 @@ PROFILES = {
                              rate_tau=0.04, motor_tau=0.04, estimate_latency=0.025,
                              command_latency=0.025),
 }
+
+
+def true_parameters(config: VehicleConfig) -> dict[str, float]:
+    """What an identification of this vehicle should find (``service.identify.fit``'s names):
+    the loop delay, the rate loop 1 / (tau_r tau_m s^2 + tau_r s + 1) as wn and zeta, the
+    thrust at full, the motor lag and the drag."""
+    plant = config.plant
+    tau_r, tau_m = plant.rate_tau, plant.motor_tau
+    return {"delay": config.estimate_latency + config.command_latency,
+            "natural_freq": 1 / (tau_r * tau_m) ** 0.5, "damping": 0.5 * (tau_r / tau_m) ** 0.5,
+            "thrust_at_full": config.thrust_at_full, "motor_tau": tau_m,
+            "rotor_drag": plant.rotor_drag, "body_drag": plant.body_drag / plant.airframe.mass}

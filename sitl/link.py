@@ -26,6 +26,7 @@ class LinkEffects:
     pos_noise: float
     vel_noise: float
     att_noise: float
+    rate_noise: float
     packet_loss: float
 
 
@@ -79,5 +80,7 @@ class Link:
         noise = self._rng.standard_normal(9)
         # A small body-frame rotation with angle att_noise * noise per axis.
         q = quat_multiply(st.quat, np.concatenate([[1.0], 0.5 * fx.att_noise * noise[6:9]]))
+        rates = st.rates + fx.rate_noise * self._rng.standard_normal(3) if fx.rate_noise > 0 \
+            else st.rates.copy()
         return PlantState(st.pos + fx.pos_noise * noise[:3], st.vel + fx.vel_noise * noise[3:6],
-                          q / np.linalg.norm(q), st.rates.copy(), st.rotor_thrust, st.landed, st.time)
+                          q / np.linalg.norm(q), rates, st.rotor_thrust, st.landed, st.time)

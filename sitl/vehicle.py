@@ -58,6 +58,7 @@ class VehicleConfig:
     pos_noise: float = 0.002  #: estimate noise std [m]
     vel_noise: float = 0.01  #: [m/s]
     att_noise: float = 0.002  #: [rad]
+    rate_noise: float = 0.0  #: gyro noise std [rad/s]; 0: the body rates as the plant has them
     packet_loss: float = 0.02  #: probability a SET_ATTITUDE_TARGET is dropped
     thrust_at_full: float = 20.0  #: mass-normalised thrust [m/s^2] at normalised thrust 1
     #: attitude controller gains [1/s] for attitude setpoints: PX4's MC_ROLL_P, MC_PITCH_P, MC_YAW_P
@@ -92,7 +93,7 @@ class VehicleConfig:
 
     def link_effects(self) -> LinkEffects:
         return LinkEffects(self.estimate_latency, self.command_latency, self.pos_noise,
-                           self.vel_noise, self.att_noise, self.packet_loss)
+                           self.vel_noise, self.att_noise, self.rate_noise, self.packet_loss)
 
 
 @dataclass(frozen=True)

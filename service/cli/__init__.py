@@ -10,13 +10,13 @@ import argparse
 import sys
 from typing import Sequence
 
-from . import demo, goto, lap, monitor, plan, serve, sitl
+from . import demo, goto, identify, lap, monitor, plan, serve, sitl
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="skylap", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    for module in (plan, sitl, serve):
+    for module in (plan, sitl, serve, identify):
         module.add_parser(sub)
     fly = sub.add_parser("fly", help="fly a mission and report")
     flights = fly.add_subparsers(dest="flight", required=True)
@@ -34,7 +34,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if waypoints:
         args.waypoints = list(args.waypoints) + waypoints
     command = {"fly": goto if getattr(args, "flight", None) == "goto" else lap}.get(args.command) \
-        or {"plan": plan, "sitl": sitl, "serve": serve, "monitor": monitor, "demo": demo}[args.command]
+        or {"plan": plan, "sitl": sitl, "serve": serve, "monitor": monitor, "demo": demo,
+            "identify": identify}[args.command]
     try:
         return command.run(args)
     except ValueError as exc:  # CliError and ConfigError included

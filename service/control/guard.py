@@ -79,6 +79,11 @@ class LimitCycleGuard:
             return Verdict.SOFTENED
         return Verdict.GAVE_UP
 
+    def restart(self) -> None:
+        """Forget the window: the rates so far were a deliberate disturbance (an identification
+        experiment), not the hold's."""
+        self._clear()
+
     def _clear(self) -> None:
         self._ticks.clear()
         self._sum = 0.0

@@ -1,0 +1,83 @@
+"""Issue 17's acceptance figures: ``skylap identify`` in fast time on each SITL airframe profile,
+four seeds each; the identified parameters against the profile's true ones, then a goto from
+hover (3 m north, 1 m up) flown with the identified settings and with the defaults.
+
+    python bench/identify.py [--seeds 4] [--profiles default,micro,heavy]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import math
+import time
+
+import numpy as np
+
+from service.control.setpoint import SetpointSettings
+from service.core import CoreConfig, FlightCore
+from service.fasttime import fly_goto
+from service.identify.excitation import fly_in_fast_time
+from service.identify.fit import identify
+from service.identify.margins import derive, margins
+from service.planning.decoupling import VehicleLimits
+from sitl.airframes import PROFILES, true_parameters
+from sitl.vehicle import SimVehicle, VehicleConfig
+
+TARGET_NED = (3.0, 0.0, -6.0)
+KEYS = ("delay", "natural_freq", "damping", "thrust_at_full", "motor_tau", "rotor_drag")
+
+
+def vehicle_config(profile: str, seed: int) -> VehicleConfig:
+    base = VehicleConfig(seed=seed, rate_noise=0.02, plant=dataclasses.replace(VehicleConfig().plant, seed=seed))
+    return PROFILES[profile].apply(base)
+
+
+def core_config(profile: str, **settings) -> CoreConfig:
+    af = PROFILES[profile].airframe
+    limits = VehicleLimits(a_min=max(1.5 * af.a_min, 0.5), a_max=0.9 * af.a_max, omega_xy_max=8.0, omega_z_max=3.0)
+    return CoreConfig(limits=limits, plan_deadline=None, **settings)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--seeds", type=int, default=4)
+    parser.add_argument("--profiles", default=",".join(PROFILES))
+    args = parser.parse_args()
+    logging.disable(logging.WARNING)
+    gain = SetpointSettings().gains[0]
+    print("identified / true - 1 [%], per seed; then goto 3 m N 1 m up from hover: arrival / first plan, "
+          "last 3 s RMS speed [m/s], max error [m], RMS rates [rad/s]")
+    for profile in args.profiles.split(","):
+        for seed in range(args.seeds):
+            vc = vehicle_config(profile, seed)
+            started = time.perf_counter()
+            flight = fly_in_fast_time(FlightCore(core_config(profile)), SimVehicle.hovering(vc, (0, 0, -5)),
+                                      vc.thrust_at_full)
+            ident = identify(flight.recording)
+            seconds = time.perf_counter() - started
+            true = true_parameters(vc)
+            errors = " ".join(f"{k} {100 * (getattr(ident, k).value / true[k] - 1):+5.1f}" for k in KEYS)
+            settings = derive(ident, gain)
+            flights = {}
+            for name, cfg in (("identified", core_config(profile, latency=settings.latency, rate_lag=settings.rate_lag,
+                                                          thrust_lag=settings.thrust_lag, horizon=settings.horizon)),
+                              ("default", core_config(profile))):
+                flights[name] = fly_goto(FlightCore(cfg), SimVehicle.hovering(vc, (0, 0, -5)), TARGET_NED,
+                                         thrust_at_full=settings.thrust_at_full if name == "identified" else None)
+            default_margin = margins(ident.rate_loop, CoreConfig().latency, CoreConfig().rate_lag,
+                                     CoreConfig().horizon, gain)
+            print(f"{profile:8s} seed {seed}: {errors} ({seconds:.1f} s)")
+            print(f"    settings latency {settings.latency * 1000:.1f} ms, rate_lag {settings.rate_lag * 1000:.1f}, "
+                  f"thrust_lag {settings.thrust_lag * 1000:.1f}, horizon {settings.horizon * 1000:.0f}; "
+                  f"GM identified {settings.margins.gain_db:.1f} dB, default {default_margin.gain_db:.1f} dB")
+            for name, f in flights.items():
+                arrival = f"{f.arrival_ratio:.2f}" if math.isfinite(f.arrival) else "never"
+                print(f"    {name:10s} arrival {arrival}  speed {f.rms_speed:.3f}  error {f.max_error:.3f}  "
+                      f"rates {f.rms_rates:.2f}")
+
+
+if __name__ == "__main__":
+    np.set_printoptions(precision=3)
+    main()
