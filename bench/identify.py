@@ -48,7 +48,7 @@ def main() -> None:
     logging.disable(logging.WARNING)
     gain = SetpointSettings().gains[0]
     print("identified / true - 1 [%], per seed; then goto 3 m N 1 m up from hover: arrival / first plan, "
-          "last 3 s RMS speed [m/s], max error [m], RMS rates [rad/s]")
+          "last 3 s RMS speed [m/s], max error [m], RMS rates [rad/s]; the horizon the guard left")
     for profile in args.profiles.split(","):
         for seed in range(args.seeds):
             vc = vehicle_config(profile, seed)
@@ -64,18 +64,20 @@ def main() -> None:
             for name, cfg in (("identified", core_config(profile, latency=settings.latency, rate_lag=settings.rate_lag,
                                                           thrust_lag=settings.thrust_lag, horizon=settings.horizon)),
                               ("default", core_config(profile))):
-                flights[name] = fly_goto(FlightCore(cfg), SimVehicle.hovering(vc, (0, 0, -5)), TARGET_NED,
-                                         thrust_at_full=settings.thrust_at_full if name == "identified" else None)
+                core = FlightCore(cfg)
+                figures = fly_goto(core, SimVehicle.hovering(vc, (0, 0, -5)), TARGET_NED,
+                                   thrust_at_full=settings.thrust_at_full if name == "identified" else None)
+                flights[name] = (figures, core.guard.horizon)
             default_margin = margins(ident.rate_loop, CoreConfig().latency, CoreConfig().rate_lag,
                                      CoreConfig().horizon, gain)
             print(f"{profile:8s} seed {seed}: {errors} ({seconds:.1f} s)")
             print(f"    settings latency {settings.latency * 1000:.1f} ms, rate_lag {settings.rate_lag * 1000:.1f}, "
                   f"thrust_lag {settings.thrust_lag * 1000:.1f}, horizon {settings.horizon * 1000:.0f}; "
                   f"GM identified {settings.margins.gain_db:.1f} dB, default {default_margin.gain_db:.1f} dB")
-            for name, f in flights.items():
+            for name, (f, horizon) in flights.items():
                 arrival = f"{f.arrival_ratio:.2f}" if math.isfinite(f.arrival) else "never"
                 print(f"    {name:10s} arrival {arrival}  speed {f.rms_speed:.3f}  error {f.max_error:.3f}  "
-                      f"rates {f.rms_rates:.2f}")
+                      f"rates {f.rms_rates:.2f}  horizon at the end {horizon * 1000:.0f} ms")
 
 
 if __name__ == "__main__":

@@ -55,7 +55,8 @@ def run(args) -> int:
         if excitation is None:
             return 130
     if excitation.aborted:
-        raise CliError(f"identification flight stopped: {excitation.aborted}")
+        raise CliError(f"identification flight stopped: {excitation.aborted} (a hover that drifts off "
+                       f"is often a wrong [service] thrust_at_full, {config.thrust_at_full:g} m/s^2 now)")
     started = time.monotonic()
     ident = identify(excitation.recording)
     gain = config.attitude_gains[0] if config.setpoint == "attitude" else 0.0

@@ -67,12 +67,12 @@ def return_ratio(w: np.ndarray, loop: RateLoop, latency: float, rate_lag: float,
 def margins(loop: RateLoop, latency: float, rate_lag: float, horizon: float,
             attitude_gain: float = 0.0) -> Margins:
     L = return_ratio(FREQUENCIES, loop, latency, rate_lag, horizon, attitude_gain)
-    phase = np.unwrap(np.angle(L))
     magnitude = np.abs(L)
-    crossings = np.where(np.diff(np.sign(phase + math.pi)) != 0)[0]
+    # The -180 deg crossings: L crosses the negative real axis.
+    crossings = np.flatnonzero((np.diff(np.sign(L.imag)) != 0) & (L.real[:-1] < 0))
     gain_db = min((-20 * math.log10(magnitude[i]) for i in crossings), default=math.inf)
-    unity = np.where(np.diff(np.sign(magnitude - 1)) != 0)[0]
-    phase_deg = min((180 + math.degrees(phase[i]) for i in unity), default=math.inf)
+    unity = np.flatnonzero(np.diff(np.sign(magnitude - 1)) != 0)
+    phase_deg = min((math.degrees(np.angle(L[i])) % 360 - 180 for i in unity), default=math.inf)
     return Margins(gain_db, phase_deg, float(np.min(np.abs(1 + L))))
 
 
