@@ -319,11 +319,12 @@ class FlightCore:
             if plan is None:
                 return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.UNVERIFIED)))
             out = Output(self._plan_command(plan, R), CoreMode.PLAN, plan=plan, attitude=R_arrival)
-        return self._record(t, self._guarded(t, float(np.linalg.norm(estimate.pos - self.target)), out))
+        return self._record(t, self._guarded(t, estimate, out))
 
-    def _guarded(self, t: float, distance: float, out: Output) -> Output:
+    def _guarded(self, t: float, estimate: Estimate, out: Output) -> Output:
         """The output, unless the limit-cycle guard gives up (then the failsafe's)."""
-        verdict = self.guard.update(t, distance, out.command.rates)
+        verdict = self.guard.update(t, float(np.linalg.norm(estimate.pos - self.target)),
+                                    float(np.linalg.norm(estimate.vel)), out.command.rates)
         if verdict is Verdict.SOFTENED:
             log.warning("limit cycle in the hold (RMS commanded rates %.1f rad/s): look-ahead "
                         "horizon lengthened to %.0f ms", self.guard.rms, self.guard.horizon * 1000)

@@ -7,7 +7,8 @@ loop) flown with lags of 77 ms (rate loop plus motors, the wrong recipe), measur
 flight lasts. A circling vehicle is one motor failure or gust away from a crash, and it never
 arrives. ``skylap identify`` measures the lags; the guard is for when nobody did.
 
-The guard watches the commanded body rates while the vehicle stays near its target. When their
+The guard watches the commanded body rates while the vehicle stays near its target and slow (an
+arrival passes through with more speed than a hold's cycle has). When their
 RMS over ``window`` exceeds ``rates_rms`` (the default airframe holds at about 0.2 rad/s) it
 *softens* the law: it lengthens the look-ahead horizon over which the thrust axis is turned, by
 ``soften`` each time, up to ``horizon_max``. That lowers the attitude loop's gain (about
@@ -30,12 +31,13 @@ import numpy as np
 class GuardSettings:
     rates_rms: float = 2.0  #: [rad/s] RMS commanded rates over ``window`` taken for a limit cycle
     window: float = 1.0  #: [s]
-    radius: float = 0.5  #: [m] the vehicle must stay this near its target for the whole window
+    radius: float = 0.5  #: [m] the vehicle must stay this near its target for the whole window ...
+    speed: float = 0.6  #: [m/s] ... and this slow (the micro cycle peaks at about 0.4)
     soften: float = 1.5  #: horizon factor per detection
     horizon_max: float = 0.24  #: [s]
 
     def __post_init__(self) -> None:
-        for name in ("rates_rms", "window", "radius", "horizon_max"):
+        for name in ("rates_rms", "window", "radius", "speed", "horizon_max"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"guard {name} must be a finite number > 0, got {value}")
@@ -56,13 +58,13 @@ class LimitCycleGuard:
         self._sum = 0.0  #: of the squares in ``_ticks``
         self.rms = 0.0  #: RMS commanded rates [rad/s] over the window, as of the last update
 
-    def update(self, t: float, distance: float, rates: np.ndarray) -> Verdict | None:
-        """One tick's command ``rates`` at ``distance`` [m] from the target: None while no
-        limit cycle is seen; SOFTENED when the horizon was lengthened (a new window starts);
-        GAVE_UP, on every tick of a limit cycle, once the horizon is at its maximum. The RMS
-        that decided is :attr:`rms`."""
+    def update(self, t: float, distance: float, speed: float, rates: np.ndarray) -> Verdict | None:
+        """One tick's command ``rates`` at ``distance`` [m] from the target and ``speed``
+        [m/s]: None while no limit cycle is seen; SOFTENED when the horizon was lengthened (a
+        new window starts); GAVE_UP, on every tick of a limit cycle, once the horizon is at its
+        maximum. The RMS that decided is :attr:`rms`."""
         s = self.settings
-        if distance > s.radius:
+        if distance > s.radius or speed > s.speed:
             self._clear()
             return None
         square = float(np.dot(rates, rates))

@@ -19,17 +19,18 @@ from sitl.vehicle import SimVehicle, VehicleConfig
 TARGET_NED = np.array([3.0, 0.0, -6.0])
 
 
-def _oscillating(guard, start, seconds, distance=0.1, amplitude=5.0):
+def _oscillating(guard, start, seconds, distance=0.1, amplitude=5.0, speed=0.2):
     verdicts = []
     for k in range(int(seconds * 100)):
         t = start + k * 0.01
-        verdicts.append(guard.update(t, distance, np.array([amplitude * math.sin(2 * math.pi * 5 * t), 0, 0])))
+        verdicts.append(guard.update(t, distance, speed, np.array([amplitude * math.sin(2 * math.pi * 5 * t), 0, 0])))
     return [v for v in verdicts if v is not None]
 
 
 def test_the_guard_softens_then_gives_up_and_ignores_what_is_far_or_calm():
     guard = LimitCycleGuard(GuardSettings(), horizon=0.08)
     assert _oscillating(guard, 0.0, 3.0, distance=2.0) == []  # far from the target: manoeuvring
+    assert _oscillating(guard, 0.0, 3.0, speed=1.0) == []  # fast: arriving
     assert _oscillating(guard, 3.0, 3.0, amplitude=0.5) == []  # near, calm: a good hold
     verdicts = _oscillating(guard, 6.0, 4.0)
     assert verdicts[:3] == [Verdict.SOFTENED] * 3 and guard.horizon == pytest.approx(0.24)
