@@ -64,9 +64,13 @@ class Monitoring:
             self._session = zenoh.open(monitor.session_config(self.listen, self.connect, self.config_file))
             for topic in PUBLISHED:
                 self._publishers[topic] = self._session.declare_publisher(monitor.key(vehicle_id, topic))
-            self._subscriber = self._session.declare_subscriber(
-                monitor.key(vehicle_id, "target"),
-                lambda sample: loop.call_soon_threadsafe(on_target, bytes(sample.payload.to_bytes())))
+            def deliver(sample) -> None:  # on a zenoh thread
+                try:
+                    loop.call_soon_threadsafe(on_target, bytes(sample.payload.to_bytes()))
+                except RuntimeError:  # the event loop is closed: the daemon is stopping
+                    pass
+
+            self._subscriber = self._session.declare_subscriber(monitor.key(vehicle_id, "target"), deliver)
         except Exception as exc:
             log.error("zenoh unavailable, flying without monitoring: %s", exc)
             self.counters.count("zenoh_errors")
@@ -98,7 +102,9 @@ class Monitoring:
                 log.debug("zenoh put %s: %s", topic, exc)
 
     def close(self) -> None:
-        """Send what is queued, then close the session."""
+        """Send what is queued, then undeclare everything and close the session, all before
+        the interpreter exits: a zenoh object dropped at exit, after its runtime is gone, can
+        abort the process (SIGABRT, seen once in a daemon stopped by SIGTERM)."""
         if self._thread is not None:
             try:
                 self._queue.put(None, timeout=2.0)
@@ -107,7 +113,11 @@ class Monitoring:
             self._thread.join(timeout=10.0)
         if self._session is not None:
             try:
+                if self._subscriber is not None:
+                    self._subscriber.undeclare()
+                for publisher in self._publishers.values():
+                    publisher.undeclare()
                 self._session.close()
             except Exception as exc:
                 log.warning("zenoh close: %s", exc)
-            self._session = None
+            self._session, self._subscriber, self._publishers = None, None, {}
