@@ -1,5 +1,6 @@
 """``skylap identify`` over MAVLink against the SITL process (issue 17: "once over UDP"): the
-micro airframe's parameters within 15 % of its true ones, and a configuration the service loads."""
+micro airframe's parameters within 15 % of its true ones, a configuration the service loads, and
+a goto from hover flown with it that holds within issue 17's criteria."""
 
 import json
 
@@ -18,11 +19,21 @@ WELL_IDENTIFIED = ("delay", "natural_freq", "damping", "thrust_at_full", "motor_
 def test_identify_over_udp_finds_the_micro_airframe(tmp_path, skylap):
     base, out = tmp_path / "base.toml", tmp_path / "identified.toml"
     base.write_text(f"[service]\nthrust_at_full = {PROFILES['micro'].airframe.a_max:.3f}\n")
+    logs = ("--no-zenoh", "--log-dir", str(tmp_path / "logs"))
     with running_sitl(vehicle={"rate_noise": 0.02}, airframe="micro") as sitl:
         result = skylap("identify", "--connect", sitl.connect, "--rounds", "2", "--config", str(base),
-                        "--out", str(out), "--json", "--no-zenoh", "--log-dir", str(tmp_path / "logs"),
-                        timeout=150)
-    assert result.returncode == 0, result.stderr[-3000:]
+                        "--out", str(out), "--json", *logs, timeout=150)
+        assert result.returncode == 0, result.stderr[-3000:]
+        climb = skylap("fly", "goto", "0,0,-4", "--connect", sitl.connect, "--config", str(out),
+                       "--no-land", "--hold", "1", *logs, timeout=90)
+        assert climb.returncode == 0, climb.stderr[-3000:]
+        goto = skylap("fly", "goto", "3,0,-5", "--connect", sitl.connect, "--config", str(out),
+                      "--json", "--hold", "4", *logs, timeout=90)
+    assert goto.returncode == 0, goto.stderr[-3000:]
+    flight = json.loads(goto.stdout.strip().splitlines()[-1])
+    hold = flight["hold"]
+    assert hold["rms_speed_mps"] < 0.05 and hold["rms_rates_radps"] < 1.5, flight
+    assert flight["final_pos_error_m"] < 0.1, flight
     found = json.loads(result.stdout.strip().splitlines()[-1])["identified"]
     true = true_parameters(PROFILES["micro"].apply(VehicleConfig()))
     errors = {k: found[k]["value"] / true[k] - 1 for k in WELL_IDENTIFIED}
