@@ -71,6 +71,10 @@ class VehicleConfig:
 
     def __post_init__(self) -> None:
         self.signing_setup()  # a bad policy or link id is an error before anything runs
+        if not (isinstance(self.instance, int) and 0 <= self.instance <= 254):
+            raise ValueError(f"instance must be an integer 0-254, got {self.instance!r}")
+        if not 1 <= self.system_id <= 255:  # 0 is MAVLink's broadcast id
+            raise ValueError(f"sysid must be 1-255 (0 is the broadcast id), got {self.system_id!r}")
         gains = np.asarray(self.attitude_gains, dtype=float)
         if gains.shape != (3,) or not np.all(np.isfinite(gains)) or not np.all(gains > 0):
             raise ValueError(f"attitude_gains must be 3 finite numbers > 0, got {self.attitude_gains}")

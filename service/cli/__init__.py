@@ -11,10 +11,12 @@ import sys
 from typing import Sequence
 
 from . import demo, goto, identify, lap, monitor, plan, serve, sitl
+from .common import join_negative_values
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="skylap", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"skylap {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     for module in (plan, sitl, serve, identify):
         module.add_parser(sub)
@@ -24,11 +26,31 @@ def build_parser() -> argparse.ArgumentParser:
     lap.add_parser(flights)
     monitor.add_parser(sub)
     demo.add_parser(sub)
+    for subparser in _subparsers(parser):
+        subparser.formatter_class = argparse.ArgumentDefaultsHelpFormatter
     return parser
 
 
+def _subparsers(parser: argparse.ArgumentParser):
+    """Every subcommand's parser, depth first."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                yield child
+                yield from _subparsers(child)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("skylap")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = plan.join_negative_vectors(list(sys.argv[1:] if argv is None else argv))
+    argv = join_negative_values(list(sys.argv[1:] if argv is None else argv))
     argv, waypoints = goto.split_waypoints(argv)
     args = build_parser().parse_args(argv)
     if waypoints:

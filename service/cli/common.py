@@ -6,6 +6,8 @@ import argparse
 import asyncio
 import logging
 import math
+import os
+import re
 import signal
 import sys
 
@@ -40,6 +42,49 @@ def positive(name: str):
     return convert
 
 
+def output_file(text: str) -> str:
+    """An argparse type: a path whose directory exists and is writable (checked before any
+    work, not after it)."""
+    folder = os.path.dirname(os.path.abspath(text))
+    if not os.path.isdir(folder):
+        raise argparse.ArgumentTypeError(f"no such directory: {folder}")
+    if not os.access(folder, os.W_OK):
+        raise argparse.ArgumentTypeError(f"directory not writable: {folder}")
+    return text
+
+
+NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d)")
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """Accept ``--center -1,0,-5`` as well as ``--center=-1,0,-5``: argparse reads a value that
+    starts with '-' as an option, so an option followed by a negative number or vector is joined
+    to it with '='."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i].startswith("--") and "=" not in argv[i] and i + 1 < len(argv) \
+                and NEGATIVE_VALUE.match(argv[i + 1]):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
+def positive_int(name: str):
+    """An argparse type: an integer >= 1."""
+    def convert(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {text!r}")
+        return value
+    return convert
+
+
 def finite(text: str) -> float:
     try:
         value = float(text)
@@ -55,15 +100,17 @@ def add_service_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default=None, help="TOML file: [service], [core], [limits] tables")
     p.add_argument("--rate", type=positive("--rate"), default=None, help="control rate, 50-100 Hz")
     p.add_argument("--log-dir", default=None, help="where .tlog and .csv logs go (logs)")
-    p.add_argument("--zenoh-listen", action="append", default=None)
-    p.add_argument("--zenoh-connect", action="append", default=None)
+    p.add_argument("--zenoh-listen", action="append", default=None, metavar="ENDPOINT",
+                   help="zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    p.add_argument("--zenoh-connect", action="append", default=None, metavar="ENDPOINT",
+                   help="zenoh endpoint (a router or peer) to connect to (repeatable)")
     p.add_argument("--zenoh-config", default=None,
                    help="zenoh JSON5 session config (authentication, access control); "
                         "replaces --zenoh-listen/--zenoh-connect")
-    p.add_argument("--no-zenoh", action="store_true")
+    p.add_argument("--no-zenoh", action="store_true", help="fly without zenoh monitoring")
     p.add_argument("--realtime", action="store_true",
                    help="ask for a real-time scheduling class and locked memory (see the README)")
-    p.add_argument("-v", "--verbose", action="store_true")
+    p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
 
 
 def service_config(args):

@@ -6,10 +6,12 @@ import numpy as np
 
 from protocol.frames import zup_to_ned
 
+from .common import output_file
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("demo", help="showcase: a SITL flight with a target switch, plotted")
-    p.add_argument("--plot", default="skylap-demo.png")
+    p.add_argument("--plot", type=output_file, default="skylap-demo.png", help="the flight's plot (PNG)")
 
 
 def run(args) -> int:

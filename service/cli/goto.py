@@ -11,10 +11,10 @@ from .common import CliError, add_service_arguments, parse_vector, positive, run
 
 def add_parser(sub) -> None:
     goto = sub.add_parser("goto", help="take off if needed, fly waypoints N,E,D, hold, land")
-    goto.add_argument("waypoints", nargs="*", metavar="N,E,D")
+    goto.add_argument("waypoints", nargs="*", metavar="N,E,D", help="waypoints, local NED [m]")
     add_service_arguments(goto)
     goto.add_argument("--hold", type=positive("--hold"), default=5.0, help="hold time [s]")
-    goto.add_argument("--timeout", type=positive("--timeout"), default=60.0)
+    goto.add_argument("--timeout", type=positive("--timeout"), default=60.0, help="[s] to arrive")
     goto.add_argument("--no-land", action="store_true", help="hand back in HOLD instead of landing")
     goto.add_argument("--json", action="store_true", help="last line: JSON summary")
 

@@ -7,27 +7,29 @@ import json
 import sys
 import time
 
-from .common import CliError, add_service_arguments, parse_vector, positive, run_service, service_config, setup_logging
+from .common import (CliError, add_service_arguments, output_file, parse_vector, positive, positive_int, run_service,
+                     service_config, setup_logging)
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("identify", help="identify the vehicle from a short flight; write its settings")
     add_service_arguments(p)
-    p.add_argument("--out", default="identified.toml",
+    p.add_argument("--out", type=output_file, default="identified.toml",
                    help="configuration file to write: the --config file's tables with the "
-                        "identified [core] and [service] keys on top (default identified.toml)")
+                        "identified [core] and [service] keys on top")
     p.add_argument("--start", default=None, metavar="N,E,D",
                    help="hover point the flight starts from (default: here, at least 3 m up)")
     p.add_argument("--box", type=positive("--box"), default=2.5,
-                   help="[m] an experiment stops this far from the start; twice it, the failsafe (2.5)")
-    p.add_argument("--rounds", type=int, default=4, help="rounds of experiments, about 9 s each (4)")
-    p.add_argument("--plot", default=None, metavar="F.png", help="measured against the fitted models")
+                   help="[m] an experiment stops this far from the start; twice it, the failsafe")
+    p.add_argument("--rounds", type=positive_int("--rounds"), default=4, help="rounds of experiments, about 9 s each")
+    p.add_argument("--plot", type=output_file, default=None, metavar="F.png",
+                   help="measured against the fitted models")
     p.add_argument("--json", action="store_true", help="last line: JSON summary")
     p.add_argument("--fast-time", action="store_true",
                    help="fly the built-in SITL vehicle in process, no sockets (--airframe, --seed)")
     p.add_argument("--airframe", default="default", metavar="default|micro|heavy",
-                   help="with --fast-time: the SITL airframe profile (default)")
-    p.add_argument("--seed", type=int, default=0, help="with --fast-time: the SITL's seed (0)")
+                   help="with --fast-time: the SITL airframe profile")
+    p.add_argument("--seed", type=int, default=0, help="with --fast-time: the SITL's seed")
 
 
 def run(args) -> int:
@@ -40,9 +42,6 @@ def run(args) -> int:
     settings = ExcitationSettings(rounds=args.rounds, box=args.box)
     start = None if args.start is None else parse_vector(args.start, "--start")
     config = service_config(args)
-    if args.plot is not None:
-        _check_writable(args.plot, "--plot")
-    _check_writable(args.out, "--out")
     setup_logging(args.verbose)
     say = (lambda text: print(text, file=sys.stderr)) if args.json else print
     say(f"identification flight: {settings.rounds} rounds, about {settings.duration():.0f} s, "
@@ -76,14 +75,6 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(summary(ident, derived, default)))
     return 0
-
-
-def _check_writable(path: str, option: str) -> None:
-    try:
-        with open(path, "a"):
-            pass
-    except OSError as exc:
-        raise CliError(f"{option} {path}: {exc.strerror}") from None
 
 
 def _with(config, **changes):

@@ -14,27 +14,32 @@ import numpy as np
 
 from protocol.frames import ned_to_zup, zup_to_ned
 
-from .common import CliError, add_service_arguments, parse_vector, positive, run_service, service_config, setup_logging
+from .common import (CliError, add_service_arguments, finite, output_file, parse_vector, positive, positive_int,
+                     run_service, service_config, setup_logging)
 
 
 def add_parser(sub) -> None:
     lap = sub.add_parser("lap", help="learn a periodic mission lap after lap (Paper IV ILC)")
-    lap.add_argument("mission", choices=["figure8", "circle", "sinusoid"])
-    lap.add_argument("--laps", type=int, default=10, help="learning iterations (measured laps)")
+    lap.add_argument("mission", choices=["figure8", "circle", "sinusoid"], help="the periodic mission")
+    lap.add_argument("--laps", type=positive_int("--laps"), default=10, help="learning iterations (measured laps)")
     lap.add_argument("--speed", type=positive("--speed"), default=0.7, help="speed factor lambda")
-    lap.add_argument("--speed-step", type=float, default=0.0)
-    lap.add_argument("--speed-every", type=int, default=5)
-    lap.add_argument("--speed-max", type=positive("--speed-max"), default=1.0)
-    lap.add_argument("--order", type=int, default=10, help="Fourier series order N")
+    lap.add_argument("--speed-step", type=finite, default=0.0,
+                     help="lambda added every --speed-every iterations (time scaling; 0: fixed speed)")
+    lap.add_argument("--speed-every", type=positive_int("--speed-every"), default=5,
+                     help="iterations between speed steps")
+    lap.add_argument("--speed-max", type=positive("--speed-max"), default=1.0,
+                     help="lambda the speed steps stop at")
+    lap.add_argument("--order", type=positive_int("--order"), default=10, help="Fourier series order N")
     lap.add_argument("--model", choices=["simple", "full"], default="full",
                      help="closed-loop model: simple = Eq. (11), full = with attitude loop, lags, latency")
     lap.add_argument("--step", default="schedule", help="schedule | constant:MU | mmse")
-    lap.add_argument("--measure-laps", type=int, default=2, help="laps averaged per iteration")
+    lap.add_argument("--measure-laps", type=positive_int("--measure-laps"), default=2, help="laps averaged per iteration")
     lap.add_argument("--repeatability", type=int, default=0, metavar="K",
                      help="fly K extra laps with frozen corrections and report the repeatability")
     lap.add_argument("--max-rms", type=positive("--max-rms"), default=2.5,
                      help="a lap with a larger RMS error [m] stops learning and hovers")
-    lap.add_argument("--max-peak", type=positive("--max-peak"), default=4.0)
+    lap.add_argument("--max-peak", type=positive("--max-peak"), default=4.0,
+                     help="[m] a lap whose peak error exceeds this stops learning (safe hover)")
     lap.add_argument("--center", default="0,0,-5", help="mission origin N,E,D (figure8: first obstacle)")
     lap.add_argument("--store", default="skylap-learning.json", help="learnt coefficients file")
     lap.add_argument("--no-store", action="store_true", help="neither load nor save coefficients")
@@ -42,9 +47,9 @@ def add_parser(sub) -> None:
                      help="start from zero; a corrupt store is moved aside, never overwritten")
     lap.add_argument("--fast-time", action="store_true", help="in-process plant, no sockets")
     lap.add_argument("--seed", type=int, default=0, help="SITL seed for --fast-time")
-    lap.add_argument("--plot", default=None, help="write RMS per lap and before/after top view")
+    lap.add_argument("--plot", type=output_file, default=None, help="write RMS per lap and before/after top view")
     lap.add_argument("--json", action="store_true", help="last line: JSON summary")
-    lap.add_argument("--no-land", action="store_true")
+    lap.add_argument("--no-land", action="store_true", help="hand back in HOLD instead of landing")
     add_service_arguments(lap)
 
 

@@ -15,10 +15,11 @@ STALE_AFTER = 3.0  #: [s] without a status message before the line says so (stat
 
 def add_parser(sub) -> None:
     p = sub.add_parser("monitor", help="show a vehicle's status and plans from zenoh")
-    p.add_argument("--vehicle", default="sysid1")
+    p.add_argument("--vehicle", default="sysid1", help="the vehicle's zenoh id, skylap/<id>/...")
     p.add_argument("--zenoh-connect", action="append", default=None,
                    help=f"endpoint to connect to (default {monitor.DEFAULT_LISTEN})")
-    p.add_argument("--zenoh-listen", action="append", default=[])
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                   help="zenoh endpoint to listen on (repeatable)")
     p.add_argument("--zenoh-config", default=None,
                    help="zenoh JSON5 session config, e.g. with the credentials the daemon requires")
     p.add_argument("--duration", type=positive("--duration"), default=None,

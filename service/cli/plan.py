@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 
@@ -9,24 +10,26 @@ import numpy as np
 
 from protocol.frames import flu_to_frd, ned_to_zup, rot_to_quat, rot_zup_to_ned, zup_to_ned
 
-from .common import finite, parse_vector, positive
+from .common import CliError, finite, output_file, parse_vector, positive
 
-VECTOR_OPTIONS = ("--to", "--from", "--vel", "--acc")
+def frame_yaw(text: str) -> float | None:
+    """``--frame-yaw``: ``auto`` (None) or degrees."""
+    if text == "auto":
+        return None
+    try:
+        return math.radians(finite(text))
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected auto or degrees, got {text!r}") from None
 
 
-def join_negative_vectors(argv: list[str]) -> list[str]:
-    """Accept ``--from -3,2,-5`` as well as ``--from=-3,2,-5`` (argparse reads -3,... as an option)."""
-    out, i = [], 0
-    argv = list(argv)
-    while i < len(argv):
-        if argv[i] in VECTOR_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-") \
-                and "," in argv[i + 1]:
-            out.append(f"{argv[i]}={argv[i + 1]}")
-            i += 2
-        else:
-            out.append(argv[i])
-            i += 1
-    return out
+def fraction(name: str):
+    """An argparse type: a number in (0, 1)."""
+    def convert(text):
+        value = finite(text)
+        if not 0 < value < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be in (0, 1), got {text!r}")
+        return value
+    return convert
 
 
 def add_parser(sub) -> None:
@@ -40,22 +43,25 @@ def add_parser(sub) -> None:
     p.add_argument("--a-max", type=positive("--a-max"), default=20.0, help="max thrust [m/s^2]")
     p.add_argument("--omega-max", type=positive("--omega-max"), default=10.0,
                    help="roll/pitch rate limit [rad/s]")
-    p.add_argument("--optimize", choices=("full", "alpha", "none"), default="full")
+    p.add_argument("--optimize", choices=("full", "alpha", "none"), default="full",
+                   help="what the search optimises: alpha and zdd_min, alpha only, or nothing")
     p.add_argument("--eps", type=positive("--eps"), default=1e-3, help="alpha bisection tolerance")
     p.add_argument("--zmin-step", type=positive("--zmin-step"), default=0.25,
                    help="zdd_min grid step [m/s^2], grid anchored at a_min - g")
-    p.add_argument("--alpha-x", type=finite, default=1 / math.sqrt(2),
-                   help="fixed alpha_x for --optimize none (default 1/sqrt(2): x and y equal)")
-    p.add_argument("--alpha-z", type=finite, default=0.5, help="fixed alpha_z for --optimize none")
+    p.add_argument("--alpha-x", type=fraction("--alpha-x"), default=1 / math.sqrt(2),
+                   help="fixed alpha_x in (0, 1) for --optimize none (1/sqrt(2): x and y equal)")
+    p.add_argument("--alpha-z", type=fraction("--alpha-z"), default=0.5,
+                   help="fixed alpha_z in (0, 1) for --optimize none")
     p.add_argument("--zdd-min", type=finite, default=None,
                    help="fixed zdd_min for --optimize none|alpha (default (a_min - g) / 2)")
-    p.add_argument("--jerk-bound", choices=("tight", "paper", "verified"), default="tight")
-    p.add_argument("--frame-yaw", default="auto", help="decoupling frame yaw: auto or degrees")
+    p.add_argument("--jerk-bound", choices=("tight", "paper", "verified"), default="tight",
+                   help="per-axis jerk bound: tight, Paper II's as printed, or verified")
+    p.add_argument("--frame-yaw", type=frame_yaw, default="auto", help="decoupling frame yaw: auto or degrees")
     p.add_argument("--deadline-ms", type=positive("--deadline-ms"), default=None,
                    help="anytime budget: best feasible plan found within this time")
     p.add_argument("--samples", type=positive("--samples"), default=None,
                    help="also output samples every DT seconds")
-    p.add_argument("--plot", default=None, help="write a plot of the plan to this PNG")
+    p.add_argument("--plot", type=output_file, default=None, help="write a plot of the plan to this PNG")
     p.add_argument("--json", action="store_true", help="last stdout line: one JSON object")
 
 
@@ -65,17 +71,16 @@ def _plan_from_args(args):
 
     warm_up()
     limits = VehicleLimits(a_min=args.a_min, a_max=args.a_max, omega_xy_max=args.omega_max)
-    if args.frame_yaw == "auto":
-        frame_yaw = None
-    else:
-        frame_yaw = math.radians(finite(args.frame_yaw))
     settings = PlannerSettings(jerk_bound=args.jerk_bound, optimize=args.optimize, eps=args.eps,
                                zmin_step=args.zmin_step, alpha_x=args.alpha_x, alpha_z=args.alpha_z,
-                               zdd_min=args.zdd_min, frame_yaw=frame_yaw)
+                               zdd_min=args.zdd_min, frame_yaw=args.frame_yaw)
     initial = InitialState(ned_to_zup(parse_vector(args.start, "--from")),
                            ned_to_zup(parse_vector(args.vel, "--vel")),
                            ned_to_zup(parse_vector(args.acc, "--acc")))
     target = ned_to_zup(parse_vector(args.to, "--to"))
+    if np.array_equal(initial.pos, target) and not np.any(initial.vel) and not np.any(initial.acc):
+        raise CliError(f"--to {args.to} is where the vehicle already rests (--from {args.start}): "
+                       "nothing to plan")
     deadline = None if args.deadline_ms is None else args.deadline_ms / 1000.0
     return Generator(limits, settings).plan(initial, target, deadline_s=deadline)
 

@@ -14,8 +14,8 @@ def add_parser(sub) -> None:
     p = sub.add_parser("sitl", help="run the built-in simulated vehicle (PX4-like MAVLink)")
     p.add_argument("--config", default=None, help="TOML file: [vehicle] and [plant] tables")
     p.add_argument("--speed", type=positive("--speed"), default=None, help="real-time factor")
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--instance", type=int, default=None, help="PX4-style port/sysid offset")
+    p.add_argument("--seed", type=int, default=None, help="seed of the noise, gusts and packet loss (0)")
+    p.add_argument("--instance", type=int, default=None, help="PX4-style port/sysid offset, 0-254 (0)")
     p.add_argument("--host", default=None, help="address to bind and send to (127.0.0.1)")
     p.add_argument("--airframe", default=None, metavar="default|micro|heavy",
                    help="airframe profile (sitl/airframes.py), replacing the [plant] airframe, its "

@@ -77,6 +77,11 @@ class PlannerSettings:
             raise ValueError(f"eps must be in (0, 0.5), got {self.eps}")
         if not self.zmin_step > 0:
             raise ValueError(f"zmin_step must be > 0, got {self.zmin_step}")
+        for name in ("alpha_x", "alpha_z"):
+            if not 0 < getattr(self, name) < 1:
+                raise ValueError(f"{name} must be in (0, 1), got {getattr(self, name)}")
+        if self.zdd_min is not None and not math.isfinite(self.zdd_min):
+            raise ValueError(f"zdd_min must be finite, got {self.zdd_min}")
         if self.frame_yaw is not None and not math.isfinite(self.frame_yaw):
             raise ValueError(f"frame_yaw must be finite, got {self.frame_yaw}")
 

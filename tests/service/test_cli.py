@@ -86,3 +86,66 @@ def test_service_rejects_bad_config_before_flying(tmp_path, toml, word):
 def test_fly_goto_needs_valid_waypoints():
     r = run("fly", "goto", "1,0", "--no-zenoh")
     assert r.returncode == 2 and "waypoint" in r.stderr
+
+
+# Issue 15's CLI defects, each as the user met it.
+
+def _main(*argv):
+    """``skylap ARGV`` in process: the exit status (argparse's errors exit through SystemExit)."""
+    from service.cli import main
+
+    try:
+        return main(list(argv))
+    except SystemExit as exit:
+        return exit.code
+
+
+@pytest.mark.parametrize("argv, option", [
+    (("plan", "--to", "1,0,0", "--frame-yaw", "foo"), "--frame-yaw"),
+    (("plan", "--to", "1,0,0", "--plot", "/nonexistent/x.png"), "--plot"),
+    (("plan", "--to", "0,0,0"), "--to"),  # was a zero plan: thrust [inf, 0], JSON Infinity
+    (("plan", "--to", "1,0,0", "--optimize", "none", "--alpha-x", "-1"), "--alpha-x"),  # was 2.9e59 s
+    (("sitl", "--instance", "-1"), "instance"),  # was system id 0, the broadcast id
+    (("fly", "lap", "circle", "--laps", "0"), "--laps"),
+    (("identify", "--fast-time", "--out", "/nonexistent/x.toml"), "--out"),
+])
+def test_bad_values_are_one_line_errors_naming_the_value(capsys, argv, option):
+    assert _main(*argv) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and option in err.strip().splitlines()[-1], err
+
+
+def test_sysid_zero_is_refused():
+    from sitl.vehicle import VehicleConfig
+
+    with pytest.raises(ValueError, match="broadcast"):
+        VehicleConfig(sysid=0)
+
+
+def test_negative_vectors_work_for_every_option():
+    from service.cli import build_parser
+    from service.cli.common import join_negative_values
+
+    def parse(*argv):
+        return build_parser().parse_args(join_negative_values(list(argv)))
+
+    assert parse("serve", "--mission", "-1,0,-5;2,0,-5").mission == "-1,0,-5;2,0,-5"
+    assert parse("fly", "lap", "circle", "--center", "-1,0,-5").center == "-1,0,-5"
+    assert parse("identify", "--start", "-2,1,-3").start == "-2,1,-3"
+    assert parse("plan", "--to", "-1,0,-1", "--from", "-3,2,-5").start == "-3,2,-5"
+    assert parse("fly", "lap", "circle", "--speed-step", "-0.1").speed_step == -0.1
+
+
+def test_version_and_help_for_every_option_with_its_default(capsys):
+    import argparse
+
+    from service.cli import _subparsers, build_parser
+
+    assert _main("--version") == 0
+    assert capsys.readouterr().out.startswith("skylap ")
+    parser = build_parser()
+    missing = [(sp.prog, a.option_strings or a.dest) for sp in (parser, *_subparsers(parser))
+               for a in sp._actions if a.help is None and not isinstance(a, argparse._SubParsersAction)]
+    assert missing == []
+    assert _main("plan", "--help") == 0
+    assert "(default: 20.0)" in capsys.readouterr().out  # --a-max
