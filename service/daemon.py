@@ -45,6 +45,8 @@ log = logging.getLogger("skylap.daemon")
 
 TickObserver = Callable[[float, Estimate | None, Output], None]
 OFFBOARD_LOSS_PARAM = "COM_OF_LOSS_T"  #: PX4's offboard loss timeout
+HOVER_THRUST_PARAM = "MPC_THR_HOVER"  #: PX4's normalised hover thrust
+HOVER_THRUST_TOLERANCE = 0.1  #: relative disagreement with thrust_at_full that is warned about
 NO_KEY = ("the autopilot signs its MAVLink messages and skylap has no key, so its commands would "
           "be ignored: set [service] signing and signing_key_file; not taking OFFBOARD")
 #: The SITL profile's geofence (local NED): 100 m around home, from 0.3 m above the ground to 50 m.
@@ -290,9 +292,10 @@ class Service:
     async def read_autopilot_params(self, wait: float = 1.0) -> None:
         """Ask for the parameters that decide how a held setpoint is flown, and log them:
         COM_OF_LOSS_T (how long the autopilot flies it after the daemon stops; a warning when
-        unknown or above 1 s) and, for attitude setpoints, the attitude gains MC_*_P, which the
+        unknown or above 1 s), MPC_THR_HOVER (a warning when it disagrees with ``thrust_at_full``
+        by more than 10 %) and, for attitude setpoints, the attitude gains MC_*_P, which the
         daemon then uses (the configured ones, with a warning, when the autopilot does not say)."""
-        names = (OFFBOARD_LOSS_PARAM, *ATTITUDE_GAIN_PARAMS)
+        names = (OFFBOARD_LOSS_PARAM, HOVER_THRUST_PARAM, *ATTITUDE_GAIN_PARAMS)
         for name in names:
             self.link.send(self.codec.param_request_read(self.target_system, name))
         deadline = time.monotonic() + wait
@@ -307,6 +310,7 @@ class Service:
                         "stops (PX4's default is 1 s)", OFFBOARD_LOSS_PARAM, value)
         else:
             log.info("%s = %.2f s", OFFBOARD_LOSS_PARAM, value)
+        self._check_hover_thrust(self.autopilot_params.get(HOVER_THRUST_PARAM))
         if self.setpoint.kind is not SetpointKind.ATTITUDE:
             return
         gains = tuple(self.autopilot_params.get(n, math.nan) for n in ATTITUDE_GAIN_PARAMS)
@@ -317,6 +321,21 @@ class Service:
         except ValueError:
             log.warning("the autopilot did not report usable %s (%s): attitude setpoints assume "
                         "%s", "/".join(ATTITUDE_GAIN_PARAMS), gains, self.setpoint.gains)
+
+    def _check_hover_thrust(self, hover: float | None) -> None:
+        """The thrust the autopilot hovers at against the one ``thrust_at_full`` implies."""
+        expected = self.core.config.limits.g / self.config.thrust_at_full
+        if hover is None or not (math.isfinite(hover) and 0 < hover < 1):
+            log.info("the autopilot did not report a usable %s (%s): thrust_at_full %.2f m/s^2 "
+                     "is taken as right", HOVER_THRUST_PARAM, hover, self.config.thrust_at_full)
+        elif abs(hover / expected - 1) > HOVER_THRUST_TOLERANCE:
+            log.warning("%s = %.3f, but thrust_at_full = %.2f m/s^2 implies %.3f: every thrust "
+                        "sent is off by %+.0f %%; set [service] thrust_at_full = %.2f, or measure "
+                        "it with skylap identify", HOVER_THRUST_PARAM, hover, self.config.thrust_at_full,
+                        expected, 100 * (expected / hover - 1), self.core.config.limits.g / hover)
+        else:
+            log.info("%s = %.3f agrees with thrust_at_full %.2f m/s^2", HOVER_THRUST_PARAM, hover,
+                     self.config.thrust_at_full)
 
     def _on_estimate(self, msg, now: float) -> None:
         rejected = self.estimates.update(msg, now)

@@ -3,6 +3,7 @@
 import asyncio
 import csv
 import json
+import logging
 import signal
 import socket
 import subprocess
@@ -356,3 +357,21 @@ async def test_an_autopilot_at_another_address_than_the_configured_one_is_not_bo
     finally:
         await service.stop()
     assert bound is None and service.counters["unexpected_autopilot_address"] >= 2
+
+
+async def test_a_thrust_at_full_the_autopilots_hover_thrust_disagrees_with_is_warned(tmp_path, caplog):
+    """The SITL hovers at MPC_THR_HOVER = g / 24.5 (the heavy airframe's thrust); a daemon left
+    at the default thrust_at_full 20 would send every thrust 22 % high."""
+    from service.harness import running_sitl
+
+    with running_sitl(airframe="heavy") as process:
+        service = _service(process, tmp_path)
+        await service.start()
+        try:
+            await service.wait_vehicle()
+            with caplog.at_level(logging.WARNING, logger="skylap.daemon"):
+                await service.read_autopilot_params()
+        finally:
+            await service.stop()
+    warned = [r.getMessage() for r in caplog.records if "MPC_THR_HOVER" in r.getMessage()]
+    assert warned and "thrust_at_full = 24.53" in warned[0], warned
