@@ -460,10 +460,12 @@ class Service:
 
     def _tick(self, now: float, lost: float = 0.0) -> None:
         """One tick at ``now``, ``lost`` seconds of ticks after the one before."""
+        est = self.estimate()
         if not self.session.streaming:
+            if self.flightlog is not None:  # the log covers the landing and what came before
+                self.flightlog.row(self._row(now, time.time(), est, None, None, None))
             self._publish_periodic(now, None, None)
             return
-        est = self.estimate()
         out = self.controller.step(est, now)
         thrust = float(np.clip(out.command.thrust / self.config.thrust_at_full, 0.0, 1.0))
         attitude = self.setpoint.attitude(out.attitude, out.command.rates)
@@ -490,9 +492,14 @@ class Service:
         for observe in self.tick_observers:
             observe(now, est, out)
         if self.flightlog is not None:
-            compute = done - now
-            self.flightlog.row(lambda: csv_row(now, est, out, thrust, compute))
+            self.flightlog.row(self._row(now, time.time(), est, out, thrust, done - now))
         self._publish_periodic(now, out, est)
+
+    def _row(self, now, wall, est, out, thrust, compute):
+        """The CSV row of this tick, to be built on the log's thread."""
+        mode = mode_name(*self.vehicle.mode) if self.vehicle.mode else None
+        target = self.core.target
+        return lambda: csv_row(now, wall, est, out, thrust, compute, mode, target)
 
     def _publish_periodic(self, now: float, out: Output | None, est: Estimate | None) -> None:
         if not self.monitoring.open:

@@ -29,8 +29,13 @@ from .counters import Counters
 
 log = logging.getLogger("skylap.flightlog")
 
-CSV_COLUMNS = ("t", "mode", "n", "e", "d", "vn", "ve", "vd", "p", "q", "r", "thrust",
-               "plan_duration", "compute_ms", "failsafe")
+#: t: the monotonic clock the loop runs on [s]; unix_time: the wall clock the .tlog is stamped
+#: with [s]; mode: what produced the command (``idle`` when the daemon is not streaming);
+#: vehicle_mode: the autopilot's; roll, pitch, yaw [deg]; p, q, r [rad/s] FRD and thrust
+#: (normalised) as sent; the target and the estimate local NED.
+CSV_COLUMNS = ("t", "unix_time", "mode", "vehicle_mode", "n", "e", "d", "vn", "ve", "vd", "roll", "pitch",
+               "yaw", "p", "q", "r", "thrust", "target_n", "target_e", "target_d", "plan_duration",
+               "compute_ms", "failsafe")
 QUEUE_SIZE = 20_000
 LOG_PATTERN = "skylap-*"
 

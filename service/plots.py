@@ -123,3 +123,39 @@ def plot_learning(results, mission, ilc, path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_log(columns: dict, path: str) -> None:
+    """A flight from its ``.csv`` (:func:`service.logtools.read_csv`): the top view with the
+    targets, the altitude, the speed with the daemon's modes shaded, and the commands sent."""
+    t = columns["t"] - columns["t"][0]
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8))
+    top, alt, speed, cmd = axes[0, 0], axes[0, 1], axes[1, 0], axes[1, 1]
+    top.plot(columns["e"], columns["n"], lw=1, label="estimate")
+    top.plot(columns["target_e"], columns["target_n"], "x", ms=8, color="C3", label="targets")
+    top.set_xlabel("east [m]")
+    top.set_ylabel("north [m]")
+    top.set_aspect("equal", adjustable="datalim")
+    top.legend(loc="best")
+    alt.plot(t, -columns["d"], lw=1, label="altitude")
+    alt.plot(t, -columns["target_d"], "--", lw=1, color="C3", label="target")
+    alt.set_ylabel("up [m]")
+    alt.legend(loc="best")
+    speed.plot(t, np.linalg.norm(np.column_stack([columns["vn"], columns["ve"], columns["vd"]]), axis=1), lw=1)
+    speed.set_ylabel("speed [m/s]")
+    colours = {"plan": "C0", "terminal": "C2", "track": "C4", "failsafe": "C3"}
+    mode = columns["mode"]
+    for name, colour in colours.items():
+        speed.fill_between(t, 0, 1, where=mode == name, transform=speed.get_xaxis_transform(),
+                           color=colour, alpha=0.12, lw=0, label=name)
+    speed.legend(loc="upper right", fontsize="small")
+    for key, label in (("p", "p"), ("q", "q"), ("r", "r")):
+        cmd.plot(t, columns[key], lw=0.8, label=f"{label} [rad/s]")
+    cmd.plot(t, 10 * columns["thrust"], lw=0.8, color="k", label="10 x thrust (normalised)")
+    cmd.set_ylabel("commands sent")
+    cmd.legend(loc="upper right", fontsize="small")
+    for ax in (alt, speed, cmd):
+        ax.set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -11,8 +11,8 @@ import math
 import numpy as np
 
 from protocol import monitor
-from protocol.frames import flu_to_frd, zup_to_ned
-from protocol.mavlink import mode_name
+from protocol.frames import flu_to_frd, rot_to_quat, rot_zup_to_ned, zup_to_ned
+from protocol.mavlink import euler_of, mode_name
 
 from .core import Estimate, Output
 
@@ -31,14 +31,24 @@ class Schedule:
         return True
 
 
-def csv_row(now: float, est: Estimate | None, out: Output, thrust: float, compute_s: float) -> tuple:
-    """One row of the flight log, in the order of :data:`service.flightlog.CSV_COLUMNS`."""
-    pos = zup_to_ned(est.pos) if est is not None else (math.nan,) * 3
-    vel = zup_to_ned(est.vel) if est is not None else (math.nan,) * 3
-    return (now, out.mode.value, *map(float, pos), *map(float, vel),
-            *map(float, flu_to_frd(out.command.rates)), thrust,
-            out.plan.duration if out.plan is not None else None, compute_s * 1000,
-            str(out.failsafe) if out.failsafe else None)
+def csv_row(now: float, wall: float, est: Estimate | None, out: Output | None, thrust: float | None,
+            compute_s: float | None, vehicle_mode: str | None, target) -> tuple:
+    """One row of the flight log, in the order of :data:`service.flightlog.CSV_COLUMNS`; ``out``
+    None while the daemon is not streaming (before engaging, after handing back)."""
+    nan3 = (math.nan,) * 3
+    pos = zup_to_ned(est.pos) if est is not None else nan3
+    vel = zup_to_ned(est.vel) if est is not None else nan3
+    euler = nan3
+    if est is not None and np.all(np.isfinite(est.attitude)):
+        euler = np.degrees(euler_of(rot_to_quat(rot_zup_to_ned(est.attitude))))
+    rates = flu_to_frd(out.command.rates) if out is not None else (None,) * 3
+    return (now, wall, out.mode.value if out is not None else "idle", vehicle_mode,
+            *map(float, pos), *map(float, vel), *map(float, euler),
+            *(None if r is None else float(r) for r in rates), thrust,
+            *(map(float, zup_to_ned(target)) if target is not None else (None,) * 3),
+            out.plan.duration if out is not None and out.plan is not None else None,
+            compute_s * 1000 if compute_s is not None else None,
+            str(out.failsafe) if out is not None and out.failsafe else None)
 
 
 def plan_message(plan, t: float, samples: int = 40) -> monitor.PlanMessage:

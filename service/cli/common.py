@@ -158,6 +158,9 @@ def run_service(config, body, realtime: bool = False):
             for sig in (signal.SIGINT, signal.SIGTERM):
                 loop.remove_signal_handler(sig)
             await service.stop()
+            if service.log_paths:
+                print("logs: " + " ".join(service.log_paths) + " (skylap log summary|plot F.csv)",
+                      file=sys.stderr)
 
     try:
         return asyncio.run(main())

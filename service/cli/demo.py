@@ -41,7 +41,7 @@ def run(args) -> int:
 
     print("skylap demo: starting the SITL (skylap sitl) in its own process")
     with running_sitl() as sitl:
-        summary = run_service(ServiceConfig(connect=sitl.connect, zenoh=False, log_dir=None), body)
+        summary = run_service(ServiceConfig(connect=sitl.connect, zenoh=False), body)
     if summary is None:
         return 130
     plot_flight(np.array(track), plans, args.plot)

@@ -375,3 +375,33 @@ async def test_a_thrust_at_full_the_autopilots_hover_thrust_disagrees_with_is_wa
             await service.stop()
     warned = [r.getMessage() for r in caplog.records if "MPC_THR_HOVER" in r.getMessage()]
     assert warned and "thrust_at_full = 24.53" in warned[0], warned
+
+
+def test_a_flights_logs_cover_the_landing_and_the_log_command_reads_them(sitl, tmp_path, skylap):
+    """``fly goto`` says where its logs went; the CSV has the wall clock the tlog has, the
+    target, the autopilot's mode and the attitude, and goes on after the hand-back (the landing);
+    ``skylap log summary`` and ``plot`` read them."""
+    logs = tmp_path / "logs"
+    out = skylap("fly", "goto", "1,0,-2", "--connect", sitl.connect, "--hold", "1", "--log-dir", str(logs),
+                 "--no-zenoh", timeout=90)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert f"logs: {logs}" in out.stderr
+    csv_file, tlog = next(logs.glob("skylap-*.csv")), next(logs.glob("skylap-*.tlog"))
+    summary = json.loads(skylap("log", "summary", str(csv_file), "--json").stdout)
+    modes = {s["label"] for s in summary["modes"]}
+    vehicle_modes = [s["label"] for s in summary["vehicle_modes"]]
+    assert {"plan", "terminal", "idle"} <= modes
+    assert "OFFBOARD" in vehicle_modes and vehicle_modes.index("LAND") > vehicle_modes.index("OFFBOARD")
+    assert summary["modes"][-1]["label"] == "idle"  # rows after the hand-back: the landing
+    assert summary["flight"]["final_ned"][2] > -0.3  # down on the ground
+    assert summary["loop"]["ticks"] > 100 and summary["failsafe"]["episodes"] == 0
+    with open(csv_file) as fh:
+        rows = [r for r in csv.DictReader(fh) if r["mode"] == "terminal"]
+    assert rows[0]["target_n"] == "1.0000" and rows[0]["roll"] != ""
+    flown = json.loads(skylap("log", "summary", str(tlog), "--json").stdout)
+    assert abs(float(rows[0]["unix_time"]) - time.time()) < 120 and flown["messages"]["SET_ATTITUDE_TARGET"] > 100
+    assert any("OFFBOARD" in m["mode"] for m in flown["autopilot_modes"])
+    plot = skylap("log", "plot", str(csv_file), "--out", str(tmp_path / "flight.png"))
+    assert plot.returncode == 0 and (tmp_path / "flight.png").stat().st_size > 10_000
+    bad = skylap("log", "summary", str(tmp_path / "flight.png"))
+    assert bad.returncode == 2 and "not a skylap flight log" in bad.stderr

@@ -11,7 +11,7 @@ from service.flightlog import CSV_COLUMNS, FlightLog, LogLimits
 
 
 def _row(k):
-    return (float(k), "plan", *[0.123456] * 10, None, 0.5, "")
+    return (float(k), 1.7e9 + k, "plan", "OFFBOARD", *[0.123456] * 12, 0.5, 1.0, 2.0, -3.0, None, 0.5, "")
 
 
 def test_logs_are_split_into_parts_and_the_oldest_deleted_beyond_the_budget(tmp_path):
@@ -36,7 +36,7 @@ def test_logs_are_split_into_parts_and_the_oldest_deleted_beyond_the_budget(tmp_
     with open(last) as fh:
         rows = list(csv.reader(fh))
     assert tuple(rows[0]) == CSV_COLUMNS and rows[-1][0] == "1999.0000"  # nothing lost at the end
-    assert all(open(p).readline().startswith("t,mode") for p in parts)
+    assert all(open(p).readline().startswith("t,unix_time,mode") for p in parts)
 
 
 @pytest.mark.parametrize("limits", [dict(max_part_bytes=0), dict(max_part_bytes=10, keep_bytes=5)])
