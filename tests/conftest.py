@@ -72,6 +72,13 @@ def sitl():
 
 
 @pytest.fixture
+def micro_sitl():
+    """``skylap sitl --airframe micro``, with a noisy gyro (for the identification)."""
+    with running_sitl(vehicle={"rate_noise": 0.02}, airframe="micro") as process:
+        yield Sitl(process)
+
+
+@pytest.fixture
 def key_file(tmp_path):
     """A MAVLink signing key, mode 0600, shared by the SITL and the daemon."""
     path = tmp_path / "mavlink.key"

@@ -25,6 +25,7 @@ def add_parser(sub) -> None:
     p.add_argument("--plot", type=output_file, default=None, metavar="F.png",
                    help="measured against the fitted models")
     p.add_argument("--json", action="store_true", help="last line: JSON summary")
+    p.add_argument("--no-land", action="store_true", help="hand back in HOLD instead of landing")
     p.add_argument("--fast-time", action="store_true",
                    help="fly the built-in SITL vehicle in process, no sockets (--airframe, --seed)")
     p.add_argument("--airframe", default="default", metavar="default|micro|heavy",
@@ -49,7 +50,8 @@ def run(args) -> int:
     if args.fast_time:
         excitation = _fly_fast_time(args, config, settings, say)
     else:
-        excitation = run_service(_with(config, setpoint="rates"), lambda service: _fly(service, config, settings, start, say),
+        excitation = run_service(_with(config, setpoint="rates"),
+                                 lambda service: _fly(service, config, settings, start, not args.no_land, say),
                                  args.realtime)
         if excitation is None:
             return 130
@@ -103,7 +105,7 @@ def _fly_fast_time(args, config, settings, say):
     return excitation
 
 
-async def _fly(service, config, settings, start, say):
+async def _fly(service, config, settings, start, land, say):
     import asyncio
 
     import numpy as np
@@ -133,5 +135,5 @@ async def _fly(service, config, settings, start, say):
     finally:
         service.set_controller(None)
         if service.engaged:
-            await service.hand_back("identification complete", "land")
+            await service.hand_back("identification complete", "land" if land else "hold")
     return excitation

@@ -182,18 +182,6 @@ def test_stopping_the_daemon_hands_back(sitl, tmp_path, sig):
         assert elapsed >= 0.9  # only the loss rule (COM_OF_LOSS_T = 1 s) switched it
 
 
-def test_fly_goto_cli_json_summary(sitl, tmp_path, skylap):
-    out = skylap("fly", "goto", "0,0,-3", "2,-1,-3", "--connect", sitl.connect, "--json", "--hold", "2",
-                 "--no-land", "--log-dir", str(tmp_path / "logs"), "--no-zenoh", timeout=90)
-    assert out.returncode == 0, out.stderr[-2000:]
-    summary = json.loads(out.stdout.strip().splitlines()[-1])
-    assert summary["reached"] and summary["final_pos_error_m"] < 0.1
-    assert set(summary["loop"]) == {"rate_hz", "period_jitter_p99_ms", "latency_p99_ms",
-                                    "compute_p99_ms", "ticks", "missed_deadlines"}
-    assert summary["loop"]["ticks"] > 100 and summary["first_plan_duration_s"] > 0
-    assert sitl.wait_mode((MAIN_AUTO, SUB_LOITER), 3)  # --no-land: handed back in HOLD
-
-
 def test_fly_lap_over_udp_with_the_daemon_learns(sitl, tmp_path, skylap):
     """The real daemon flies laps against the SITL process; learning messages arrive on zenoh."""
     zport = free_tcp_port()
@@ -377,14 +365,19 @@ async def test_a_thrust_at_full_the_autopilots_hover_thrust_disagrees_with_is_wa
     assert warned and "thrust_at_full = 24.53" in warned[0], warned
 
 
-def test_a_flights_logs_cover_the_landing_and_the_log_command_reads_them(sitl, tmp_path, skylap):
-    """``fly goto`` says where its logs went; the CSV has the wall clock the tlog has, the
-    target, the autopilot's mode and the attitude, and goes on after the hand-back (the landing);
-    ``skylap log summary`` and ``plot`` read them."""
+def test_fly_goto_cli_json_summary_and_its_logs_cover_the_landing(sitl, tmp_path, skylap):
+    """``fly goto --json``'s summary; it says where its logs went; the CSV has the wall clock
+    the tlog has, the target, the autopilot's mode and the attitude, and goes on after the
+    hand-back (the landing); ``skylap log summary`` and ``plot`` read them."""
     logs = tmp_path / "logs"
-    out = skylap("fly", "goto", "1,0,-2", "--connect", sitl.connect, "--hold", "1", "--log-dir", str(logs),
-                 "--no-zenoh", timeout=90)
+    out = skylap("fly", "goto", "0,0,-2", "1,-1,-2", "--connect", sitl.connect, "--json", "--hold", "1",
+                 "--log-dir", str(logs), "--no-zenoh", timeout=90)
     assert out.returncode == 0, out.stderr[-2000:]
+    flown = json.loads(out.stdout.strip().splitlines()[-1])
+    assert flown["reached"] and flown["final_pos_error_m"] < 0.1
+    assert set(flown["loop"]) == {"rate_hz", "period_jitter_p99_ms", "latency_p99_ms",
+                                  "compute_p99_ms", "ticks", "missed_deadlines"}
+    assert flown["loop"]["ticks"] > 100 and flown["first_plan_duration_s"] > 0
     assert f"logs: {logs}" in out.stderr
     csv_file, tlog = next(logs.glob("skylap-*.csv")), next(logs.glob("skylap-*.tlog"))
     summary = json.loads(skylap("log", "summary", str(csv_file), "--json").stdout)
@@ -397,10 +390,11 @@ def test_a_flights_logs_cover_the_landing_and_the_log_command_reads_them(sitl, t
     assert summary["loop"]["ticks"] > 100 and summary["failsafe"]["episodes"] == 0
     with open(csv_file) as fh:
         rows = [r for r in csv.DictReader(fh) if r["mode"] == "terminal"]
-    assert rows[0]["target_n"] == "1.0000" and rows[0]["roll"] != ""
-    flown = json.loads(skylap("log", "summary", str(tlog), "--json").stdout)
-    assert abs(float(rows[0]["unix_time"]) - time.time()) < 120 and flown["messages"]["SET_ATTITUDE_TARGET"] > 100
-    assert any("OFFBOARD" in m["mode"] for m in flown["autopilot_modes"])
+    assert rows[-1]["target_n"] == "1.0000" and rows[-1]["roll"] != ""
+    telemetry = json.loads(skylap("log", "summary", str(tlog), "--json").stdout)
+    assert abs(float(rows[0]["unix_time"]) - time.time()) < 120
+    assert telemetry["messages"]["SET_ATTITUDE_TARGET"] > 100
+    assert any("OFFBOARD" in m["mode"] for m in telemetry["autopilot_modes"])
     plot = skylap("log", "plot", str(csv_file), "--out", str(tmp_path / "flight.png"))
     assert plot.returncode == 0 and (tmp_path / "flight.png").stat().st_size > 10_000
     bad = skylap("log", "summary", str(tmp_path / "flight.png"))

@@ -6,8 +6,8 @@ import json
 
 import pytest
 
+from protocol.mavlink import MAIN_AUTO, SUB_LOITER
 from service.config import service_config
-from service.harness import running_sitl
 from sitl.airframes import PROFILES, true_parameters
 from sitl.vehicle import VehicleConfig
 
@@ -16,27 +16,24 @@ pytestmark = pytest.mark.realtime
 WELL_IDENTIFIED = ("delay", "natural_freq", "damping", "thrust_at_full", "motor_tau")
 
 
-def test_identify_over_udp_finds_the_micro_airframe(tmp_path, skylap):
+def test_identify_over_udp_finds_the_micro_airframe(micro_sitl, tmp_path, skylap):
     base, out = tmp_path / "base.toml", tmp_path / "identified.toml"
     base.write_text(f"[service]\nthrust_at_full = {PROFILES['micro'].airframe.a_max:.3f}\n")
     logs = ("--no-zenoh", "--log-dir", str(tmp_path / "logs"))
-    with running_sitl(vehicle={"rate_noise": 0.02}, airframe="micro") as sitl:
-        result = skylap("identify", "--connect", sitl.connect, "--rounds", "2", "--config", str(base),
-                        "--out", str(out), "--json", *logs, timeout=150)
-        assert result.returncode == 0, result.stderr[-3000:]
-        climb = skylap("fly", "goto", "0,0,-4", "--connect", sitl.connect, "--config", str(out),
-                       "--no-land", "--hold", "1", *logs, timeout=90)
-        assert climb.returncode == 0, climb.stderr[-3000:]
-        goto = skylap("fly", "goto", "3,0,-5", "--connect", sitl.connect, "--config", str(out),
-                      "--json", "--hold", "4", *logs, timeout=90)
-    assert goto.returncode == 0, goto.stderr[-3000:]
-    flight = json.loads(goto.stdout.strip().splitlines()[-1])
-    hold = flight["hold"]
-    assert hold["rms_speed_mps"] < 0.05 and hold["rms_rates_radps"] < 1.5, flight
-    assert flight["final_pos_error_m"] < 0.1, flight
+    result = skylap("identify", "--connect", micro_sitl.connect, "--rounds", "2", "--config", str(base),
+                    "--out", str(out), "--json", "--no-land", "--start", "0,0,-4", *logs, timeout=150)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert micro_sitl.wait_mode((MAIN_AUTO, SUB_LOITER), 3)  # --no-land: handed back in HOLD
     found = json.loads(result.stdout.strip().splitlines()[-1])["identified"]
     true = true_parameters(PROFILES["micro"].apply(VehicleConfig()))
     errors = {k: found[k]["value"] / true[k] - 1 for k in WELL_IDENTIFIED}
     assert max(abs(e) for e in errors.values()) < 0.15, errors
     config = service_config(str(out), {})
     assert config.core.thrust_lag == pytest.approx(found["motor_tau"]["value"], rel=1e-3)
+    # From the hover the identification ended in, a goto flown with what it found.
+    goto = skylap("fly", "goto", "3,0,-5", "--connect", micro_sitl.connect, "--config", str(out),
+                  "--json", "--hold", "3", "--no-land", *logs, timeout=90)
+    assert goto.returncode == 0, goto.stderr[-3000:]
+    flight = json.loads(goto.stdout.strip().splitlines()[-1])
+    assert flight["hold"]["rms_speed_mps"] < 0.05 and flight["hold"]["rms_rates_radps"] < 1.5, flight
+    assert flight["final_pos_error_m"] < 0.1, flight
