@@ -177,6 +177,8 @@ class SimVehicle:
             return Response(params=tuple(self.parameters()))
         elif kind == "PARAM_REQUEST_READ":
             return self._on_param_read(msg)
+        elif kind == "PARAM_SET":
+            return self._on_param_set(msg)
         else:
             self.count("ignored_messages")
         return Response()
@@ -251,10 +253,10 @@ class SimVehicle:
     def parameters(self) -> dict[str, tuple[float, int]]:
         """The PX4 parameters a ground station or the daemon asks for: name -> (value, type)."""
         cfg, real, integer = self.config, mavlink.MAV_PARAM_TYPE_REAL32, mavlink.MAV_PARAM_TYPE_INT32
-        return {"COM_OF_LOSS_T": (cfg.offboard_loss_timeout, real),
+        return {"COM_OF_LOSS_T": (self.commander.offboard_loss_timeout, real),
                 "COM_OBL_RC_ACT": (0, integer),  # offboard loss: position hold, as PX4's default
                 "MPC_THR_HOVER": (GRAVITY / cfg.thrust_at_full, real),
-                **{name: (gain, real) for name, gain in zip(ATTITUDE_GAIN_PARAMS, cfg.attitude_gains)},
+                **{name: (float(gain), real) for name, gain in zip(ATTITUDE_GAIN_PARAMS, self._attitude_gains)},
                 "MAV_SYS_ID": (cfg.system_id, integer),
                 "SYS_FAILURE_EN": (1, integer)}
 
@@ -266,6 +268,26 @@ class SimVehicle:
         if name not in names:
             self.count("unknown_params")
             return Response()
+        return Response(params=(name,))
+
+    def _on_param_set(self, msg) -> Response:
+        """PARAM_SET of a parameter the SITL flies by (COM_OF_LOSS_T in (0, 60] s, MC_*_P in
+        (0, 20] 1/s); like PX4, the answer is the parameter's value after the request, so a
+        refused one comes back unchanged (and is logged)."""
+        name, value = param_name(msg), float(msg.param_value)
+        if name not in self.parameters():
+            self.count("unknown_params")
+            return Response()
+        ok = math.isfinite(value)
+        if name == "COM_OF_LOSS_T" and ok and 0 < value <= 60:
+            self.commander.offboard_loss_timeout = value
+        elif name in ATTITUDE_GAIN_PARAMS and ok and 0 < value <= 20:
+            self._attitude_gains[ATTITUDE_GAIN_PARAMS.index(name)] = value
+        else:
+            self.count("params_refused")
+            log.warning("PARAM_SET %s = %s refused (read-only or out of range)", name, value)
+            return Response(params=(name,))
+        log.info("parameter %s set to %g", name, value)
         return Response(params=(name,))
 
     def _restart_stream(self, msg_id: int) -> int:

@@ -238,3 +238,28 @@ def test_parameters_home_and_sensor_health_like_px4(sitl):
     command(conn, mavlink.MAV_CMD_INJECT_FAILURE, mavlink.FAILURE_UNIT_SENSOR_GPS, mavlink.FAILURE_TYPE_OFF)
     time.sleep(0.3)
     assert not latest(conn, "SYS_STATUS", timeout=2).onboard_control_sensors_health & gps
+
+
+def _param(conn, name, timeout=2.0):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+        if msg is not None and msg.param_id == name:
+            return msg.param_value
+    return None
+
+
+def test_a_ground_station_sets_the_parameters_the_sitl_flies_by(sitl):
+    """Issue 15: PARAM_SET of COM_OF_LOSS_T and MC_ROLL_P is flown and read back; a read-only or
+    out-of-range one is answered with the value it still has."""
+    vehicle, conn = sitl
+    conn.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 0.5, mavlink.MAV_PARAM_TYPE_REAL32)
+    assert _param(conn, "COM_OF_LOSS_T") == pytest.approx(0.5)
+    assert vehicle.commander.offboard_loss_timeout == pytest.approx(0.5)
+    conn.mav.param_set_send(1, 1, b"MC_ROLL_P", 5.0, mavlink.MAV_PARAM_TYPE_REAL32)
+    assert _param(conn, "MC_ROLL_P") == pytest.approx(5.0)
+    conn.mav.param_set_send(1, 1, b"MPC_THR_HOVER", 0.9, mavlink.MAV_PARAM_TYPE_REAL32)
+    assert _param(conn, "MPC_THR_HOVER") == pytest.approx(HOVER, rel=1e-6)
+    conn.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", -1.0, mavlink.MAV_PARAM_TYPE_REAL32)
+    assert _param(conn, "COM_OF_LOSS_T") == pytest.approx(0.5)
+    assert vehicle.stats["params_refused"] == 2
