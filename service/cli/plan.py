@@ -34,7 +34,13 @@ def fraction(name: str):
 
 def add_parser(sub) -> None:
     p = sub.add_parser("plan", help="plan one maneuver (Paper II)")
-    p.add_argument("--to", required=True, help="target N,E,D [m]")
+    p.add_argument("--to", default=None, help="target N,E,D [m] (or --intercept)")
+    p.add_argument("--intercept", default=None, metavar="N,E,D",
+                   help="pass this point at --at seconds, then rest as soon as possible (Paper III)")
+    p.add_argument("--at", type=positive("--at"), default=None, help="[s] the interception time")
+    p.add_argument("--space-min", default=None, metavar="N,E,D",
+                   help="with --intercept: the box the whole maneuver stays in, lower corner")
+    p.add_argument("--space-max", default=None, metavar="N,E,D", help="... and upper corner")
     p.add_argument("--from", dest="start", default="0,0,0", help="initial position N,E,D [m]")
     p.add_argument("--vel", default="0,0,0", help="initial velocity N,E,D [m/s]")
     p.add_argument("--acc", default="0,0,0",
@@ -63,6 +69,30 @@ def add_parser(sub) -> None:
                    help="also output samples every DT seconds")
     p.add_argument("--plot", type=output_file, default=None, help="write a plot of the plan to this PNG")
     p.add_argument("--json", action="store_true", help="last stdout line: one JSON object")
+
+
+def _intercept_from_args(args):
+    from service.planning.decoupling import VehicleLimits
+    from service.planning.intercept import InterceptionError, SpaceLimits, plan_interception
+
+    if args.at is None:
+        raise CliError("--intercept needs --at T (seconds from now)")
+    if (args.space_min is None) != (args.space_max is None):
+        raise CliError("give both --space-min and --space-max, or neither")
+    space = None
+    if args.space_min is not None:
+        lo, hi = parse_vector(args.space_min, "--space-min"), parse_vector(args.space_max, "--space-max")
+        corners = np.sort(np.stack([ned_to_zup(lo), ned_to_zup(hi)]), axis=0)
+        if not np.all(lo < hi):
+            raise CliError(f"--space-min {args.space_min} must be below --space-max {args.space_max} on every axis")
+        space = SpaceLimits(corners[0], corners[1])
+    limits = VehicleLimits(a_min=args.a_min, a_max=args.a_max, omega_xy_max=args.omega_max)
+    try:
+        return plan_interception(limits, ned_to_zup(parse_vector(args.start, "--from")),
+                                 ned_to_zup(parse_vector(args.vel, "--vel")), ned_to_zup(parse_vector(args.acc, "--acc")),
+                                 ned_to_zup(parse_vector(args.intercept, "--intercept")), args.at, space)
+    except InterceptionError as exc:
+        raise CliError(f"--intercept {args.intercept} --at {args.at:g}: {exc}") from None
 
 
 def _plan_from_args(args):
@@ -121,12 +151,31 @@ def plan_summary(plan, samples_dt: float | None = None) -> dict:
 
 
 def run(args) -> int:
-    plan = _plan_from_args(args)
+    if (args.to is None) == (args.intercept is None):
+        raise CliError("give --to N,E,D, or --intercept N,E,D --at T")
+    interception = None
+    if args.intercept is not None:
+        interception = _intercept_from_args(args)
+        plan = interception.plan
+    else:
+        plan = _plan_from_args(args)
     summary = plan_summary(plan, args.samples)
+    if interception is not None:
+        summary.update({"intercept_time": interception.t_hat, "intercept_error_m": interception.intercept_error,
+                        "time_to_rest_s": interception.time_to_rest, "c_x": interception.c_x,
+                        "c_z": interception.c_z, "intercept_ned": zup_to_ned(interception.q_hat).tolist(),
+                        "rest_ned": zup_to_ned(plan.target).tolist(),
+                        "axis_cases": [c.name.lower() for c in interception.cases],
+                        "compute_us": interception.compute_s * 1e6})
     if args.plot:
         from service.plots import plot_plan
         plot_plan(plan, args.plot)
     if not args.json:
+        if interception is not None:
+            print(f"passes {summary['intercept_ned']} at {interception.t_hat:.3f} s (miss "
+                  f"{interception.intercept_error:.1e} m), at rest at {np.round(summary['rest_ned'], 3).tolist()} "
+                  f"after {interception.time_to_rest:.3f} s; c_x {interception.c_x:.3f} c_z {interception.c_z:.3f}; "
+                  f"axes {', '.join(summary['axis_cases'])}")
         print(f"duration {summary['duration']:.4f} s  feasible {summary['feasible']}  "
               f"alpha_x {plan.params.alpha_x:.4f} alpha_z {plan.params.alpha_z:.4f} "
               f"zdd_min {plan.params.zdd_min:.3f}  frame yaw {summary['frame_yaw_deg']:.1f} deg")

@@ -149,3 +149,17 @@ def test_version_and_help_for_every_option_with_its_default(capsys):
     assert missing == []
     assert _main("plan", "--help") == 0
     assert "(default: 20.0)" in capsys.readouterr().out  # --a-max
+
+
+def test_plan_intercept_json_contract_and_an_unreachable_point(capsys):
+    """Issue 13: the plan contract plus the interception's fields; an unreachable point is one
+    line that says how far beyond reach it is."""
+    assert _main("plan", "--intercept", "3,0,-1", "--at", "1.0", "--from", "0,0,0", "--json") == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["intercept_time"] == 1.0 and out["intercept_error_m"] < 1e-3 and out["feasible"]
+    assert out["time_to_rest_s"] == pytest.approx(out["duration"]) and out["time_to_rest_s"] > 1.0
+    assert 0 < out["c_x"] <= 1 and 0 < out["c_z"] <= 1 and len(out["axis_cases"]) == 3
+    assert _main("plan", "--intercept", "30,0,-1", "--at", "0.5") == 2
+    assert "m beyond the reachable set along x" in capsys.readouterr().err
+    assert _main("plan", "--intercept", "3,0,-1") == 2
+    assert "--at" in capsys.readouterr().err
