@@ -65,7 +65,7 @@ def one_axis(cases: int, rng) -> None:
 
 def three_axes(plans: int, rng) -> None:
     limits = VehicleLimits()
-    times, verified, unreachable, errors = [], 0, 0, []
+    times, verified, unreachable, errors, refused = [], 0, 0, [], []
     plan_interception(limits, np.zeros(3), np.zeros(3), np.zeros(3), np.array([1.0, 0, 0]), 1.0)  # compile
     for _ in range(plans):
         q = rng.uniform([-6, -6, -3], [6, 6, 3])
@@ -75,16 +75,17 @@ def three_axes(plans: int, rng) -> None:
             found = plan_interception(limits, np.zeros(3), np.zeros(3), np.zeros(3), q, t_hat)
         except InterceptionError:
             unreachable += 1
-            times.append(time.perf_counter() - started)
+            refused.append(time.perf_counter() - started)
             continue
         times.append(time.perf_counter() - started)
         verified += verify(found.plan).feasible
         errors.append(found.intercept_error)
-    t = np.array(times) * 1000
+    t, r = np.array(times) * 1000, np.array(refused) * 1000
     print(f"3-D from hover, {plans} random points within 6 m (N, E) and 3 m (up) at t̂ 0.5-2.5 s: {plans - unreachable} "
-          f"intercepted, {unreachable} unreachable; verifier passed {verified} of {plans - unreachable}; "
-          f"worst miss at t̂ {max(errors):.1e} m; compute median {np.median(t):.1f} ms, "
-          f"p99 {np.percentile(t, 99):.1f} ms (a 100 Hz tick has 10 ms)")
+          f"intercepted, {unreachable} refused (unreachable); verifier passed {verified} of {plans - unreachable}; "
+          f"worst miss at t̂ {max(errors):.1e} m; compute of an interception median {np.median(t):.1f} ms, "
+          f"p99 {np.percentile(t, 99):.1f} ms, of a refusal median {np.median(r):.1f} ms, p99 "
+          f"{np.percentile(r, 99):.1f} ms (a 100 Hz tick has 10 ms)")
 
 
 def main() -> None:

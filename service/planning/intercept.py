@@ -18,7 +18,8 @@ Three cases, named as :class:`Case`:
 Three axes (Sec. 5.3): each axis gets the acceleration bounds of Paper II's decoupling,
 Eqs. (32)-(34), from (alpha_x, alpha_z, zdd_min), and the jerk bound that follows from zdd_min.
 Paper III leaves the choice of the effort distribution open; here it minimises the time to rest
-after the interception (the latest axis), over a grid of the three parameters, subject to every
+after the interception (the latest axis), over the three parameters (a grid, refined coarse to
+fine around its best point: :class:`InterceptSettings`), subject to every
 axis intercepting and staying within the space limits (Sec. 5.2: the extremes of a
 piecewise-cubic position are at its velocity's zeros). Paper III's c_z and c_x are
 c_z = (g + alpha_z (a_max - g)) / a_max and c_x = alpha_x.
@@ -269,8 +270,13 @@ class InterceptionError(ValueError):
 
 @dataclass(frozen=True)
 class InterceptSettings:
-    zdd_steps: int = 12  #: zdd_min grid over [a_min - g, 0)
-    alpha_steps: int = 12  #: alpha_x and alpha_z grids over (0, 1)
+    """The search over (alpha_x, alpha_z, zdd_min): a grid of ``steps`` cell centres per
+    parameter, then ``levels - 1`` times again within one cell of the best point (coarse to
+    fine); where the first grid finds nothing, a ``fallback_steps`` grid decides."""
+
+    steps: int = 6
+    levels: int = 3
+    fallback_steps: int = 12
     jerk_bound: JerkBound = JerkBound.TIGHT
     frame_yaw: float = 0.0  #: [rad] of the decoupling frame about the vertical
 
@@ -308,30 +314,26 @@ def plan_interception(limits: VehicleLimits, pos, vel, acc, q_hat, t_hat: float,
         if yaw != 0.0:
             raise InterceptionError("space limits need the decoupling frame aligned with the world (yaw 0)")
         low, high = space.lower - origin, space.upper - origin
-    lo_z, _ = limits.zdd_min_range
-    zdd_grid = lo_z + (np.arange(settings.zdd_steps) + 0.5) / settings.zdd_steps * (-lo_z)
-    alphas = (np.arange(settings.alpha_steps) + 0.5) / settings.alpha_steps
-    divisor = math.sqrt(12.0) if JerkBound(settings.jerk_bound) is JerkBound.PAPER else math.sqrt(3.0)
-    params, best = np.empty(3), np.empty(1)
-    _search(limits.a_max, limits.g, limits.omega_xy_max, divisor, zdd_grid, alphas, alphas, rel, v, a,
-            t_hat, q, low, high, params, best)
-    if not np.isfinite(best[0]):
-        if space is not None:
-            _search(limits.a_max, limits.g, limits.omega_xy_max, divisor, zdd_grid, alphas, alphas, rel, v, a,
-                    t_hat, q, np.full(3, -np.inf), np.full(3, np.inf), params, best)
-            if np.isfinite(best[0]):
-                raise InterceptionError(f"q̂ can be passed at t̂ = {t_hat:.3f} s, but every interception "
-                                        "searched leaves the space limits before it comes to rest")
-        raise InterceptionError(_why_not(limits, v, a, q, t_hat, settings))
+    def search(low, high):
+        return _coarse_to_fine(limits, settings, rel, v, a, t_hat, q, low, high)
+
+    beyond = _beyond_reach(limits, v, a, q, t_hat, settings)
+    if beyond:
+        raise InterceptionError(f"q̂ is unreachable at t̂ = {t_hat:.3f} s: " + ", ".join(beyond))
+    # The fastest interception anywhere; within the space limits it is also the fastest there.
+    params, best = search(np.full(3, -np.inf), np.full(3, np.inf))
+    if not math.isfinite(best):
+        raise InterceptionError(f"no effort distribution intercepts q̂ at t̂ = {t_hat:.3f} s: each axis "
+                                "alone could reach it, not all three at once")
+    jerk, table, durations, jerks, rests, cases = _axes(limits, settings, params, rel, v, a, t_hat, q)
+    if space is not None and not all(_within(rel[i], v[i], a[i], durations[i], jerks[i], low[i], high[i])
+                                     for i in range(3)):
+        params, best = search(low, high)
+        if not math.isfinite(best):
+            raise InterceptionError(f"q̂ can be passed at t̂ = {t_hat:.3f} s, but every interception "
+                                    "searched leaves the space limits before it comes to rest")
+        jerk, table, durations, jerks, rests, cases = _axes(limits, settings, params, rel, v, a, t_hat, q)
     alpha_x, alpha_z, zdd_min = params
-    jerk = jerk_limit(limits, zdd_min, settings.jerk_bound)
-    table = np.empty((3, 6))
-    axis_bound_table(limits.a_max, limits.g, alpha_x, alpha_z, zdd_min, a, np.full(3, jerk), table)
-    durations, jerks, rests, cases = np.zeros((3, 7)), np.zeros((3, 7)), np.zeros(3), []
-    for i in range(3):
-        case, _, rest = _intercept_axis(rel[i], v[i], a[i], jerk, *table[i], t_hat, q[i], durations[i], jerks[i])
-        cases.append(Case(case))
-        rests[i] = q[i] if case == Case.WAIT else rest
     target_frame = rests
     c, s = math.cos(yaw), math.sin(yaw)
     target = origin + np.array([c * target_frame[0] - s * target_frame[1],
@@ -346,16 +348,65 @@ def plan_interception(limits: VehicleLimits, pos, vel, acc, q_hat, t_hat: float,
                         float(alpha_x), float(c_z), time.perf_counter() - started)
 
 
-def _why_not(limits, vel, acc, q, t_hat, settings) -> str:
-    """Why no interception was found: how far q̂ lies beyond the reachable set at t̂ along an
-    axis, that set taken as wide as any effort distribution of the search makes it."""
+def _axes(limits, settings, params, rel, v, a, t_hat, q):
+    """The three axes' interceptions for (alpha_x, alpha_z, zdd_min) = ``params``."""
+    alpha_x, alpha_z, zdd_min = params
+    jerk = jerk_limit(limits, zdd_min, settings.jerk_bound)
+    table = np.empty((3, 6))
+    axis_bound_table(limits.a_max, limits.g, alpha_x, alpha_z, zdd_min, a, np.full(3, jerk), table)
+    durations, jerks, rests, cases = np.zeros((3, 7)), np.zeros((3, 7)), np.zeros(3), []
+    for i in range(3):
+        case, _, rest = _intercept_axis(rel[i], v[i], a[i], jerk, *table[i], t_hat, q[i], durations[i], jerks[i])
+        cases.append(Case(case))
+        rests[i] = q[i] if case == Case.WAIT else rest
+    return jerk, table, durations, jerks, rests, cases
+
+
+def _cell_centres(low: float, high: float, steps: int) -> np.ndarray:
+    return low + (np.arange(steps) + 0.5) / steps * (high - low)
+
+
+def _coarse_to_fine(limits, settings, rel, v, a, t_hat, q, low, high) -> tuple[np.ndarray, float]:
+    """The best (alpha_x, alpha_z, zdd_min) and its time to rest (inf: none found)."""
+    divisor = math.sqrt(12.0) if JerkBound(settings.jerk_bound) is JerkBound.PAPER else math.sqrt(3.0)
+    lo_z, _ = limits.zdd_min_range
+    box = np.array([[0.0, 1.0], [0.0, 1.0], [lo_z, 0.0]])  #: alpha_x, alpha_z, zdd_min
+    params, best = np.empty(3), np.empty(1)
+
+    def run(steps):
+        grids = [_cell_centres(lo, hi, steps) for lo, hi in box]
+        _search(limits.a_max, limits.g, limits.omega_xy_max, divisor, grids[2], grids[1], grids[0], rel, v, a,
+                t_hat, q, low, high, params, best)
+        return float(best[0])
+
+    found = run(settings.steps)
+    if not math.isfinite(found):
+        found = run(settings.fallback_steps)
+        return params.copy(), found
+    for _ in range(settings.levels - 1):
+        cell = (box[:, 1] - box[:, 0]) / settings.steps
+        centre = params.copy()
+        limits_box = np.array([[0.0, 1.0], [0.0, 1.0], [lo_z, 0.0]])
+        box = np.column_stack([np.maximum(centre - cell, limits_box[:, 0]),
+                               np.minimum(centre + cell, limits_box[:, 1])])
+        kept = params.copy()
+        if not math.isfinite(run(settings.steps)) or best[0] > found:
+            params[:] = kept  # the finer grid missed the coarse point: keep it
+            best[0] = found
+        found = float(best[0])
+    return params.copy(), found
+
+
+def _beyond_reach(limits, vel, acc, q, t_hat, settings) -> list[str]:
+    """How far q̂ lies beyond the reachable set at t̂ along each axis, that set taken as wide as
+    any effort distribution of the search makes it (empty: within reach on every axis)."""
     from .axis import AccelBound
 
     lo_z, _ = limits.zdd_min_range
     beyond = []
     for i, name in enumerate(("x", "y", "z")):
         widest = [np.inf, -np.inf]
-        for zdd in lo_z + (np.arange(settings.zdd_steps) + 0.5) / settings.zdd_steps * (-lo_z):
+        for zdd in _cell_centres(lo_z, 0.0, settings.fallback_steps):
             jerk = jerk_limit(limits, zdd, settings.jerk_bound)
             table = np.empty((3, 6))
             alpha_x = 0.999 if i == 0 else 0.001
@@ -369,7 +420,4 @@ def _why_not(limits, vel, acc, q, t_hat, settings) -> str:
             beyond.append(f"{q[i] - widest[1]:.2f} m beyond the reachable set along {name}")
         elif q[i] < widest[0]:
             beyond.append(f"{widest[0] - q[i]:.2f} m beyond the reachable set along -{name}")
-    if beyond:
-        return f"q̂ is unreachable at t̂ = {t_hat:.3f} s: " + ", ".join(beyond)
-    return (f"no effort distribution intercepts q̂ at t̂ = {t_hat:.3f} s: each axis alone could "
-            "reach it, not all three at once")
+    return beyond

@@ -92,18 +92,18 @@ def test_bad_requests_are_clear_errors(q_hat, t_hat, word):
 
 
 def test_the_space_limits_hold_over_the_whole_maneuver():
-    """Passing 3 m north at 0.9 s overshoots to 3.44 m while braking (Sec. 5.2: the extremes
-    are checked): a wall at 3.5 m is kept, one at 3.3 m makes the request a clear error."""
+    """Passing 3 m north at 0.9 s overshoots to 3.38 m while braking (Sec. 5.2: the extremes
+    are checked): a wall at 3.4 m is kept, one at 3.3 m makes the request a clear error."""
     q = np.array([3.0, 0.0, 0.0])
     free = plan_interception(LIMITS, *HOVER, q, 0.9)
     t = np.linspace(0.0, free.time_to_rest, 2000)
-    assert free.plan.sample(t)[0][:, 0].max() > 3.4
+    assert free.plan.sample(t)[0][:, 0].max() > 3.3
 
     def wall(north):
         return SpaceLimits(np.array([-10.0, -10.0, -10.0]), np.array([north, 10.0, 10.0]))
 
-    kept = plan_interception(LIMITS, *HOVER, q, 0.9, wall(3.5))
+    kept = plan_interception(LIMITS, *HOVER, q, 0.9, wall(3.4))
     t = np.linspace(0.0, kept.time_to_rest, 2000)
-    assert kept.plan.sample(t)[0][:, 0].max() <= 3.5 and kept.intercept_error < 1e-3
+    assert kept.plan.sample(t)[0][:, 0].max() <= 3.4 and kept.intercept_error < 1e-3
     with pytest.raises(InterceptionError, match="leaves the space limits"):
         plan_interception(LIMITS, *HOVER, q, 0.9, wall(3.3))
