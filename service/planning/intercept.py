@@ -107,12 +107,28 @@ def _intercept_axis(p0, v0, a0, J, lo0, loB, Tl, hi0, hiB, Th, t_hat, q_hat, dur
         else:
             sp, sv, sa, sq = -p0, -v0, -a0, -q_hat
             l0, lB, lT, h0, hB, hT = -hi0, -hiB, Th, -lo0, -loB, Tl
-        # g(s) = position at t̂ - q̂ over the switch times s in [0, t̂], where the profile is valid.
+        # g(s) = position at t̂ - q̂ over the switch times s in [0, t̂], where the profile is valid
+        # (it can stop: valid from some s on, since rising longer only adds natural velocity).
         prev_s, prev_g, prev_ok = 0.0, 0.0, False
         for i in range(SCAN + 1):
             s = t_hat * i / SCAN
             _, ok = _profile_for_switch(sp, sv, sa, J, l0, lB, lT, h0, hB, hT, s, trial_d, trial_j)
             g = _position_at(sp, sv, sa, trial_d, trial_j, t_hat) - sq
+            if ok and not prev_ok and i > 0:
+                # Validity begins inside (prev_s, s]: bracket from where it begins.
+                a_s, b_s = prev_s, s
+                for _ in range(60):
+                    mid = 0.5 * (a_s + b_s)
+                    _, mid_ok = _profile_for_switch(sp, sv, sa, J, l0, lB, lT, h0, hB, hT, mid, trial_d, trial_j)
+                    if mid_ok:
+                        b_s = mid
+                    else:
+                        a_s = mid
+                _profile_for_switch(sp, sv, sa, J, l0, lB, lT, h0, hB, hT, b_s, trial_d, trial_j)
+                prev_s, prev_ok = b_s, True
+                prev_g = _position_at(sp, sv, sa, trial_d, trial_j, t_hat) - sq
+            if abs(g) <= RTOL * scale and ok:
+                prev_g = -g if g != 0.0 else -1.0  # a root on the scan point itself
             if ok and prev_ok and (g == 0.0 or (g > 0.0) != (prev_g > 0.0)):
                 lo, hi, g_lo = prev_s, s, prev_g
                 for _ in range(100):  # bisection: g is continuous, the bracket tight in ~50

@@ -107,3 +107,15 @@ def test_the_space_limits_hold_over_the_whole_maneuver():
     assert kept.plan.sample(t)[0][:, 0].max() <= 3.4 and kept.intercept_error < 1e-3
     with pytest.raises(InterceptionError, match="leaves the space limits"):
         plan_interception(LIMITS, *HOVER, q, 0.9, wall(3.3))
+
+
+def test_every_point_in_reach_is_intercepted():
+    """2,000 random 1-D cases, the point anywhere in the exact reachable interval: never refused.
+    (31 of 20,000 were, before the scan bracketed from where the to-rest profiles become valid.)"""
+    rng = np.random.default_rng(5)
+    for _ in range(2000):
+        p0, v0, a0, t_hat, q_hat = _case(rng)
+        found = intercept_axis(p0, v0, a0, JERK, AccelBound.constant(LOWER), AccelBound.constant(UPPER), t_hat, q_hat)
+        assert found.case is not Case.UNREACHABLE, (p0, v0, a0, t_hat, q_hat)
+        if found.case is Case.PASS:
+            assert found.time_to_rest >= t_hat
