@@ -37,7 +37,8 @@ def project(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: 
     and its thrust from its send time + ``thrust_lag``, each until the next command's do. Exact
     rotation per step, the thrust direction taken at each step's midpoint. Returns the position,
     velocity and attitude at ``end``, the attitude at ``checkpoint`` (clipped into [start, end])
-    and the thrust in force at ``end`` (the earliest command's while none is yet). Until both paths have a command in force the vehicle is taken to be at rest."""
+    and the thrust in force at ``end`` (the earliest command's while none is yet). Until both
+    paths have a command in force the vehicle is taken to be at rest."""
     n = history.shape[0]
     kr = np.searchsorted(history[:, 0], start - rate_lag, side="right") - 1  # rates in force
     kt = np.searchsorted(history[:, 0], start - thrust_lag, side="right") - 1  # thrust in force

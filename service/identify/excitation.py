@@ -150,9 +150,7 @@ class Recording:
         return np.clip(self.commands[:, 4] / self.thrust_at_full, 0.0, 1.0)
 
     def add_sample(self, est: Estimate) -> None:
-        if est.rates is None:
-            raise ValueError("the autopilot sends no body rates (ATTITUDE_QUATERNION or ODOMETRY "
-                             "rollspeed/pitchspeed/yawspeed): the rate loop cannot be identified")
+        """A new estimate (one with body rates); repeats of the last one are skipped."""
         if self.sample_rows and est.time <= self.sample_rows[-1][0]:
             return
         self.sample_rows.append((est.time, *est.pos, *est.vel, *est.attitude[:, 2], *est.rates))
@@ -192,7 +190,12 @@ class Excitation:
             if self._start is None:
                 self._start = estimate.pos.copy()
                 self.core.set_target(self._start)
-            self.recording.add_sample(estimate)
+            if estimate.rates is None and not self.done:
+                self.aborted = ("the autopilot sends no body rates (ATTITUDE_QUATERNION or ODOMETRY "
+                                "rollspeed/pitchspeed/yawspeed): the rate loop cannot be identified")
+                self.done = True
+            if not self.done:
+                self.recording.add_sample(estimate)
             off = float(np.linalg.norm(estimate.pos - self._start))
             if off > 2 * s.box:
                 self.aborted = f"{off:.1f} m from the start, beyond twice the {s.box} m box"
@@ -200,6 +203,7 @@ class Excitation:
                 return self._record(t, self.core.failsafe_output(Failsafe(FailsafeReason.OUT_OF_BOX,
                                                                           self.aborted)))
             if self._experiment is not None and off > s.box:
+                self._tilted = self._experiment.phase is Phase.TILT_COAST
                 self._enter(Phase.RECOVER, t)
         out = self._open_loop(estimate, t)
         if not self.done:

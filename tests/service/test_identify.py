@@ -143,9 +143,10 @@ def test_cli_rejects_a_bad_airframe_and_an_unwritable_output(tmp_path, capsys):
     assert "--out" in capsys.readouterr().err
 
 
-def test_no_body_rates_is_a_clear_error():
-    excitation = Excitation(FlightCore(_core_config("default")), 20.0)
+def test_no_body_rates_stops_the_flight_with_a_clear_reason():
     from service.core import Estimate
 
-    with pytest.raises(ValueError, match="body rates"):
-        excitation.step(Estimate(0.0, np.zeros(3), np.zeros(3), np.eye(3)), 0.0)
+    excitation = Excitation(FlightCore(_core_config("default")), 20.0)
+    out = excitation.step(Estimate(0.0, np.array([0.0, 0.0, 5.0]), np.zeros(3), np.eye(3)), 0.0)
+    assert excitation.done and "no body rates" in excitation.aborted
+    assert out.mode.value != "track"  # the core holds; no experiment is flown
