@@ -1,0 +1,65 @@
+"""The ``skylap`` command. User-facing positions are local NED metres, like every MAVLink tool.
+
+One module per subcommand, each with ``add_parser(subparsers)`` and ``run(args) -> exit status``.
+A bad value or configuration exits with status 2 and one line that names it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Sequence
+
+from . import demo, goto, identify, lap, log, monitor, plan, serve, sitl
+from .common import join_negative_values
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="skylap", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"skylap {_version()}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for module in (plan, sitl, serve, identify, log):
+        module.add_parser(sub)
+    fly = sub.add_parser("fly", help="fly a mission and report")
+    flights = fly.add_subparsers(dest="flight", required=True)
+    goto.add_parser(flights)
+    lap.add_parser(flights)
+    monitor.add_parser(sub)
+    demo.add_parser(sub)
+    for subparser in _subparsers(parser):
+        subparser.formatter_class = argparse.ArgumentDefaultsHelpFormatter
+    return parser
+
+
+def _subparsers(parser: argparse.ArgumentParser):
+    """Every subcommand's parser, depth first."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                yield child
+                yield from _subparsers(child)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("skylap")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = join_negative_values(list(sys.argv[1:] if argv is None else argv))
+    argv, waypoints = goto.split_waypoints(argv)
+    args = build_parser().parse_args(argv)
+    if waypoints:
+        args.waypoints = list(args.waypoints) + waypoints
+    command = {"fly": goto if getattr(args, "flight", None) == "goto" else lap}.get(args.command) \
+        or {"plan": plan, "sitl": sitl, "serve": serve, "monitor": monitor, "demo": demo,
+            "identify": identify, "log": log}[args.command]
+    try:
+        return command.run(args)
+    except ValueError as exc:  # CliError and ConfigError included
+        print(f"skylap {args.command}: error: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,117 @@
+"""Compiled kernels of the replanning feedback law (:mod:`service.core`): the projection over
+the latency and lags, the look-ahead command and the terminal controller.
+
+Frames are the planning frames: z-up world, FLU body, R body -> world. Each is one compiled call
+per tick, so the tick has no per-step Python objects on its hot path.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..planning.plan import sample_world
+from .position import heading_rate
+
+
+@njit(cache=True)
+def _rotation(wx: float, wy: float, wz: float, dt: float) -> np.ndarray:
+    """exp(hat(w) dt): the body-frame rotation over dt at constant body rates (Rodrigues)."""
+    norm = math.sqrt(wx * wx + wy * wy + wz * wz)
+    angle = norm * dt
+    if angle < 1e-12:
+        return np.eye(3)
+    kx, ky, kz = wx / norm, wy / norm, wz / norm
+    K = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
+
+
+@njit(cache=True)
+def project(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: float,
+            checkpoint: float, history: np.ndarray, rate_lag: float, thrust_lag: float,
+            step: float, g: float):
+    """The projection of :meth:`service.core.FlightCore._project`: ``history`` rows are (send
+    time, wx, wy, wz, thrust), ascending; a command's rates act from its send time + ``rate_lag``
+    and its thrust from its send time + ``thrust_lag``, each until the next command's do. Exact
+    rotation per step, the thrust direction taken at each step's midpoint. Returns the position,
+    velocity and attitude at ``end``, the attitude at ``checkpoint`` (clipped into [start, end])
+    and the thrust in force at ``end`` (the earliest command's while none is yet). Until both
+    paths have a command in force the vehicle is taken to be at rest."""
+    n = history.shape[0]
+    kr = np.searchsorted(history[:, 0], start - rate_lag, side="right") - 1  # rates in force
+    kt = np.searchsorted(history[:, 0], start - thrust_lag, side="right") - 1  # thrust in force
+    checkpoint = min(max(checkpoint, start), end)
+    R_checkpoint = R
+    u = start
+    while u < end - 1e-12:
+        piece_end = end
+        if kr + 1 < n:
+            piece_end = min(piece_end, history[kr + 1, 0] + rate_lag)
+        if kt + 1 < n:
+            piece_end = min(piece_end, history[kt + 1, 0] + thrust_lag)
+        if u < checkpoint:
+            piece_end = min(piece_end, checkpoint)
+        if kr >= 0 and kt >= 0 and piece_end > u:
+            wx, wy, wz, thrust = history[kr, 1], history[kr, 2], history[kr, 3], history[kt, 4]
+            steps = max(1, int(math.ceil((piece_end - u) / step)))
+            h = (piece_end - u) / steps
+            half, full = _rotation(wx, wy, wz, h / 2), _rotation(wx, wy, wz, h)
+            for _ in range(steps):
+                acc = (R @ half)[:, 2] * thrust  # at the step's midpoint
+                acc[2] -= g
+                pos = pos + vel * h + 0.5 * acc * h * h
+                vel = vel + acc * h
+                R = R @ full
+        u = piece_end
+        if u == checkpoint:
+            R_checkpoint = R
+        while kr + 1 < n and history[kr + 1, 0] + rate_lag <= u + 1e-12:
+            kr += 1
+        while kt + 1 < n and history[kt + 1, 0] + thrust_lag <= u + 1e-12:
+            kt += 1
+    while kt + 1 < n and history[kt + 1, 0] + thrust_lag <= end + 1e-12:
+        kt += 1
+    thrust_at_end = history[max(kt, 0), 4] if n > 0 else g
+    return pos, vel, R, R_checkpoint, thrust_at_end
+
+
+@njit(cache=True)
+def turn(z: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector z onto ``direction``, as a world rotation vector."""
+    axis = np.array([z[1] * direction[2] - z[2] * direction[1], z[2] * direction[0] - z[0] * direction[2],
+                     z[0] * direction[1] - z[1] * direction[0]])
+    s, c = math.sqrt(axis @ axis), z[0] * direction[0] + z[1] * direction[1] + z[2] * direction[2]
+    return np.zeros(3) if s < 1e-12 else axis / s * math.atan2(s, c)
+
+
+@njit(cache=True)
+def look_ahead_command(R, acc_mid, acc_end, g, horizon, heading_gain, heading):
+    """The look-ahead command: the thrust at ``acc_mid`` (the plan's at the middle of the
+    horizon over which the command's thrust acts), and body rates that turn the thrust axis onto
+    the thrust direction at the horizon's end within the horizon (FLU, and mass-normalised
+    thrust); wz holds the heading."""
+    f_mid, f_end = acc_mid.copy(), acc_end.copy()
+    f_mid[2] += g
+    f_end[2] += g
+    rates = R.T @ turn(R[:, 2], f_end / math.sqrt(f_end @ f_end)) / horizon
+    rates[2] = heading_rate(heading_gain, heading, R)
+    return rates, math.sqrt(f_mid @ f_mid)
+
+
+@njit(cache=True)
+def terminal_command(pos, vel, R, initial, durations, jerks, frame_yaw, target, duration, tau, dt,
+                     integral, gains, g, horizon, thrust_at, heading_gain, heading):
+    """The terminal controller: PID on the projected state around the frozen plan at ``tau``
+    (rest at its end), the plan's acceleration over the horizon as feed-forward (the thrust's
+    ``thrust_at`` into it), then the look-ahead command. ``integral`` is updated in place;
+    ``gains`` = (natural frequency, damping, integral gain, integral limit)."""
+    wn, zeta, ki, limit = gains[0], gains[1], gains[2], gains[3]
+    times = np.minimum(np.maximum(np.array([tau, tau + thrust_at, tau + horizon]), 0.0), duration)
+    ref = sample_world(initial, durations, jerks, frame_yaw, target, times)
+    err, verr = pos - ref[0, 0], vel - ref[1, 0]
+    integral[:] = np.minimum(np.maximum(integral + ki * err * dt, -limit), limit)
+    feedback = -wn * wn * err - 2 * zeta * wn * verr - integral
+    return look_ahead_command(R, ref[2, 1] + feedback, ref[2, 2] + feedback, g, horizon,
+                              heading_gain, heading)

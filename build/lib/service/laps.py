@@ -1,0 +1,362 @@
+"""Learning a periodic mission lap after lap: the lap protocol of Paper IV Sec. 4.2 as a pure core.
+
+:class:`LapRunner` has the same ``step(estimate, t) -> Output`` as :class:`service.core.FlightCore`,
+so the daemon and the fast-time harness run it unchanged. Phases:
+
+1. ``approach``: the replanning core flies to the mission's start and settles there;
+2. ``lead-in``: the reference starts, its speed factor ramping smoothly from 0 to lambda so the
+   vehicle is not handed a velocity step; the tracking controller (Paper IV Eqs. (5)-(9)) follows
+   the set point p*(phase) + u(phase);
+3. ``laps``: each learning iteration settles for ``settle_laps`` laps (the correction has just
+   changed: a non-periodic excitation, step 3 of Sec. 4.2; the new correction is also blended in
+   over ``blend`` seconds rather than stepped, so the set point does not jump), measures the error on the estimates
+   over ``measure_laps`` laps (more than one period lowers the coefficient noise, step 1), and
+   updates the correction at the lap boundary (Eq. (19)). The first measured
+   lap flies the initial correction (zero, or the saved one). Every ``speed_every`` iterations the
+   speed factor steps up to ``speed_max`` with the prediction of Eqs. (34)-(35);
+4. ``repeatability``: optionally K more laps with frozen corrections, measured (Sec. 4.3);
+5. ``hover``: the replanning core stops and holds the vehicle. A lap whose RMS or peak error exceeds
+   its bound ends learning here too, with the reason in :attr:`LapRunner.aborted`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Callable
+
+import numpy as np
+
+from .control.position import TrackingGains, heading_of, track
+from .core import CoreConfig, CoreMode, Estimate, FlightCore, Output, RateThrustCommand
+from .learning.fourier import synthesise
+from .learning.ilc import FourierILC
+from .missions.periodic import Periodic
+
+log = logging.getLogger("skylap.laps")
+
+
+@dataclass(frozen=True)
+class LapSettings:
+    laps: int = 10  #: learning iterations (measured laps)
+    speed_step: float = 0.0
+    speed_every: int = 5
+    speed_max: float = 1.0
+    settle_laps: int = 1
+    measure_laps: int = 2  #: laps averaged per iteration (Sec. 4.2 step 1: less coefficient noise)
+    lead_in: float = 3.0  #: [s] of speed ramp from rest
+    blend: float = 1.0  #: [s] over which a new correction replaces the old one
+    repeatability: int = 0  #: K frozen laps measured after learning
+    max_rms: float = 2.5  #: [m] a lap above this stops learning (safe hover)
+    max_peak: float = 4.0  #: [m]
+
+    def __post_init__(self) -> None:
+        if self.laps < 0 or self.settle_laps < 0 or self.repeatability < 0 or self.speed_every < 1 \
+                or self.measure_laps < 1:
+            raise ValueError("laps, settle_laps, repeatability >= 0, speed_every and measure_laps "
+                             ">= 1 required")
+        if not (self.lead_in > 0 and self.max_rms > 0 and self.max_peak > 0 and self.blend >= 0):
+            raise ValueError("lead_in, max_rms, max_peak must be > 0 and blend >= 0")
+
+
+class Phase(Enum):
+    """The lap protocol's phases (module docstring)."""
+
+    APPROACH = "approach"
+    TRACK = "track"  #: lead-in, laps and repeatability laps
+    HOVER = "hover"
+
+
+class LapRole(Enum):
+    """What one lap of the protocol is for."""
+
+    SETTLE = "settle"  #: after a change of correction: not measured
+    MEASURE = "measure"  #: measured, more laps of the iteration follow
+    UPDATE = "update"  #: the iteration's last measured lap: the update follows
+    REPEAT = "repeat"  #: a frozen repeatability lap
+    END = "end"
+
+
+class LapKind(Enum):
+    LEARNING = "learning"  #: a measured iteration, followed by an update
+    FROZEN = "frozen"  #: a repeatability lap, corrections frozen (Sec. 4.3)
+
+
+@dataclass
+class LapResult:
+    """One measured iteration (or frozen lap): its error samples and statistics."""
+
+    kind: LapKind
+    iteration: int  #: index among the laps of its kind
+    speed: float
+    rms_m: float
+    peak_m: float
+    phase: np.ndarray = field(repr=False, default=None)
+    error: np.ndarray = field(repr=False, default=None)  #: (n, 3) z-up
+    position: np.ndarray = field(repr=False, default=None)  #: (n, 3) z-up estimates
+
+
+class LapRunner:
+    """The lap protocol around the tracking controller and a :class:`FourierILC` (module doc)."""
+
+    def __init__(self, mission: Periodic, ilc: FourierILC, settings: LapSettings | None = None,
+                 gains: TrackingGains | None = None, core_config: CoreConfig | None = None,
+                 on_lap: Callable[[LapResult], None] | None = None):
+        self.mission = mission.scaled(1.0)  # phase runs in nominal time; the speed is ilc.speed
+        self.ilc = ilc
+        self.settings = settings or LapSettings()
+        self.gains = gains or TrackingGains()
+        self.hover = FlightCore(core_config)
+        self.on_lap = on_lap
+        self.phase = Phase.APPROACH
+        self.results: list[LapResult] = []
+        self.aborted: str | None = None
+        self.heading: float | None = None
+        self._phase = 0.0  #: reference phase, nominal seconds
+        self._speed_now = 0.0
+        self._last_t = 0.0
+        self._lead_start = 0.0
+        self._settled_since: float | None = None
+        self._lap = 0
+        self._first_lap_at = 0
+        self._iterations_at_speed = 0
+        self._samples: list = []
+        self._previous: np.ndarray | None = None  #: the correction being blended out
+        self._blend_start = 0.0
+        self._last_estimate_time = None
+        self.hover.set_target(self.mission.sample([0.0])[0][0])
+
+    @property
+    def done(self) -> bool:
+        return self.phase is Phase.HOVER
+
+    def _lap_role(self, lap: int) -> LapRole:
+        """What lap number ``lap`` (0-based, counted from the end of the lead-in) is for."""
+        s = self.settings
+        cycle = s.settle_laps + s.measure_laps
+        learning_laps = s.laps * cycle
+        if lap < learning_laps:
+            if lap % cycle < s.settle_laps:
+                return LapRole.SETTLE
+            return LapRole.UPDATE if lap % cycle == cycle - 1 else LapRole.MEASURE
+        lap -= learning_laps
+        if s.repeatability and lap < s.settle_laps + s.repeatability:
+            return LapRole.REPEAT if lap >= s.settle_laps else LapRole.SETTLE
+        return LapRole.END
+
+    # -- the core step ------------------------------------------------------------------------
+
+    def step(self, estimate: Estimate | None, t: float) -> Output:
+        if self.phase is not Phase.TRACK or estimate is None or not estimate.finite():
+            if self.phase is Phase.TRACK and (estimate is None or not estimate.finite()):
+                self._stop("estimate lost during laps")
+            out = self.hover.step(estimate, t)
+            if self.phase is Phase.APPROACH and out.mode is CoreMode.TERMINAL and estimate is not None:
+                self._settled_since = self._settled_since if self._settled_since is not None else t
+                if t - self._settled_since > 1.0:
+                    self._start_laps(estimate, t)
+            elif self.phase is Phase.APPROACH:
+                self._settled_since = None
+            return out
+        return self._track(estimate, t)
+
+    def _start_laps(self, estimate: Estimate, t: float) -> None:
+        self.phase, self._lead_start, self._last_t = Phase.TRACK, t, t
+        self.heading = heading_of(estimate.attitude)
+        log.info("start of %s laps at speed %.2f", self.mission.name, self.ilc.speed)
+
+    def _stop(self, reason: str | None) -> None:
+        if self.phase is Phase.HOVER:
+            return
+        self.aborted = reason
+        if reason:
+            log.error("learning stopped: %s; holding", reason)
+        self.phase = Phase.HOVER
+
+    def _track(self, est: Estimate, t: float) -> Output:
+        s = self.settings
+        dt = max(0.0, t - self._last_t)
+        self._last_t = t
+        ramp = min(1.0, (t - self._lead_start) / s.lead_in)
+        smooth = ramp * ramp * (3 - 2 * ramp)
+        self._speed_now = self.ilc.speed * smooth
+        self._phase += self._speed_now * dt
+        ref, vel, acc, _ = self.mission.sample([self._phase])
+        lam = self._speed_now
+        rates, thrust = track(self.gains, est.pos, est.vel, est.attitude,
+                              ref[0] + self._correction(self._phase) * smooth, self.heading,
+                              vel[0] * lam, acc[0] * lam * lam)
+        if ramp < 1.0:
+            self._first_lap_at = math.ceil(self._phase / self.mission.nominal_period)
+        else:
+            self._bookkeeping(est, ref[0])
+        command = RateThrustCommand(rates, thrust)
+        self.hover.remember(t, command)  # so the hover core can take over at any time
+        return Output(command, CoreMode.TRACK)
+
+    def _correction(self, phase: float) -> np.ndarray:
+        """u(phase), with a fresh update blended in rather than stepping the set point."""
+        u = self.ilc.correction([phase])[0]
+        if self._previous is not None:
+            weight = min(1.0, (self._last_t - self._blend_start) / self.settings.blend) \
+                if self.settings.blend > 0 else 1.0
+            u = weight * u + (1 - weight) * synthesise(self._previous, [phase], self.ilc.period)[0]
+            if weight >= 1.0:
+                self._previous = None
+        return u
+
+    def _bookkeeping(self, est: Estimate, ref: np.ndarray) -> None:
+        """Lap boundaries (at the mission's phase 0, counted from the end of the lead-in),
+        measurement, updates, speed steps."""
+        T = self.mission.nominal_period
+        lap = int(self._phase // T) - self._first_lap_at
+        if lap < 0:
+            return
+        if lap != self._lap:
+            self._finish_lap(self._lap_role(self._lap))
+            self._lap = lap
+            if self._lap_role(lap) is LapRole.END:
+                self._stop(None)
+        if self.phase is Phase.HOVER:
+            self.hover.set_target(est.pos)
+            return
+        if self._lap_role(lap) in (LapRole.MEASURE, LapRole.UPDATE, LapRole.REPEAT) and est.time != self._last_estimate_time:
+            self._last_estimate_time = est.time
+            self._samples.append((self._phase % T, est.pos - ref, est.pos.copy()))
+
+    def _finish_lap(self, role: LapRole) -> None:
+        """At a lap boundary: a repeatability lap or the last measured lap of an iteration
+        becomes a :class:`LapResult` (and, for the latter, a learning update)."""
+        if role is LapRole.MEASURE:
+            return  # keep collecting: the iteration's last measured lap closes it
+        if role not in (LapRole.UPDATE, LapRole.REPEAT) or not self._samples:
+            self._samples = []
+            return
+        phase = np.array([x[0] for x in self._samples])
+        error = np.array([x[1] for x in self._samples])
+        norms = np.linalg.norm(error, axis=1)
+        kind = LapKind.LEARNING if role is LapRole.UPDATE else LapKind.FROZEN
+        result = LapResult(kind, len([r for r in self.results if r.kind is kind]),
+                           self.ilc.speed, float(np.sqrt(np.mean(norms**2))), float(norms.max()),
+                           phase, error, np.array([x[2] for x in self._samples]))
+        self._samples = []
+        self.results.append(result)
+        try:
+            self._learn(role, result)
+        finally:
+            if self.on_lap is not None:
+                self.on_lap(result)  # after the update, so a saved state includes it
+
+    def _learn(self, role: LapRole, result: LapResult) -> None:
+        if result.rms_m > self.settings.max_rms or result.peak_m > self.settings.max_peak:
+            self._stop(f"lap error RMS {result.rms_m:.2f} m / peak {result.peak_m:.2f} m beyond the "
+                       f"bounds {self.settings.max_rms} / {self.settings.max_peak} m")
+            return
+        phase, error = result.phase, result.error
+        if role is LapRole.UPDATE:
+            self._previous, self._blend_start = self.ilc.coefficients.copy(), self._last_t
+            self.ilc.update(phase, error)
+            self._iterations_at_speed += 1
+            s = self.settings
+            if s.speed_step > 0 and self._iterations_at_speed >= s.speed_every \
+                    and self.ilc.speed + 1e-9 < s.speed_max:
+                new = min(s.speed_max, round(self.ilc.speed + s.speed_step, 6))
+                log.info("speed %.2f -> %.2f", self.ilc.speed, new)
+                self.ilc.change_speed(new)
+                self._iterations_at_speed = 0
+
+
+def repeatability(results: list[LapResult], period: float, grid: int = 200) -> float:
+    """Paper IV Sec. 4.3: the mean over frozen laps of each lap's RMS deviation from the mean lap,
+    on a common phase grid."""
+    laps = [r for r in results if r.kind is LapKind.FROZEN]
+    if len(laps) < 2:
+        return float("nan")
+    phase = np.linspace(0.0, period, grid, endpoint=False)
+    tracks = []
+    for r in laps:
+        order = np.argsort(r.phase)
+        tracks.append(np.stack([np.interp(phase, r.phase[order], r.position[order, i], period=period)
+                                for i in range(3)], axis=1))
+    tracks = np.array(tracks)
+    mean = tracks.mean(axis=0)
+    return float(np.mean([np.sqrt(np.mean(np.sum((tr - mean) ** 2, axis=1))) for tr in tracks]))
+
+
+# -- setting up and persisting a learner ---------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LearningSetup:
+    """What ``skylap fly lap`` builds: mission, closed-loop model and learner settings."""
+
+    mission: str = "figure8"
+    speed: float = 0.7
+    order: int = 10
+    model: str = "full"  #: "simple" (Paper IV Eq. (11)) or "full"
+    step: str = "schedule"
+    latency: float = 0.045  #: loop latency for the full model [s]: link 30 ms + tick and estimate age
+    tau_rate: float = 0.02  #: the autopilot's rate-loop lag [s] (the SITL's rate_tau)
+    tau_motor: float = 0.025
+
+
+def build_learner(setup: LearningSetup, gains: TrackingGains, center) -> tuple[Periodic, FourierILC]:
+    from .learning.ilc import StepSize, full_model, simple_model
+    from .missions.periodic import MISSIONS
+
+    if setup.mission not in MISSIONS:
+        raise ValueError(f"unknown mission {setup.mission!r}; missions: {sorted(MISSIONS)}")
+    mission = MISSIONS[setup.mission]().at(center)
+    if setup.model == "simple":
+        model = simple_model(gains.tau_xy, gains.zeta_xy, gains.tau_z, gains.zeta_z)
+    elif setup.model == "full":
+        model = full_model(gains.tau_xy, gains.zeta_xy, gains.tau_z, gains.zeta_z, gains.tau_rp,
+                           setup.tau_rate, setup.tau_motor, setup.latency)
+    else:
+        raise ValueError(f"--model must be simple or full, got {setup.model!r}")
+    ilc = FourierILC(model, setup.order, mission.nominal_period, step=StepSize.parse(setup.step),
+                     speed=setup.speed)
+    return mission, ilc
+
+
+def learning_key(setup: LearningSetup) -> str:
+    return f"{setup.mission}|order{setup.order}|{setup.model}"
+
+
+def resume(store, setup: LearningSetup, ilc: FourierILC) -> str | None:
+    """Load saved coefficients into ``ilc``: at the requested speed if saved, else predicted from
+    the latest saved speed (Eqs. (34)-(35)). Returns what happened, or None if nothing was saved.
+    A corrupt store, or an entry of the wrong structure, raises
+    :class:`~service.learning.store.CorruptStoreError`."""
+    from .learning.store import CorruptStoreError
+
+    entry = store.get(learning_key(setup))
+    if not entry:
+        return None
+    try:
+        speeds = entry.get("speeds", {})
+        if not isinstance(speeds, dict):
+            raise TypeError(f"'speeds' is a {type(speeds).__name__}, not an object")
+        wanted = f"{setup.speed:.4f}"
+        if wanted in speeds:
+            ilc.restore(speeds[wanted])
+            return f"resumed at speed {setup.speed:g}, iteration {ilc.iteration}"
+        latest = entry.get("latest")
+        if latest not in speeds:
+            return None
+        ilc.restore(speeds[latest])
+        ilc.change_speed(setup.speed)
+    except (AttributeError, KeyError, IndexError, TypeError, ValueError) as exc:
+        raise CorruptStoreError(f"{store.path}: entry {learning_key(setup)!r} does not fit this "
+                                f"learner ({type(exc).__name__}: {exc})") from None
+    return f"predicted from speed {float(latest):g} for speed {setup.speed:g}"
+
+
+def save(store, setup: LearningSetup, ilc: FourierILC) -> None:
+    entry = store.get(learning_key(setup)) or {"speeds": {}}
+    key = f"{ilc.speed:.4f}"
+    entry["speeds"][key] = ilc.state()
+    entry["latest"] = key
+    store.put(learning_key(setup), entry)

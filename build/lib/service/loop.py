@@ -1,0 +1,74 @@
+"""The fixed-rate scheduler and its statistics.
+
+Ticks sit on a grid of the monotonic clock; a tick that wakes more than a period late skips the
+lost slots (counted as missed deadlines) rather than bunching up. Statistics are kept in
+fixed-size ring buffers, so a daemon that runs for days uses the same memory as one that runs
+for a minute; percentiles are over the last ``capacity`` samples.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from typing import AsyncIterator
+
+import numpy as np
+
+
+class Ring:
+    """The last ``capacity`` floats."""
+
+    def __init__(self, capacity: int):
+        self._data = np.empty(capacity)
+        self._n = 0
+
+    def append(self, value: float) -> None:
+        self._data[self._n % len(self._data)] = value
+        self._n += 1
+
+    def values(self) -> np.ndarray:
+        return self._data[:min(self._n, len(self._data))]
+
+
+
+class LoopStats:
+    """Tick period, estimate-to-command latency and compute time, in seconds."""
+
+    def __init__(self, rate_hz: float, capacity: int = 60_000):
+        self.rate_hz = rate_hz
+        self.periods, self.latencies, self.computes = Ring(capacity), Ring(capacity), Ring(capacity)
+        self.missed = 0
+        self.ticks = 0
+
+    def summary(self) -> dict:
+        def pct(values: np.ndarray, q: float) -> float:
+            return float(np.percentile(values, q) * 1000) if len(values) else float("nan")
+
+        jitter = np.abs(self.periods.values() - 1 / self.rate_hz)
+        latencies, computes = self.latencies.values(), self.computes.values()
+        return {"rate_hz": self.rate_hz, "ticks": self.ticks, "missed_deadlines": self.missed,
+                "period_jitter_p50_ms": pct(jitter, 50), "period_jitter_p99_ms": pct(jitter, 99),
+                "latency_p50_ms": pct(latencies, 50), "latency_p99_ms": pct(latencies, 99),
+                "compute_p50_ms": pct(computes, 50), "compute_p99_ms": pct(computes, 99)}
+
+
+async def fixed_rate(rate_hz: float, stats: LoopStats) -> AsyncIterator[tuple[float, float]]:
+    """Yield (wake-up time, seconds of ticks skipped before it) for each tick on the ``rate_hz``
+    grid, recording periods and misses."""
+    period = 1.0 / rate_hz
+    start = time.monotonic()
+    k, last = 0, None
+    while True:
+        k += 1
+        wake = start + k * period
+        delay = wake - time.monotonic()
+        if delay > 0:
+            await asyncio.sleep(delay)
+        now = time.monotonic()
+        missed = int((now - wake) / period)  # slots lost to lateness: skip to the next on the grid
+        stats.missed += missed
+        k += missed
+        if last is not None:
+            stats.periods.append(now - last)
+        last = now
+        yield now, missed * period

@@ -1,0 +1,202 @@
+"""Vehicle limits -> independent per-axis bounds (Paper II, Sec. 4.3, Eqs. (20)-(39)).
+
+Frames: the planning frame is z-up (world north-west-up rotated about the vertical by the frame
+yaw), and every quantity here is mass-normalised (m/s^2, m/s^3).
+
+Jerk bound. The body rates satisfy, with f = acc + (0, 0, g) (Paper II, Eq. (22)),
+
+    sqrt(wx^2 + wy^2) = || f_dot - f (f . f_dot) / ||f||^2 || / ||f||.
+
+The vector inside the norm is the projection of f_dot onto the plane orthogonal to f, and a
+projection never lengthens a vector, so sqrt(wx^2 + wy^2) <= ||f_dot|| / ||f||. The paper instead
+applies the triangle inequality to the two terms (Eqs. (23)-(26)) and loses a factor 2. With
+per-axis jerks |j_i| <= J, ||f_dot|| <= sqrt(3) J, and with z'' >= zdd_min, ||f|| >= zdd_min + g;
+hence every plan is body-rate feasible if
+
+    J <= (zdd_min + g) omega_xy_max / sqrt(3)        ("tight"),
+
+twice the paper's Eq. (30), J = (zdd_min + g) omega_xy_max / sqrt(12)   ("paper").
+Each of |wx|, |wy| is at most sqrt(wx^2 + wy^2), which holds whatever wz is.
+
+Initial acceleration (Eqs. (35)-(39)). The per-axis acceleration bounds start at the initial
+acceleration and ramp to their steady values. This module uses the *constant-time* ramp of the
+paper's Appendix A for every axis: all bounds move linearly, together, from b0 = (|x0''|, |y0''|,
+z0'' + g) to B = (x''max, y''max, z''max + g) over one duration dT, and stay at B afterwards.
+Feasibility has a one-line proof: the bound vector travels on the segment from b0 to B; both ends
+lie in the ball ||.|| <= a_max (||b0|| = a0 <= a_max, ||B|| = a_max by Eq. (34)) and the ball is
+convex, so every box the bounds describe lies inside it, hence ||f|| <= a_max (Eq. (14)). The
+falling bounds need |slope| <= J, so dT = max_i (b0_i - B_i)^+ / J_i: zero, i.e. no ramp at all,
+whenever every axis starts within its steady bound. This is less conservative than Eqs. (37)-(39)
+(which use dT0 = max_i |a_i0| / J of Eq. (38) and let the falling bounds drop at the full jerk),
+and it corrects one case of theirs: Eq. (37) starts the vertical bound at |z0''|, which for
+z0'' < 0 puts (|x0''|, |y0''|, |z0''| + g) outside the thrust ball (the proof's Eq. (73) assumes
+z0'' >= 0). Here the vertical upper bound starts at max(z0'', 0), lowered if needed to keep b0 in
+the ball; it never starts below z0'' because a0 <= a_max.
+
+Initial attitude (Eq. (35) and the condition below it): the initial vertical acceleration must
+satisfy z0'' >= zdd_min. :func:`decouple` raises :class:`InitialStateError` naming the violated
+bound; the generator instead lowers zdd_min to z0'' (still >= a_min - g whenever the initial
+thrust is admissible), which keeps every guarantee above.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from numba import njit
+
+from protocol.frames import GRAVITY
+
+from .axis import AccelBound
+
+
+class InitialStateError(ValueError):
+    """The initial state cannot start a feasible decoupled plan; the message names the bound."""
+
+
+class JerkBound(str, Enum):
+    """How the per-axis jerk bound is derived from the body-rate limit."""
+
+    PAPER = "paper"  #: Paper II, Eq. (30): (zdd_min + g) omega / sqrt(12)
+    TIGHT = "tight"  #: projection bound: (zdd_min + g) omega / sqrt(3)
+    VERIFIED = "verified"  #: tight, then raised while the rigorous verifier proves the plan feasible
+
+
+@dataclass(frozen=True)
+class VehicleLimits:
+    """Input limits of Paper II Eqs. (2)-(5), mass-normalised thrust in m/s^2, rates in rad/s."""
+
+    a_min: float = 1.0
+    a_max: float = 20.0
+    omega_xy_max: float = 10.0
+    omega_z_max: float = 3.0
+    g: float = GRAVITY
+
+    def __post_init__(self) -> None:
+        for name in ("a_min", "a_max", "omega_xy_max", "omega_z_max", "g"):
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value}")
+        if self.a_min <= 0:
+            raise ValueError(f"a_min must be > 0 (fixed-pitch rotors, Eq. (5)), got {self.a_min}")
+        if self.a_min >= self.a_max:
+            raise ValueError(f"a_min must be < a_max, got a_min={self.a_min} a_max={self.a_max}")
+        if not self.a_min < self.g < self.a_max:
+            raise ValueError(f"need a_min < g < a_max to hover, got g={self.g}")
+        if self.omega_xy_max <= 0 or self.omega_z_max <= 0:
+            raise ValueError(f"omega limits must be > 0, got omega_xy_max={self.omega_xy_max} "
+                             f"omega_z_max={self.omega_z_max}")
+
+    @property
+    def zdd_min_range(self) -> tuple[float, float]:
+        """Admissible zdd_min: [a_min - g (Eq. (21)), 0) (a plan must be able to end at rest)."""
+        return self.a_min - self.g, 0.0
+
+
+def jerk_limit(limits: VehicleLimits, zdd_min: float, mode: JerkBound | str) -> float:
+    """Per-axis jerk bound for ``zdd_min`` (see the module docstring for the proof)."""
+    divisor = math.sqrt(12.0) if JerkBound(mode) is JerkBound.PAPER else math.sqrt(3.0)
+    return (zdd_min + limits.g) * limits.omega_xy_max / divisor
+
+
+@dataclass(frozen=True)
+class DecouplingParams:
+    """alpha_x, alpha_z in (0, 1) (Eqs. (32)-(33)) and zdd_min (Eq. (20))."""
+
+    alpha_x: float
+    alpha_z: float
+    zdd_min: float
+
+
+@dataclass(frozen=True)
+class AxisLimits:
+    """What one decoupled axis may do: |jerk| <= jerk, lower(t) <= acc <= upper(t)."""
+
+    jerk: float
+    lower: AccelBound
+    upper: AccelBound
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def steady_bounds(a_max, g, alpha_x, alpha_z):
+    """(x''max, y''max, z''max) of Eqs. (32)-(34)."""
+    z_max = alpha_z * (a_max - g)
+    horizontal = np.sqrt(max(a_max * a_max - (z_max + g) ** 2, 0.0))
+    x_max = alpha_x * horizontal
+    y_max = np.sqrt(max(horizontal * horizontal - x_max * x_max, 0.0))
+    return x_max, y_max, z_max
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def axis_bound_table(a_max, g, alpha_x, alpha_z, zdd_min, acc0, jerks, out):
+    """Fill ``out`` (3, 6) with [lo_start, lo_steady, lo_ramp, hi_start, hi_steady, hi_ramp] per axis.
+
+    Returns 0, or a negative code when the initial state admits no decoupled plan:
+    -1: z0'' < zdd_min (Eq. (35)); -2: no admissible start of the vertical upper bound.
+    """
+    x_max, y_max, z_max = steady_bounds(a_max, g, alpha_x, alpha_z)
+    x0, y0, z0 = abs(acc0[0]), abs(acc0[1]), acc0[2]
+    if z0 < zdd_min:
+        return -1
+    room = a_max * a_max - x0 * x0 - y0 * y0
+    # Never below z0'' (a0 <= a_max guarantees that up to rounding).
+    z_start = max(min(max(z0, 0.0), np.sqrt(max(room, 0.0)) - g), z0)
+    if z_start < 0.0 or room < 0.0:
+        return -2
+    ramp = max((x0 - x_max) / jerks[0], (y0 - y_max) / jerks[1], (z_start - z_max) / jerks[2], 0.0)
+    starts = (x0, y0, z_start)
+    steadies = (x_max, y_max, z_max)
+    for i in range(3):
+        out[i, 3], out[i, 4], out[i, 5] = starts[i], steadies[i], ramp
+        if i < 2:
+            out[i, 0], out[i, 1], out[i, 2] = -starts[i], -steadies[i], ramp
+        else:
+            out[i, 0], out[i, 1], out[i, 2] = zdd_min, zdd_min, 0.0
+    return 0
+
+
+def initial_thrust(acc0: np.ndarray, g: float) -> float:
+    """Mass-normalised thrust a0 that produces the initial acceleration (Eq. (35))."""
+    x, y, z = (float(v) for v in acc0)
+    return math.sqrt(x * x + y * y + (z + g) ** 2)
+
+
+def check_initial_state(limits: VehicleLimits, acc0: np.ndarray) -> None:
+    """Raise :class:`InitialStateError` unless the initial thrust is within [a_min, a_max]."""
+    acc0 = np.asarray(acc0, dtype=float)
+    if acc0.shape != (3,) or not all(map(math.isfinite, acc0.tolist())):
+        raise InitialStateError(f"initial acceleration must be 3 finite numbers, got {acc0}")
+    a0 = initial_thrust(acc0, limits.g)
+    if not limits.a_min * (1 - 1e-9) <= a0 <= limits.a_max * (1 + 1e-9):
+        raise InitialStateError(f"initial thrust a0={a0:.6g} m/s^2 (from the initial acceleration) "
+                                f"outside [a_min={limits.a_min}, a_max={limits.a_max}] (Eq. (5))")
+    if acc0[2] < limits.a_min - limits.g:
+        raise InitialStateError(f"initial vertical acceleration {acc0[2]:.6g} m/s^2 below "
+                                f"a_min - g = {limits.a_min - limits.g:.6g}: the initial attitude is "
+                                f"tilted too far for any zdd_min (Eqs. (21), (35))")
+
+
+def decouple(limits: VehicleLimits, params: DecouplingParams, acc0, jerks) -> tuple[AxisLimits, ...]:
+    """Per-axis limits for the planning-frame initial acceleration ``acc0`` and jerk bounds ``jerks``."""
+    acc0 = np.asarray(acc0, dtype=float)
+    check_initial_state(limits, acc0)
+    lo, hi = limits.zdd_min_range
+    if not lo <= params.zdd_min < hi:
+        raise ValueError(f"zdd_min={params.zdd_min} outside [a_min - g, 0) = [{lo:.4g}, 0)")
+    for name in ("alpha_x", "alpha_z"):
+        if not 0.0 < getattr(params, name) < 1.0:
+            raise ValueError(f"{name} must be in (0, 1), got {getattr(params, name)}")
+    table = np.empty((3, 6))
+    code = axis_bound_table(limits.a_max, limits.g, params.alpha_x, params.alpha_z, params.zdd_min,
+                            acc0, np.asarray(jerks, dtype=float), table)
+    if code == -1:
+        raise InitialStateError(f"initial vertical acceleration {acc0[2]:.6g} m/s^2 below "
+                                f"zdd_min={params.zdd_min:.6g} (Paper II, condition below Eq. (35))")
+    if code == -2:
+        raise InitialStateError("initial horizontal acceleration leaves no vertical thrust margin "
+                                f"below a_max={limits.a_max} (Eq. (14))")
+    return tuple(AxisLimits(float(jerks[i]), AccelBound(*table[i, 0:3]), AccelBound(*table[i, 3:6]))
+                 for i in range(3))

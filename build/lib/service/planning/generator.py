@@ -1,0 +1,430 @@
+"""The 3-D real-time trajectory generator (Paper II, Secs. 5.3 and 6).
+
+Three decoupled axes (:mod:`.axis`) under the per-axis limits of :mod:`.decoupling`, in a
+planning frame that is the z-up world (north-west-up) rotated about the vertical by the frame yaw.
+The decoupling parameters are optimised as in Sec. 6: nested bisections on alpha_x (inner,
+synchronising x and y) and alpha_z (outer, synchronising z with them), with the early abort of
+Sec. 6.1, inside a grid search over zdd_min (Sec. 6.2). Every evaluated parameter set is a
+feasible plan, so the search is *anytime*: it keeps the best plan so far and stops at the
+deadline.
+
+Beyond the thesis:
+
+* grid points whose duration cannot beat the best so far are pruned: each axis' duration with the
+  whole thrust budget given to it is a lower bound on the synchronised duration (Sec. 6.1's
+  monotonicity), and points are searched in the order of that bound;
+* the frame yaw is free: every decoupled constraint holds in any frame rotated about the vertical,
+  and because the per-axis jerk bounds form a box, a move along a frame diagonal is faster than
+  along an axis. ``frame_yaw=None`` ("auto") tries frames whose diagonal lies along the horizontal
+  displacement and along the velocity, and the unrotated frame, and keeps the fastest;
+* ``JerkBound.VERIFIED`` raises the jerk bound above the tight one by bisection on a scale factor,
+  re-optimising alpha at each step, for as long as the rigorous verifier of :mod:`.inputs` proves
+  the plan feasible.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numba import njit
+
+from .axis import _solve_one
+from .decoupling import (DecouplingParams, JerkBound, VehicleLimits, axis_bound_table,
+                         check_initial_state, decouple, jerk_limit)
+from .plan import Plan
+
+_RTOL = 1e-14
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Position, velocity and kinematic acceleration in the z-up world frame (NWU)."""
+
+    pos: np.ndarray
+    vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    acc: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        for name in ("pos", "vel", "acc"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != (3,) or not np.all(np.isfinite(value)):
+                raise ValueError(f"initial {name} must be 3 finite numbers, got {getattr(self, name)}")
+            object.__setattr__(self, name, value)
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """How a plan is optimised. Fixed parameters are used by ``optimize`` "none" (all three) and
+    "alpha" (zdd_min only); the defaults split horizontal thrust equally between x and y."""
+
+    jerk_bound: JerkBound = JerkBound.TIGHT
+    optimize: str = "full"  #: "full" (alpha and zdd_min), "alpha" (alpha only) or "none"
+    eps: float = 1e-3  #: bisection tolerance on alpha_x and alpha_z (Sec. 6.1)
+    zmin_step: float = 0.25  #: zdd_min grid step, anchored at a_min - g (Sec. 6.2)
+    alpha_x: float = 1 / math.sqrt(2)
+    alpha_z: float = 0.5
+    zdd_min: float | None = None  #: None: (a_min - g) / 2
+    frame_yaw: float | None = None  #: radians about the vertical; None chooses it per plan
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "jerk_bound", JerkBound(self.jerk_bound))
+        if self.optimize not in ("full", "alpha", "none"):
+            raise ValueError(f"optimize must be full, alpha or none, got {self.optimize!r}")
+        if not 0 < self.eps < 0.5:
+            raise ValueError(f"eps must be in (0, 0.5), got {self.eps}")
+        if not self.zmin_step > 0:
+            raise ValueError(f"zmin_step must be > 0, got {self.zmin_step}")
+        for name in ("alpha_x", "alpha_z"):
+            if not 0 < getattr(self, name) < 1:
+                raise ValueError(f"{name} must be in (0, 1), got {getattr(self, name)}")
+        if self.zdd_min is not None and not math.isfinite(self.zdd_min):
+            raise ValueError(f"zdd_min must be finite, got {self.zdd_min}")
+        if self.frame_yaw is not None and not math.isfinite(self.frame_yaw):
+            raise ValueError(f"frame_yaw must be finite, got {self.frame_yaw}")
+
+
+@njit(cache=True, nogil=True)
+def _to_frame(pos, target, vel, acc, yaw):
+    """Rows (pos - target, vel, acc) turned by -yaw about the vertical: world -> planning frame."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    frame = np.empty((3, 3))
+    for row, vec in enumerate((pos - target, vel, acc)):
+        frame[row, 0] = c * vec[0] + s * vec[1]
+        frame[row, 1] = -s * vec[0] + c * vec[1]
+        frame[row, 2] = vec[2]
+    return frame
+
+
+# ---------------------------------------------------------------------------------------------
+# Compiled search. ``rel`` is the initial position minus the target, all in the planning frame.
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _durations(a_max, g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf):
+    code = axis_bound_table(a_max, g, alpha_x, alpha_z, zdd_min, acc, jerks, table)
+    if code != 0:
+        return code
+    for i in range(3):
+        _solve_one(rel[i], vel[i], acc[i], jerks[i], table[i, 0], table[i, 1], table[i, 2],
+                   table[i, 3], table[i, 4], table[i, 5], _RTOL, dur[i], jrk[i])
+        tf[i] = dur[i].sum()
+    return 0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _lower_bound(a_max, g, zdd_min, rel, vel, acc, jerks):
+    """Largest per-axis duration with each axis given the whole thrust budget (x, y: alpha_z -> 0;
+    z: alpha_z -> 1), or -1 where that needs an initial ramp or violates condition (35): then it
+    is no valid bound and the point is not pruned."""
+    h = np.sqrt(a_max * a_max - g * g)
+    z_top = a_max - g
+    if acc[2] < zdd_min or acc[2] > z_top or abs(acc[0]) > h or abs(acc[1]) > h:
+        return -1.0
+    dur = np.empty(7)
+    jrk = np.empty(7)
+    longest = 0.0
+    for i in range(3):
+        lo, hi = (-h, h) if i < 2 else (zdd_min, z_top)
+        _solve_one(rel[i], vel[i], acc[i], jerks[i], lo, lo, 0.0, hi, hi, 0.0, _RTOL, dur, jrk)
+        longest = max(longest, dur.sum())
+    return longest
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _lower_bounds(a_max, g, grid, jerk_per_z, rel, vel, acc):
+    """:func:`_lower_bound` for every zdd_min of ``grid``, the jerk bound of each given."""
+    out = np.empty(grid.size)
+    for k in range(grid.size):
+        jerks = np.full(3, jerk_per_z[k])
+        out[k] = _lower_bound(a_max, g, grid[k], rel, vel, acc, jerks)
+    return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best):
+    """Nested bisections of Sec. 6.1; ``best`` = [duration, alpha_x, alpha_z] is updated in place.
+
+    Returns the number of evaluated parameter sets.
+    """
+    table = np.empty((3, 6))
+    dur = np.empty((3, 7))
+    jrk = np.empty((3, 7))
+    tf = np.empty(3)
+    evals = 0
+    z_lo, z_hi = 0.0, 1.0
+    while True:
+        # Once alpha_z has converged, synchronise x and y fully there (no early abort).
+        final = z_hi - z_lo <= eps
+        az = 0.5 * (z_lo + z_hi)
+        x_lo, x_hi = 0.0, 1.0
+        tx = ty = tz = np.inf
+        while x_hi - x_lo > eps:
+            ax = 0.5 * (x_lo + x_hi)
+            if _durations(a_max, g, ax, az, zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf) != 0:
+                break
+            evals += 1
+            tx, ty, tz = tf[0], tf[1], tf[2]
+            t = max(tx, ty, tz)
+            if t < best[0]:
+                best[0], best[1], best[2] = t, ax, az
+            if tx > ty:
+                x_lo = ax
+            else:
+                x_hi = ax
+            if not final and ((tx < tz and ty < tz) or (tx > tz and ty > tz)):
+                break
+        if final:
+            break
+        if max(tx, ty) > tz:
+            z_hi = az
+        else:
+            z_lo = az
+    return evals
+
+
+@dataclass(frozen=True)
+class _Budget:
+    """When the anytime search stops: a wall-clock deadline and/or a number of evaluations."""
+
+    stop_at: float | None  #: time.perf_counter() value
+    evaluations: int | None
+
+    def spent(self, evaluations: int) -> bool:
+        return ((self.evaluations is not None and evaluations >= self.evaluations)
+                or (self.stop_at is not None and time.perf_counter() >= self.stop_at))
+
+
+class Generator:
+    """Plans to rest at a target under :class:`VehicleLimits` and :class:`PlannerSettings`."""
+
+    def __init__(self, limits: VehicleLimits | None = None, settings: PlannerSettings | None = None):
+        self.limits = limits or VehicleLimits()
+        self.settings = settings or PlannerSettings()
+
+    # -- public ---------------------------------------------------------------------------------
+
+    def plan(self, initial: InitialState, target, deadline_s: float | None = None,
+             warm_start: Plan | None = None, max_evaluations: int | None = None) -> Plan:
+        """The best feasible plan found before ``deadline_s`` seconds or ``max_evaluations``
+        plan evaluations, whichever comes first (always at least one plan).
+
+        ``warm_start`` (e.g. the previous tick's plan) is evaluated first, so its parameters bound
+        the search from the start. A budget in evaluations makes the result depend on the inputs
+        alone; a deadline in seconds also on how fast the machine was at that moment.
+        """
+        started = time.perf_counter()
+        budget = _Budget(None if deadline_s is None else started + deadline_s, max_evaluations)
+        target = np.asarray(target, dtype=float)
+        if target.shape != (3,) or not np.all(np.isfinite(target)):
+            raise ValueError(f"target must be 3 finite numbers, got {target}")
+        check_initial_state(self.limits, initial.acc)
+        s = self.settings
+        yaws = self._candidate_yaws(initial, target) if s.frame_yaw is None else [s.frame_yaw]
+        if warm_start is not None and s.frame_yaw is None:
+            yaws = [warm_start.frame_yaw] + yaws
+        # First pass: a feasible plan per candidate frame; the fastest frame is optimised further.
+        best: _Candidate | None = None
+        for yaw in yaws:
+            cand = self._first_pass(initial, target, yaw, warm_start)
+            if best is None or cand.duration < best.duration:
+                best = cand
+        assert best is not None
+        if s.optimize != "none":
+            best = self._optimize(initial, target, best, budget)
+        if s.jerk_bound is JerkBound.VERIFIED:
+            best = self._raise_jerk(initial, target, best, budget)
+        plan = self._build(initial, target, best)
+        return replace(plan, compute_s=time.perf_counter() - started, evaluations=best.evaluations)
+
+    def plan_fixed(self, initial: InitialState, target, params: DecouplingParams,
+                   frame_yaw: float = 0.0, jerk_scale: float = 1.0) -> Plan:
+        """The minimal implementation of Sec. 8.2: one plan with fixed decoupling parameters
+        (zdd_min lowered to the initial z'' where condition (35) requires it)."""
+        target = np.asarray(target, dtype=float)
+        check_initial_state(self.limits, initial.acc)
+        params = DecouplingParams(params.alpha_x, params.alpha_z, min(params.zdd_min, float(initial.acc[2])))
+        jerk = self._base_jerk(params.zdd_min) * jerk_scale
+        jerks = np.array([jerk, jerk, jerk])
+        return self._build(initial, target, _Candidate(frame_yaw, params, jerks, math.nan, 1))
+
+    # -- internals ------------------------------------------------------------------------------
+
+    def _base_jerk(self, zdd_min: float) -> float:
+        mode = JerkBound.PAPER if self.settings.jerk_bound is JerkBound.PAPER else JerkBound.TIGHT
+        return jerk_limit(self.limits, zdd_min, mode)
+
+    def _zdd_min_grid(self, z0: float) -> np.ndarray:
+        """zdd_min candidates a_min - g + k * step, strictly below 0 and not above z0''."""
+        lo, hi = self.limits.zdd_min_range
+        top = min(z0, hi)
+        k = np.arange(0, int(math.floor((top - lo) / self.settings.zmin_step)) + 1)
+        grid = lo + k * self.settings.zmin_step
+        return grid[grid < hi] if np.any(grid < hi) else np.array([lo])
+
+    def _default_zdd_min(self, z0: float) -> float:
+        lo, hi = self.limits.zdd_min_range
+        z = self.settings.zdd_min if self.settings.zdd_min is not None else lo / 2
+        if not lo <= z < hi:
+            raise ValueError(f"zdd_min={z} outside [a_min - g, 0) = [{lo:.4g}, 0)")
+        return min(z, z0)  # recovery for condition (35): never above the initial z''
+
+    def _candidate_yaws(self, initial: InitialState, target: np.ndarray) -> list[float]:
+        yaws = [0.0]
+        for vec in (target - initial.pos, initial.vel):
+            if math.hypot(vec[0], vec[1]) > 1e-6:
+                yaws.append(math.atan2(vec[1], vec[0]) - math.pi / 4)
+        return yaws
+
+    def _frame_problem(self, initial: InitialState, target: np.ndarray, yaw: float):
+        """(position relative to the target, velocity, acceleration) in the planning frame."""
+        frame = _to_frame(np.asarray(initial.pos, dtype=float), target, np.asarray(initial.vel, dtype=float),
+                          np.asarray(initial.acc, dtype=float), yaw)
+        return frame[0], frame[1], frame[2]
+
+    def _evaluate(self, frame, params: DecouplingParams, jerks: np.ndarray) -> float:
+        rel, vel, acc = frame
+        table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
+        code = _durations(self.limits.a_max, self.limits.g, params.alpha_x, params.alpha_z,
+                          params.zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf)
+        return float(tf.max()) if code == 0 else math.inf
+
+    def _first_pass(self, initial, target, yaw, warm_start) -> "_Candidate":
+        s = self.settings
+        z0 = float(initial.acc[2])
+        params = DecouplingParams(s.alpha_x, s.alpha_z, self._default_zdd_min(z0))
+        if warm_start is not None and warm_start.params.zdd_min <= z0:
+            params = warm_start.params
+        jerks = np.full(3, self._base_jerk(params.zdd_min))
+        frame = self._frame_problem(initial, target, yaw)
+        return _Candidate(yaw, params, jerks, self._evaluate(frame, params, jerks), 1)
+
+    def _optimize(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
+        s, lim = self.settings, self.limits
+        frame = self._frame_problem(initial, target, best.frame_yaw)
+        rel, vel, acc = frame
+        z0 = float(acc[2])
+        grid = self._zdd_min_grid(z0) if s.optimize == "full" else np.array([best.params.zdd_min])
+        jerk_per_z = self._base_jerk(grid)  # linear in zdd_min: the whole grid at once
+        bounds = _lower_bounds(lim.a_max, lim.g, grid, jerk_per_z, rel, vel, acc)
+        order = np.argsort(np.where(bounds < 0, -np.inf, bounds), kind="stable")
+        evals = best.evaluations
+        for idx in order.tolist():
+            if budget.spent(evals):
+                break
+            if 0 <= bounds[idx] >= best.duration:
+                continue
+            z = float(grid[idx])
+            jerks = np.full(3, jerk_per_z[idx])
+            slot = np.array([math.inf, 0.5, 0.5])
+            evals += _optimize_alpha(lim.a_max, lim.g, z, rel, vel, acc, jerks, s.eps, slot)
+            if slot[0] < best.duration:
+                best = _Candidate(best.frame_yaw, DecouplingParams(float(slot[1]), float(slot[2]), z),
+                                  jerks, float(slot[0]), evals)
+        return replace(best, evaluations=evals)
+
+    def _raise_jerk(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
+        """Bisection on a common jerk scale factor k >= 1, kept while the verifier passes."""
+        from .inputs import verify
+
+        lim, s = self.limits, self.settings
+        frame = self._frame_problem(initial, target, best.frame_yaw)
+        rel, vel, acc = frame
+        k_ok, k_bad = 1.0, 4.0
+        evals = best.evaluations
+        for _ in range(12):
+            if budget.spent(evals):
+                break
+            k = 0.5 * (k_ok + k_bad)
+            jerks = np.full(3, self._base_jerk(best.params.zdd_min) * k)
+            slot = np.array([math.inf, best.params.alpha_x, best.params.alpha_z])
+            if s.optimize == "none":
+                slot[0] = self._evaluate(frame, best.params, jerks)
+                evals += 1
+            else:
+                evals += _optimize_alpha(lim.a_max, lim.g, best.params.zdd_min, rel, vel, acc,
+                                         jerks, s.eps, slot)
+            cand = _Candidate(best.frame_yaw, DecouplingParams(float(slot[1]), float(slot[2]),
+                                                               best.params.zdd_min),
+                              jerks, float(slot[0]), evals)
+            if verify(self._build(initial, target, cand)).feasible:
+                k_ok = k
+                if cand.duration <= best.duration:
+                    best = cand
+            else:
+                k_bad = k
+        return replace(best, evaluations=evals)
+
+    def _build(self, initial: InitialState, target: np.ndarray, cand: "_Candidate") -> Plan:
+        rel, vel, acc = self._frame_problem(initial, target, cand.frame_yaw)
+        lim, p = self.limits, cand.params
+        table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
+        jerks = np.asarray(cand.jerks, dtype=float)
+        if _durations(lim.a_max, lim.g, p.alpha_x, p.alpha_z, p.zdd_min, rel, vel, acc, jerks,
+                      table, dur, jrk, tf) != 0:
+            decouple(lim, p, acc, jerks)  # raises the error that names the violated bound
+        return Plan(target, cand.frame_yaw, np.column_stack((rel, vel, acc)), dur, jrk, table,
+                    jerks.copy(), p, lim, self.settings.jerk_bound)
+
+
+def warm_up() -> None:
+    """Load the compiled solver (from numba's on-disk cache) before anything is timed."""
+    Generator().plan(InitialState(np.zeros(3)), np.array([1.0, 0.0, 0.0]))
+
+
+@dataclass(frozen=True)
+class BatchPlans:
+    """Durations of n plans from a batch; ``axis_durations`` is (n, 3), ``params`` (n, 3) holds
+    (alpha_x, alpha_z, zdd_min) per plan; nan marks an initial state that admits no plan."""
+
+    durations: np.ndarray
+    axis_durations: np.ndarray
+    params: np.ndarray
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _batch(a_max, g, rel, vel, acc, alpha_x, alpha_z, zdd_min, jerk, optimize, eps, out_tf, out_par):
+    table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
+    jerks = np.full(3, jerk)
+    for i in range(rel.shape[0]):
+        ax, az = alpha_x, alpha_z
+        if optimize:
+            slot = np.array([np.inf, alpha_x, alpha_z])
+            _optimize_alpha(a_max, g, zdd_min, rel[i], vel[i], acc[i], jerks, eps, slot)
+            ax, az = slot[1], slot[2]
+        code = _durations(a_max, g, ax, az, zdd_min, rel[i], vel[i], acc[i], jerks, table, dur, jrk, tf)
+        for k in range(3):
+            out_tf[i, k] = tf[k] if code == 0 else np.nan
+        out_par[i, 0], out_par[i, 1], out_par[i, 2] = ax, az, zdd_min
+
+
+def plan_batch(generator: Generator, pos, vel, acc, target, optimize_alpha: bool = False,
+               frame_yaw: float = 0.0) -> BatchPlans:
+    """Plan from n initial states (arrays (n, 3), z-up world) to one target, at compiled speed.
+
+    Uses the generator's fixed zdd_min and alphas; ``optimize_alpha`` runs the nested bisections
+    of Sec. 6.1 per state. Build any single plan in full with ``generator.plan_fixed``.
+    """
+    lim, s = generator.limits, generator.settings
+    pos, vel, acc = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (pos, vel, acc))
+    c, sn = math.cos(frame_yaw), math.sin(frame_yaw)
+    to_frame = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])
+    rel = (pos - np.asarray(target, dtype=float)) @ to_frame.T
+    zdd_min = generator._default_zdd_min(0.0)
+    out_tf = np.empty((rel.shape[0], 3))
+    out_par = np.empty((rel.shape[0], 3))
+    _batch(lim.a_max, lim.g, np.ascontiguousarray(rel), np.ascontiguousarray(vel @ to_frame.T),
+           np.ascontiguousarray(acc @ to_frame.T), s.alpha_x, s.alpha_z, zdd_min,
+           generator._base_jerk(zdd_min), optimize_alpha, s.eps, out_tf, out_par)
+    return BatchPlans(out_tf.max(axis=1), out_tf, out_par)
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    frame_yaw: float
+    params: DecouplingParams
+    jerks: np.ndarray
+    duration: float
+    evaluations: int

@@ -1,0 +1,161 @@
+"""Plots of plans (matplotlib, headless)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from protocol.frames import zup_to_ned  # noqa: E402
+from service.laps import LapKind  # noqa: E402
+
+
+def plot_plan(plan, path: str) -> None:
+    """Position, velocity, thrust and body rates of one plan, NED."""
+    from service.planning.inputs import plan_inputs
+
+    t = np.linspace(0.0, plan.duration, 400)
+    pos, vel, _, _ = plan.sample(t)
+    inputs = plan_inputs(plan, t)
+    fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+    for k, name in enumerate("NED"):
+        axes[0].plot(t, zup_to_ned(pos)[:, k], label=name)
+        axes[1].plot(t, zup_to_ned(vel)[:, k], label=name)
+    axes[0].set_ylabel("position [m]")
+    axes[1].set_ylabel("velocity [m/s]")
+    axes[2].plot(t, inputs.thrust)
+    axes[2].axhline(plan.limits.a_max, ls="--", c="gray")
+    axes[2].axhline(plan.limits.a_min, ls="--", c="gray")
+    axes[2].set_ylabel("thrust [m/s^2]")
+    axes[3].plot(t, np.linalg.norm(inputs.rates[:, :2], axis=1), label="|(p, q)|")
+    axes[3].axhline(plan.limits.omega_xy_max, ls="--", c="gray", label="limit")
+    axes[3].set_ylabel("body rate [rad/s]")
+    axes[3].set_xlabel("t [s]")
+    for ax in (axes[0], axes[1], axes[3]):
+        ax.legend(loc="best")
+    fig.suptitle(f"plan: {plan.duration:.3f} s, jerk bound {plan.jerk_bound.value}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_plans(plans: list[tuple[str, object]], path: str) -> None:
+    """Side views (north vs up) of several plans, with snapshots every 0.1 s as in Paper II Figs. 4, 6."""
+    fig, ax = plt.subplots(figsize=(9, 6))
+    for label, plan in plans:
+        t = np.linspace(0.0, plan.duration, 300)
+        pos, _, _, _ = plan.sample(t)
+        ax.plot(pos[:, 0], pos[:, 2], label=f"{label}: {plan.duration:.2f} s")
+        snap = np.arange(0.0, plan.duration, 0.1)
+        ps, _, _, _ = plan.sample(snap)
+        ax.plot(ps[:, 0], ps[:, 2], ".", ms=3, c=ax.lines[-1].get_color())
+    ax.set_xlabel("north [m]")
+    ax.set_ylabel("up [m]")
+    ax.legend(fontsize=8)
+    ax.set_title("Paper II Sec. 8.1 maneuvers")
+    ax.grid(True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_flight(track_ned: np.ndarray, plans, path: str) -> None:
+    """Flown path (top view and altitude) with some of the plans made along it (Paper II Fig. 7)."""
+    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5))
+    for plan in plans:
+        pos = zup_to_ned(plan.sample(np.linspace(0.0, plan.duration, 60))[0])
+        top.plot(pos[:, 1], pos[:, 0], c="tab:orange", lw=0.8, alpha=0.7)
+        side.plot(pos[:, 0], -pos[:, 2], c="tab:orange", lw=0.8, alpha=0.7)
+    if len(track_ned):
+        top.plot(track_ned[:, 1], track_ned[:, 0], c="tab:blue", lw=1.5, label="flown")
+        side.plot(track_ned[:, 0], -track_ned[:, 2], c="tab:blue", lw=1.5)
+    top.plot([], [], c="tab:orange", lw=0.8, label="planned (every 0.5 s)")
+    top.set_xlabel("east [m]")
+    top.set_ylabel("north [m]")
+    top.set_aspect("equal")
+    top.legend()
+    side.set_xlabel("north [m]")
+    side.set_ylabel("altitude [m]")
+    fig.suptitle("skylap demo: replanning flight in the SITL")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_learning(results, mission, ilc, path: str) -> None:
+    """RMS error per lap on a log scale (Paper IV Figs. 6-7) and a top view of the first and the
+    last measured lap with the reference and the learnt set point (Fig. 4)."""
+    learnt = [r for r in results if r.kind is LapKind.LEARNING]
+    frozen = [r for r in results if r.kind is LapKind.FROZEN]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(13, 5))
+    if learnt:
+        left.semilogy([r.iteration for r in learnt], [r.rms_m for r in learnt], "o-", label="learning")
+        for k, r in enumerate(learnt):
+            if k == 0 or r.speed != learnt[k - 1].speed:
+                left.annotate(f"λ={r.speed:.2f}", (r.iteration, r.rms_m), fontsize=8,
+                              textcoords="offset points", xytext=(0, 8))
+    if frozen:
+        x0 = learnt[-1].iteration + 1 if learnt else 0
+        left.semilogy(range(x0, x0 + len(frozen)), [r.rms_m for r in frozen], "s", c="gray",
+                      label="frozen corrections")
+    left.set_xlabel("iteration")
+    left.set_ylabel("RMS position error [m]")
+    left.grid(True, which="both", alpha=0.3)
+    left.legend()
+    phase = np.linspace(0.0, mission.nominal_period, 400)
+    ref = zup_to_ned(mission.sample(phase)[0])
+    right.plot(ref[:, 1], ref[:, 0], "k:", label="reference")
+    set_point = zup_to_ned(mission.sample(phase)[0] + ilc.correction(phase))
+    right.plot(set_point[:, 1], set_point[:, 0], "--", c="tab:blue", lw=0.8, label="learnt set point")
+    for r, style, label in ((learnt[0] if learnt else None, dict(c="tab:red", lw=2.0), "first lap"),
+                            ((frozen or learnt)[-1] if learnt else None, dict(c="tab:blue", lw=1.0), "last lap")):
+        if r is not None:
+            order = np.argsort(r.phase)
+            pos = zup_to_ned(r.position[order])
+            right.plot(pos[:, 1], pos[:, 0], label=f"{label} (RMS {r.rms_m * 1000:.0f} mm)", **style)
+    right.set_xlabel("east [m]")
+    right.set_ylabel("north [m]")
+    right.set_aspect("equal")
+    right.legend(fontsize=8)
+    fig.suptitle(f"skylap: learning the {mission.name} (order {ilc.order}, {ilc.model.name})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_log(columns: dict, path: str) -> None:
+    """A flight from its ``.csv`` (:func:`service.logtools.read_csv`): the top view with the
+    targets, the altitude, the speed with the daemon's modes shaded, and the commands sent."""
+    t = columns["t"] - columns["t"][0]
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8))
+    top, alt, speed, cmd = axes[0, 0], axes[0, 1], axes[1, 0], axes[1, 1]
+    top.plot(columns["e"], columns["n"], lw=1, label="estimate")
+    top.plot(columns["target_e"], columns["target_n"], "x", ms=8, color="C3", label="targets")
+    top.set_xlabel("east [m]")
+    top.set_ylabel("north [m]")
+    top.set_aspect("equal", adjustable="datalim")
+    top.legend(loc="best")
+    alt.plot(t, -columns["d"], lw=1, label="altitude")
+    alt.plot(t, -columns["target_d"], "--", lw=1, color="C3", label="target")
+    alt.set_ylabel("up [m]")
+    alt.legend(loc="best")
+    speed.plot(t, np.linalg.norm(np.column_stack([columns["vn"], columns["ve"], columns["vd"]]), axis=1), lw=1)
+    speed.set_ylabel("speed [m/s]")
+    colours = {"plan": "C0", "terminal": "C2", "track": "C4", "failsafe": "C3"}
+    mode = columns["mode"]
+    for name, colour in colours.items():
+        speed.fill_between(t, 0, 1, where=mode == name, transform=speed.get_xaxis_transform(),
+                           color=colour, alpha=0.12, lw=0, label=name)
+    speed.legend(loc="upper right", fontsize="small")
+    for key, label in (("p", "p"), ("q", "q"), ("r", "r")):
+        cmd.plot(t, columns[key], lw=0.8, label=f"{label} [rad/s]")
+    cmd.plot(t, 10 * columns["thrust"], lw=0.8, color="k", label="10 x thrust (normalised)")
+    cmd.set_ylabel("commands sent")
+    cmd.legend(loc="upper right", fontsize="small")
+    for ax in (alt, speed, cmd):
+        ax.set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
