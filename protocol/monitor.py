@@ -25,21 +25,31 @@ class PayloadError(ValueError):
     """A payload that does not follow the schema."""
 
 
+ANY_VEHICLE = "*"  #: in :func:`key`: every vehicle's topic, for a subscriber
+
+
 def key(vehicle: str, topic: str) -> str:
+    """The key expression of a vehicle's topic, or every vehicle's with :data:`ANY_VEHICLE`."""
     if topic not in TOPICS:
         raise ValueError(f"unknown topic {topic!r}; topics are {TOPICS}")
-    if not vehicle or any(c in vehicle for c in "/*$?#"):
+    if vehicle != ANY_VEHICLE and (not vehicle or any(c in vehicle for c in "/*$?#")):
         raise ValueError(f"vehicle id must be a plain name, got {vehicle!r}")
     return f"skylap/{vehicle}/{topic}"
 
 
-def session_config(listen: Iterable[str] = (), connect: Iterable[str] = (), config_file: str | None = None):
-    """The zenoh.Config of a skylap session: the loopback default of :func:`zenoh_config_json`,
-    or, given ``config_file``, that zenoh JSON5 file as it is (its mode, endpoints,
-    authentication, access control and TLS). Raises ValueError naming the file if it cannot be
-    used."""
+def session_config(listen: Iterable[str] = (), connect: Iterable[str] = (), config_file: str | None = None,
+                   hub: str | None = None):
+    """The zenoh.Config of a skylap session: the loopback default of :func:`zenoh_config_json`;
+    given ``hub`` (a ``skylap hub`` router's endpoint), a client of that router, which listens on
+    nothing (peers connected to a router were not routed between, measured with zenoh 1.x);
+    given ``config_file``, that zenoh JSON5 file as it is (its mode, endpoints, authentication,
+    access control and TLS). Raises ValueError naming the file if it cannot be used."""
     import zenoh
 
+    if hub is not None:
+        return zenoh.Config.from_json5(json.dumps({
+            "mode": "client", "connect": {"endpoints": [hub]},
+            "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}}))
     if config_file is None:
         return zenoh.Config.from_json5(zenoh_config_json(listen, connect))
     try:

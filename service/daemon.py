@@ -72,6 +72,9 @@ class ServiceConfig:
     #: a zenoh JSON5 session config (authentication, access control, TLS), used instead of the
     #: loopback peer on zenoh_listen / zenoh_connect
     zenoh_config: str | None = None
+    #: a ``skylap hub`` endpoint: the session is a client of that router (a fleet on one
+    #: fabric) and listens on nothing; instead of zenoh_listen / zenoh_connect
+    zenoh_hub: str | None = None
     plan_publish_hz: float = 20.0
     state_publish_hz: float = 10.0
     log_dir: str | None = "logs"
@@ -128,6 +131,9 @@ class ServiceConfig:
         self.setpoint_settings()
         self.log_limits()
         if self.zenoh and self.zenoh_config is not None:
+            if self.zenoh_hub is not None:
+                raise ValueError("zenoh_hub and zenoh_config exclude each other (the config file "
+                                 "says how to reach a router itself)")
             monitor.session_config(config_file=self.zenoh_config)
 
     def log_limits(self) -> LogLimits:
@@ -200,7 +206,8 @@ class Service:
                               **{kind: self._on_estimate for kind in ESTIMATE_MESSAGES}}
         self.estimates = EstimateAssembler()
         self.session = OffboardSession(cfg.offboard())
-        self.monitoring = Monitoring(cfg.zenoh_listen, cfg.zenoh_connect, self.counters, cfg.zenoh_config)
+        self.monitoring = Monitoring(cfg.zenoh_listen, cfg.zenoh_connect, self.counters, cfg.zenoh_config,
+                                     cfg.zenoh_hub)
         self.vehicle = VehicleView()
         self.vehicle_id = cfg.vehicle_id
         self.autopilot_params: dict[str, float] = {}  #: PARAM_VALUEs the autopilot sent

@@ -113,13 +113,16 @@ def running_sitl(vehicle: dict | None = None, plant: dict | None = None,
 
 
 @contextmanager
-def serving(sitl: SitlProcess, hold_ned, *args: str,
-            zenoh_connect: str | None = None) -> Iterator[subprocess.Popen]:
+def serving(sitl: SitlProcess, hold_ned, *args: str, zenoh_connect: str | None = None,
+            zenoh_hub: str | None = None) -> Iterator[subprocess.Popen]:
     """``skylap serve --mission N,E,D`` against ``sitl`` in its own process (zenoh only when
-    ``zenoh_connect`` is given, logs in a temporary directory, stderr to ``serve.log`` there);
-    stopped (SIGTERM, then SIGKILL) on exit."""
-    zenoh = ["--no-zenoh"] if zenoh_connect is None else [
-        "--zenoh-connect", zenoh_connect, "--zenoh-listen", f"tcp/127.0.0.1:{free_tcp_port()}"]
+    ``zenoh_connect`` or ``zenoh_hub`` is given, logs in a temporary directory, stderr to
+    ``serve.log`` there); stopped (SIGTERM, then SIGKILL) on exit."""
+    zenoh = ["--no-zenoh"]
+    if zenoh_hub is not None:
+        zenoh = ["--zenoh-hub", zenoh_hub]
+    elif zenoh_connect is not None:
+        zenoh = ["--zenoh-connect", zenoh_connect, "--zenoh-listen", f"tcp/127.0.0.1:{free_tcp_port()}"]
     with tempfile.TemporaryDirectory(prefix="skylap-serve-") as tmp:
         log = open(os.path.join(tmp, "serve.log"), "w")
         process = subprocess.Popen(

@@ -32,9 +32,10 @@ QUEUE_SIZE = 256
 
 
 class Monitoring:
-    def __init__(self, listen, connect, counters: Counters, config_file: str | None = None):
+    def __init__(self, listen, connect, counters: Counters, config_file: str | None = None,
+                 hub: str | None = None):
         self.listen, self.connect = tuple(listen), tuple(connect)
-        self.config_file = config_file
+        self.config_file, self.hub = config_file, hub
         self.counters = counters
         self._session = None
         self._publishers: dict[str, object] = {}
@@ -61,7 +62,8 @@ class Monitoring:
         try:
             import zenoh
 
-            self._session = zenoh.open(monitor.session_config(self.listen, self.connect, self.config_file))
+            self._session = zenoh.open(monitor.session_config(self.listen, self.connect, self.config_file,
+                                                              self.hub))
             for topic in PUBLISHED:
                 self._publishers[topic] = self._session.declare_publisher(monitor.key(vehicle_id, topic))
             def deliver(sample) -> None:  # on a zenoh thread
@@ -76,7 +78,9 @@ class Monitoring:
             self.counters.count("zenoh_errors")
             self._session, self._publishers = None, {}
             return
-        if self.config_file:
+        if self.hub:
+            log.info("zenoh: publishing under skylap/%s/, a client of the hub %s", vehicle_id, self.hub)
+        elif self.config_file:
             log.info("zenoh: publishing under skylap/%s/, session config %s", vehicle_id, self.config_file)
         else:
             log.info("zenoh: publishing under skylap/%s/, listen %s, connect %s", vehicle_id,

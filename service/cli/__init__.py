@@ -10,7 +10,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from . import demo, goto, identify, lap, log, monitor, plan, serve, sitl
+from . import demo, goto, hub, identify, lap, log, monitor, plan, serve, sitl
 from .common import join_negative_values
 
 
@@ -18,7 +18,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="skylap", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"skylap {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
-    for module in (plan, sitl, serve, identify, log):
+    for module in (plan, sitl, serve, identify, log, hub):
         module.add_parser(sub)
     fly = sub.add_parser("fly", help="fly a mission and report")
     flights = fly.add_subparsers(dest="flight", required=True)
@@ -57,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.waypoints = list(args.waypoints) + waypoints
     command = {"fly": goto if getattr(args, "flight", None) == "goto" else lap}.get(args.command) \
         or {"plan": plan, "sitl": sitl, "serve": serve, "monitor": monitor, "demo": demo,
-            "identify": identify, "log": log}[args.command]
+            "identify": identify, "log": log, "hub": hub}[args.command]
     try:
         return command.run(args)
     except ValueError as exc:  # CliError and ConfigError included

@@ -107,6 +107,8 @@ def add_service_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zenoh-config", default=None,
                    help="zenoh JSON5 session config (authentication, access control); "
                         "replaces --zenoh-listen/--zenoh-connect")
+    p.add_argument("--zenoh-hub", default=None, metavar="ENDPOINT",
+                   help="a skylap hub's endpoint: join a fleet's zenoh fabric as a client of it")
     p.add_argument("--no-zenoh", action="store_true", help="fly without zenoh monitoring")
     p.add_argument("--realtime", action="store_true",
                    help="ask for a real-time scheduling class and locked memory (see the README)")
@@ -120,7 +122,7 @@ def service_config(args):
     overrides = {key: value for key, value in (
         ("connect", args.connect), ("rate_hz", args.rate), ("log_dir", args.log_dir),
         ("zenoh_listen", args.zenoh_listen), ("zenoh_connect", args.zenoh_connect),
-        ("zenoh_config", args.zenoh_config))
+        ("zenoh_config", args.zenoh_config), ("zenoh_hub", args.zenoh_hub))
         if value is not None}
     if args.no_zenoh:
         overrides["zenoh"] = False

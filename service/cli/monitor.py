@@ -1,4 +1,5 @@
-"""``skylap monitor``: a vehicle's status, plans, learning and target answers, live from zenoh."""
+"""``skylap monitor``: vehicles' status, plans, learning and target answers, live from zenoh
+(one vehicle, or every vehicle on the fabric, one line each)."""
 
 from __future__ import annotations
 
@@ -14,12 +15,15 @@ STALE_AFTER = 3.0  #: [s] without a status message before the line says so (stat
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("monitor", help="show a vehicle's status and plans from zenoh")
-    p.add_argument("--vehicle", default="sysid1", help="the vehicle's zenoh id, skylap/<id>/...")
+    p = sub.add_parser("monitor", help="show vehicles' status and plans from zenoh")
+    p.add_argument("--vehicle", default="sysid1",
+                   help="the vehicle's zenoh id, skylap/<id>/...; all: every vehicle heard, a line each")
     p.add_argument("--zenoh-connect", action="append", default=None,
                    help=f"endpoint to connect to (default {monitor.DEFAULT_LISTEN})")
     p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
                    help="zenoh endpoint to listen on (repeatable)")
+    p.add_argument("--zenoh-hub", default=None, metavar="ENDPOINT",
+                   help="a skylap hub's endpoint: watch a fleet's fabric as a client of it")
     p.add_argument("--zenoh-config", default=None,
                    help="zenoh JSON5 session config, e.g. with the credentials the daemon requires")
     p.add_argument("--duration", type=positive("--duration"), default=None,
@@ -60,37 +64,43 @@ def run(args) -> int:
 
     connect = args.zenoh_connect or [monitor.DEFAULT_LISTEN]
     try:
-        config = monitor.session_config(args.zenoh_listen, connect, args.zenoh_config)
+        config = monitor.session_config(args.zenoh_listen, connect, args.zenoh_config, args.zenoh_hub)
     except ValueError as exc:
         print(f"skylap monitor: error: {exc}", file=sys.stderr)
         return 2
     session = zenoh.open(config)
-    counts: dict[str, int] = {}
-    last: dict[str, dict] = {}
-    received: dict[str, float] = {}
+    vehicles: dict[str, dict] = {}  #: id -> {"counts", "last", "received"}
     lock = threading.Lock()
 
     def on_sample(sample):  # zenoh's thread
-        topic = str(sample.key_expr).rsplit("/", 1)[-1]
+        _, vehicle, topic = str(sample.key_expr).split("/", 2)
         try:
             data = monitor.MESSAGES[topic].from_json(bytes(sample.payload.to_bytes()))
-        except monitor.PayloadError as exc:
-            print(f"{topic}: bad payload: {exc}")
+        except (KeyError, monitor.PayloadError) as exc:
+            print(f"{vehicle}/{topic}: bad payload: {exc}")
             return
         with lock:
-            counts[topic] = counts.get(topic, 0) + 1
-            last[topic], received[topic] = data, time.monotonic()
+            seen = vehicles.setdefault(vehicle, {"counts": {}, "last": {}, "received": {}})
+            seen["counts"][topic] = seen["counts"].get(topic, 0) + 1
+            seen["last"][topic], seen["received"][topic] = data, time.monotonic()
 
-    subs = [session.declare_subscriber(monitor.key(args.vehicle, t), on_sample)
+    every = args.vehicle == "all"
+    subs = [session.declare_subscriber(monitor.key(monitor.ANY_VEHICLE if every else args.vehicle, t), on_sample)
             for t in ("plan", "status", "learning", "ack")]
-    print(f"monitoring skylap/{args.vehicle}/ via {connect} (Ctrl-C to stop)")
+    print(f"monitoring skylap/{args.vehicle if not every else '*'}/ via {args.zenoh_hub or connect} "
+          "(Ctrl-C to stop)")
     started = time.monotonic()
     try:
         while args.duration is None or time.monotonic() - started < args.duration:
             time.sleep(1.0)
             now = time.monotonic()
             with lock:
-                print(status_line(now - started, counts, last, received, now), flush=True)
+                if every:
+                    print(f"{now - started:6.1f} s  {len(vehicles)} vehicle(s)", flush=True)
+                for name in sorted(vehicles) if every else [args.vehicle]:
+                    seen = vehicles.get(name, {"counts": {}, "last": {}, "received": {}})
+                    line = status_line(now - started, seen["counts"], seen["last"], seen["received"], now)
+                    print(f"  {name:>8s} {line}" if every else line, flush=True)
     except KeyboardInterrupt:
         pass
     finally:

@@ -399,3 +399,33 @@ def test_fly_goto_cli_json_summary_and_its_logs_cover_the_landing(sitl, tmp_path
     assert plot.returncode == 0 and (tmp_path / "flight.png").stat().st_size > 10_000
     bad = skylap("log", "summary", str(tmp_path / "flight.png"))
     assert bad.returncode == 2 and "not a skylap flight log" in bad.stderr
+
+
+def test_two_vehicles_fly_through_one_hub_and_the_monitor_shows_both(skylap):
+    """Issue 15's fleet in small: two SITLs, two daemons, one ``skylap hub``; ``skylap monitor
+    --vehicle all`` through the hub lists both, flying. (bench/fleet.py runs larger fleets.)"""
+    import contextlib
+
+    from service.harness import running_sitl, serving
+
+    hub_endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    hub = subprocess.Popen([sys.executable, "-m", "service.cli", "hub", "--listen", hub_endpoint,
+                            "--report-every", "1"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        with contextlib.ExitStack() as stack:
+            sitls = [stack.enter_context(running_sitl(vehicle={"instance": i})) for i in range(2)]
+            for i, sitl in enumerate(sitls):
+                stack.enter_context(serving(sitl, (2.0 * i, 0.0, -2.0), zenoh_hub=hub_endpoint))
+            deadline = time.monotonic() + 40
+            lines: list[str] = []
+            while time.monotonic() < deadline:
+                shown = skylap("monitor", "--vehicle", "all", "--zenoh-hub", hub_endpoint, "--duration", "2",
+                               timeout=30).stdout.splitlines()
+                lines = [line for line in shown if "OFFBOARD" in line]
+                if {"sysid1", "sysid2"} <= {line.split()[0] for line in lines}:
+                    break
+    finally:
+        hub.terminate()
+        out, _ = hub.communicate(timeout=10)
+    assert {"sysid1", "sysid2"} <= {line.split()[0] for line in lines}, lines
+    assert "2 vehicle(s) live" in out
