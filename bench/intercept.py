@@ -2,8 +2,7 @@
 
 1. the 1-D interception against an independent discretised LP (tests/service/planning/
    intercept_lp.py): on random cases, the LP's shortest time to rest is never more than 1 %
-   shorter, and its reachable interval converges to the exact one (relative error at two step
-   counts, so the rate shows);
+   shorter, and its reachable interval against the exact one (relative gap at three step counts);
 2. the 3-D planner's compute time (median and p99) on random interceptions from hover, against
    the 10 ms of a 100 Hz tick, and the share of returned plans the rigorous verifier passes.
 

@@ -31,8 +31,8 @@ def _case(rng):
 
 
 def test_the_reachable_interval_is_exact_against_the_lp():
-    """The LP's interval lies inside the exact one (it can only do worse) and converges to it:
-    within 2e-4 relative at 400 steps (the error falls with the step squared; bench/intercept.py)."""
+    """The LP's interval lies inside the exact one (it can only do worse) and close to it:
+    within 2e-4 relative at 400 steps (1.2e-5 at worst of 30 in bench/intercept.py)."""
     rng = np.random.default_rng(1)
     for _ in range(15):
         p0, v0, a0, t_hat, _ = _case(rng)
