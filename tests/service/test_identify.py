@@ -139,8 +139,9 @@ def test_cli_writes_a_configuration_the_service_loads(tmp_path, capsys):
 def test_cli_rejects_a_bad_airframe_and_an_unwritable_output(tmp_path, capsys):
     assert main(["identify", "--fast-time", "--airframe", "huge"]) == 2
     assert "--airframe" in capsys.readouterr().err
-    assert main(["identify", "--fast-time", "--out", str(tmp_path / "no" / "x.toml")]) == 2
-    assert "--out" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit:  # argparse's own error, before anything flies
+        main(["identify", "--fast-time", "--out", str(tmp_path / "no" / "x.toml")])
+    assert exit.value.code == 2 and "--out" in capsys.readouterr().err
 
 
 def test_no_body_rates_stops_the_flight_with_a_clear_reason():
