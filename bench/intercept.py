@@ -48,9 +48,10 @@ def one_axis(cases: int, rng) -> None:
         if (k + 1) % 250 == 0:
             print(f"  {k + 1}/{cases} cases, {time.perf_counter() - started:.0f} s", flush=True)
     r = np.array(ratios)
-    print(f"1-D interception vs LP on {cases} cases ({waits} WAIT, {len(r)} PASS): LP / ours median "
-          f"{np.median(r):.4f}, min {r.min():.4f}, max {r.max():.4f}; LP more than 1 % sooner: {better}")
-    errors = {200: [], 400: [], 800: []}
+    if len(r):
+        print(f"1-D interception vs LP on {cases} cases ({waits} WAIT, {len(r)} PASS): LP / ours median "
+              f"{np.median(r):.4f}, min {r.min():.4f}, max {r.max():.4f}; LP more than 1 % sooner: {better}")
+    errors = {200: [], 400: [], 800: [], 1600: []}
     for _ in range(30):
         p0, v0, a0 = rng.uniform(-2, 2), rng.uniform(-3, 3), rng.uniform(0.8 * LOWER, 0.8 * UPPER)
         t_hat = rng.uniform(0.2, 1.5)

@@ -8,6 +8,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linprog
 
+#: HiGHS's feasibility tolerances tightened from 1e-7: at the defaults they, not the step, set
+#: the reachable interval's gap beyond about 400 steps (2e-5 relative at 800 and 1600 steps).
+TIGHT = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
+
 
 def _maps(steps: list[float]):
     """p, v, a at every node as affine maps of the jerks: (const (n+1, 3) for x0 = e_k...)"""
@@ -37,7 +41,8 @@ def reachable_lp(p0, v0, a0, jerk, lower, upper, t_hat, n=400) -> tuple[float, f
     b_ub = np.concatenate([upper - acc_free[1:], acc_free[1:] - lower])
     out = []
     for sign in (1.0, -1.0):
-        res = linprog(sign * P[-1], A_ub=A_ub, b_ub=b_ub, bounds=[(-jerk, jerk)] * n, method="highs")
+        res = linprog(sign * P[-1], A_ub=A_ub, b_ub=b_ub, bounds=[(-jerk, jerk)] * n, method="highs",
+                      options=TIGHT)
         out.append(float(free[-1, 0] @ x0 + P[-1] @ res.x))
     return out[0], out[1]
 

@@ -32,7 +32,7 @@ def _case(rng):
 
 def test_the_reachable_interval_is_exact_against_the_lp():
     """The LP's interval lies inside the exact one (it can only do worse) and close to it:
-    within 2e-4 relative at 400 steps (1.2e-5 at worst of 30 in bench/intercept.py)."""
+    within 2e-4 relative at 400 steps, within 1e-6 at 1,600 (bench/intercept.py: 30 cases)."""
     rng = np.random.default_rng(1)
     for _ in range(15):
         p0, v0, a0, t_hat, _ = _case(rng)
@@ -41,6 +41,11 @@ def test_the_reachable_interval_is_exact_against_the_lp():
         span = hi - lo
         assert lo - 1e-9 * span <= lp_lo and lp_hi <= hi + 1e-9 * span, (lo, hi, lp_lo, lp_hi)
         assert lp_lo - lo <= 2e-4 * span and hi - lp_hi <= 2e-4 * span, (lo, hi, lp_lo, lp_hi)
+    for _ in range(1):  # issue 13: within 1e-6 relative, which takes 1,600 steps (30 cases in the bench)
+        p0, v0, a0, t_hat, _ = _case(rng)
+        lo, hi = reachable_interval(p0, v0, a0, JERK, AccelBound.constant(LOWER), AccelBound.constant(UPPER), t_hat)
+        lp_lo, lp_hi = reachable_lp(p0, v0, a0, JERK, LOWER, UPPER, t_hat, n=1600)
+        assert max(lp_lo - lo, hi - lp_hi) <= 1e-6 * (hi - lo), (lo, hi, lp_lo, lp_hi)
 
 
 def test_no_lp_interception_rests_sooner():
