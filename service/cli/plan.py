@@ -73,7 +73,7 @@ def add_parser(sub) -> None:
 
 def _intercept_from_args(args):
     from service.planning.decoupling import VehicleLimits
-    from service.planning.intercept import InterceptionError, SpaceLimits, plan_interception
+    from service.planning.intercept import InterceptionError, InterceptSettings, SpaceLimits, plan_interception
 
     if args.at is None:
         raise CliError("--intercept needs --at T (seconds from now)")
@@ -90,7 +90,8 @@ def _intercept_from_args(args):
     try:
         return plan_interception(limits, ned_to_zup(parse_vector(args.start, "--from")),
                                  ned_to_zup(parse_vector(args.vel, "--vel")), ned_to_zup(parse_vector(args.acc, "--acc")),
-                                 ned_to_zup(parse_vector(args.intercept, "--intercept")), args.at, space)
+                                 ned_to_zup(parse_vector(args.intercept, "--intercept")), args.at, space,
+                                 InterceptSettings(frame_yaw=args.frame_yaw))
     except InterceptionError as exc:
         raise CliError(f"--intercept {args.intercept} --at {args.at:g}: {exc}") from None
 

@@ -294,7 +294,9 @@ class InterceptSettings:
     levels: int = 3
     fallback_steps: int = 12
     jerk_bound: JerkBound = JerkBound.TIGHT
-    frame_yaw: float = 0.0  #: [rad] of the decoupling frame about the vertical
+    #: [rad] of the decoupling frame about the vertical; None: the world's and the one along the
+    #: horizontal way to q̂ are both searched (the world's only, with space limits)
+    frame_yaw: float | None = None
 
 
 def _to_frame(vec: np.ndarray, yaw: float) -> np.ndarray:
@@ -320,35 +322,32 @@ def plan_interception(limits: VehicleLimits, pos, vel, acc, q_hat, t_hat: float,
         raise InterceptionError(f"q̂ {q_hat.round(3).tolist()} is outside the space limits "
                                 f"{space.lower.tolist()}..{space.upper.tolist()}")
     check_initial_state(limits, acc)
-    yaw = settings.frame_yaw
     origin = pos
-    rel, v, a = np.zeros(3), _to_frame(vel, yaw), _to_frame(acc, yaw)
-    q = _to_frame(q_hat - origin, yaw)
     if space is None:
         low, high = np.full(3, -np.inf), np.full(3, np.inf)
     else:
-        if yaw != 0.0:
-            raise InterceptionError("space limits need the decoupling frame aligned with the world (yaw 0)")
         low, high = space.lower - origin, space.upper - origin
-    def search(low, high):
-        return _coarse_to_fine(limits, settings, rel, v, a, t_hat, q, low, high)
-
-    beyond = _beyond_reach(limits, v, a, q, t_hat, settings)
-    if beyond:
-        raise InterceptionError(f"q̂ is unreachable at t̂ = {t_hat:.3f} s: " + ", ".join(beyond))
-    # The fastest interception anywhere; within the space limits it is also the fastest there.
-    params, best = search(np.full(3, -np.inf), np.full(3, np.inf))
-    if not math.isfinite(best):
-        raise InterceptionError(f"no effort distribution intercepts q̂ at t̂ = {t_hat:.3f} s: each axis "
-                                "alone could reach it, not all three at once")
-    jerk, table, durations, jerks, rests, cases = _axes(limits, settings, params, rel, v, a, t_hat, q)
-    if space is not None and not all(_within(rel[i], v[i], a[i], durations[i], jerks[i], low[i], high[i])
-                                     for i in range(3)):
-        params, best = search(low, high)
-        if not math.isfinite(best):
-            raise InterceptionError(f"q̂ can be passed at t̂ = {t_hat:.3f} s, but every interception "
-                                    "searched leaves the space limits before it comes to rest")
-        jerk, table, durations, jerks, rests, cases = _axes(limits, settings, params, rel, v, a, t_hat, q)
+    if settings.frame_yaw is not None:
+        yaws = [settings.frame_yaw]
+    elif space is not None:
+        yaws = [0.0]  # the box's faces are the world's: its per-axis check needs that frame
+    else:  # the world's frame, and the one along the horizontal way to q̂
+        d = q_hat - origin
+        yaws = [0.0] if math.hypot(d[0], d[1]) < 1e-9 else [0.0, math.atan2(d[1], d[0])]
+    if space is not None and any(y != 0.0 for y in yaws):
+        raise InterceptionError("space limits need the decoupling frame aligned with the world (yaw 0)")
+    found, reasons = None, []
+    for yaw in yaws:
+        try:
+            candidate = _in_frame(limits, settings, yaw, origin, vel, acc, q_hat, t_hat, space, low, high)
+        except InterceptionError as exc:
+            reasons.append(str(exc))
+            continue
+        if found is None or candidate[1] < found[1]:
+            found = candidate
+    if found is None:
+        raise InterceptionError(reasons[0])
+    yaw, _, params, (jerk, table, durations, jerks, rests, cases), rel, v, a = found
     alpha_x, alpha_z, zdd_min = params
     target_frame = rests
     c, s = math.cos(yaw), math.sin(yaw)
@@ -362,6 +361,35 @@ def plan_interception(limits: VehicleLimits, pos, vel, acc, q_hat, t_hat: float,
     c_z = (limits.g + alpha_z * (limits.a_max - limits.g)) / limits.a_max
     return Interception(plan, q_hat, t_hat, tuple(cases), float(np.linalg.norm(passed - q_hat)),
                         float(alpha_x), float(c_z), time.perf_counter() - started)
+
+
+def _in_frame(limits, settings, yaw, origin, vel, acc, q_hat, t_hat, space, low, high):
+    """The best interception with the decoupling frame at ``yaw``: (yaw, time to rest, params,
+    the axes of :func:`_axes`, and the frame's initial state); InterceptionError saying why not."""
+    rel, v, a = np.zeros(3), _to_frame(vel, yaw), _to_frame(acc, yaw)
+    q = _to_frame(q_hat - origin, yaw)
+
+    def search(lo, hi):
+        return _coarse_to_fine(limits, settings, rel, v, a, t_hat, q, lo, hi)
+
+    beyond = _beyond_reach(limits, v, a, q, t_hat, settings)
+    if beyond:
+        raise InterceptionError(f"q̂ is unreachable at t̂ = {t_hat:.3f} s: " + ", ".join(beyond))
+    # The fastest interception anywhere; within the space limits it is also the fastest there.
+    params, best = search(np.full(3, -np.inf), np.full(3, np.inf))
+    if not math.isfinite(best):
+        raise InterceptionError(f"no effort distribution intercepts q̂ at t̂ = {t_hat:.3f} s: each axis "
+                                "alone could reach it, not all three at once")
+    axes = _axes(limits, settings, params, rel, v, a, t_hat, q)
+    _, _, durations, jerks, _, _ = axes
+    if space is not None and not all(_within(rel[i], v[i], a[i], durations[i], jerks[i], low[i], high[i])
+                                     for i in range(3)):
+        params, best = search(low, high)
+        if not math.isfinite(best):
+            raise InterceptionError(f"q̂ can be passed at t̂ = {t_hat:.3f} s, but every interception "
+                                    "searched leaves the space limits before it comes to rest")
+        axes = _axes(limits, settings, params, rel, v, a, t_hat, q)
+    return yaw, best, params, axes, rel, v, a
 
 
 def _axes(limits, settings, params, rel, v, a, t_hat, q):

@@ -124,3 +124,17 @@ def test_every_point_in_reach_is_intercepted():
         assert found.case is not Case.UNREACHABLE, (p0, v0, a0, t_hat, q_hat)
         if found.case is Case.PASS:
             assert found.time_to_rest >= t_hat
+
+
+def test_a_free_decoupling_frame_rests_sooner_when_moving():
+    """Issue 13: the frame yaw free, as the generator's. Moving at 3.8 m/s across the way to q̂,
+    the frame along the way rests 6 % sooner than the world's; both pass the verifier. (From
+    hover it never helped in 150 random cases; moving, in 31 of 105, by 0.7-11 %.)"""
+    from service.planning.intercept import InterceptSettings
+
+    q, vel = np.array([-1.48, -2.14, -0.84]), np.array([2.65, -2.64, 0.51])
+    start = (np.zeros(3), vel, np.zeros(3))
+    world = plan_interception(LIMITS, *start, q, 2.35, settings=InterceptSettings(frame_yaw=0.0))
+    free = plan_interception(LIMITS, *start, q, 2.35)
+    assert free.time_to_rest < 0.95 * world.time_to_rest, (free.time_to_rest, world.time_to_rest)
+    assert free.plan.frame_yaw != 0.0 and verify(free.plan).feasible and free.intercept_error < 1e-3
