@@ -24,6 +24,17 @@ class ConfigError(ValueError):
     """A configuration file or value that cannot be used; the message names it."""
 
 
+def toml_value(value) -> str:
+    """A scalar or array as TOML (the writers of :mod:`service.harness` and ``skylap identify``)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    return repr(value)
+
+
 def load_toml(path: str | None, tables: tuple[str, ...]) -> dict[str, dict]:
     """The tables of the file at ``path`` (all empty without a file)."""
     data: dict = {}

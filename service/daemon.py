@@ -503,10 +503,9 @@ class Service:
         self._publish_periodic(now, out, est)
 
     def _row(self, now, wall, est, out, thrust, compute):
-        """The CSV row of this tick, to be built on the log's thread."""
-        mode = mode_name(*self.vehicle.mode) if self.vehicle.mode else None
-        target = self.core.target
-        return lambda: csv_row(now, wall, est, out, thrust, compute, mode, target)
+        """The CSV row of this tick, built on the log's thread (the mode's name too)."""
+        mode, target = self.vehicle.mode, self.core.target
+        return lambda: csv_row(now, wall, est, out, thrust, compute, mode_name(*mode) if mode else None, target)
 
     def _publish_periodic(self, now: float, out: Output | None, est: Estimate | None) -> None:
         if not self.monitoring.open:

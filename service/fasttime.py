@@ -14,7 +14,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from protocol.frames import flu_to_frd
+from protocol.frames import flu_to_frd, ned_to_zup
 from sitl.vehicle import SimVehicle
 
 from .control.setpoint import SetpointSettings
@@ -103,8 +103,6 @@ class GotoFigures:
 def fly_goto(core, vehicle: SimVehicle, target_ned, duration: float = 8.0, hold: float = 3.0,
              **fly_options) -> GotoFigures:
     """Fly ``core`` (a :class:`service.core.FlightCore`) to ``target_ned`` for ``duration``."""
-    from protocol.frames import ned_to_zup
-
     target_ned = np.asarray(target_ned, dtype=float)
     core.set_target(ned_to_zup(target_ned))
     first: list[float] = []

@@ -20,6 +20,8 @@ from typing import Iterator
 
 from pymavlink import mavutil
 
+from .config import toml_value
+
 
 def loopback_ports() -> dict[str, int]:
     """Four free loopback UDP ports, as :class:`sitl.vehicle.VehicleConfig` keys."""
@@ -36,16 +38,6 @@ def free_tcp_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def _toml_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return f'"{value}"'
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return repr(value)
 
 
 @dataclass
@@ -80,10 +72,10 @@ def running_sitl(vehicle: dict | None = None, plant: dict | None = None,
     with tempfile.TemporaryDirectory(prefix="skylap-sitl-") as tmp:
         config = os.path.join(tmp, "sitl.toml")
         with open(config, "w") as fh:
-            fh.write("[vehicle]\n" + "".join(f"{k} = {_toml_value(v)}\n"
+            fh.write("[vehicle]\n" + "".join(f"{k} = {toml_value(v)}\n"
                                              for k, v in {**ports, **(vehicle or {})}.items()))
             if plant:
-                fh.write("[plant]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in plant.items()))
+                fh.write("[plant]\n" + "".join(f"{k} = {toml_value(v)}\n" for k, v in plant.items()))
         gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['gcs_remote_port']}",
                                          source_system=255, source_component=190)
         log = open(os.path.join(tmp, "sitl.log"), "w+")

@@ -41,6 +41,11 @@ class AirframeProfile:
     def thrust_to_weight(self, g: float) -> float:
         return self.airframe.a_max / g
 
+    def planner_thrust(self) -> tuple[float, float]:
+        """(a_min, a_max) [m/s^2] to plan with: the margins the default config keeps on the
+        default airframe (1.5x its a_min, at least 0.5 m/s^2, and 0.9x its a_max)."""
+        return max(1.5 * self.airframe.a_min, 0.5), 0.9 * self.airframe.a_max
+
 
 PROFILES = {
     "default": AirframeProfile(Airframe(), 0.02, 0.025, 0.015, 0.015),

@@ -3,6 +3,7 @@ and the feedback law's settings written as a configuration file (:mod:`service.i
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -50,7 +51,7 @@ def run(args) -> int:
     if args.fast_time:
         excitation = _fly_fast_time(args, config, settings, say)
     else:
-        excitation = run_service(_with(config, setpoint="rates"),
+        excitation = run_service(dataclasses.replace(config, setpoint="rates"),
                                  lambda service: _fly(service, config, settings, start, not args.no_land, say),
                                  args.realtime)
         if excitation is None:
@@ -79,15 +80,7 @@ def run(args) -> int:
     return 0
 
 
-def _with(config, **changes):
-    import dataclasses
-
-    return dataclasses.replace(config, **changes)
-
-
 def _fly_fast_time(args, config, settings, say):
-    import dataclasses
-
     from service.core import FlightCore
     from service.identify.excitation import fly_in_fast_time
     from sitl.airframes import PROFILES

@@ -65,7 +65,7 @@ class LimitCycleGuard:
         maximum. The RMS that decided is :attr:`rms`."""
         s = self.settings
         if distance > s.radius or speed > s.speed:
-            self._clear()
+            self.restart()
             return None
         square = float(np.dot(rates, rates))
         self._ticks.append((t, square))
@@ -77,15 +77,12 @@ class LimitCycleGuard:
             return None  # not a full window yet, or calm
         if self.horizon < s.horizon_max:
             self.horizon = min(self.horizon * s.soften, s.horizon_max)
-            self._clear()
+            self.restart()
             return Verdict.SOFTENED
         return Verdict.GAVE_UP
 
     def restart(self) -> None:
-        """Forget the window: the rates so far were a deliberate disturbance (an identification
-        experiment), not the hold's."""
-        self._clear()
-
-    def _clear(self) -> None:
+        """Forget the window: out of reach of the target, after a softening, or when the rates
+        so far were a deliberate disturbance (an identification experiment), not the hold's."""
         self._ticks.clear()
         self._sum = 0.0

@@ -26,7 +26,7 @@ residuals are correlated in time (gusts), so they are narrower than the truth.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import expm
@@ -85,6 +85,10 @@ class Identification:
     velocity_residual_rms: float  #: [m/s]
     samples: int
     duration: float  #: [s] of recording
+    #: the models' predictions at the samples, for the plot: roll and pitch rates (one row per
+    #: sample), and the velocities of the samples the translation fit used (its last rows)
+    predicted_rates: np.ndarray | None = field(repr=False, compare=False, default=None)
+    predicted_velocity: np.ndarray | None = field(repr=False, compare=False, default=None)
 
     @property
     def rate_loop(self) -> RateLoop:
@@ -204,11 +208,12 @@ def identify(rec: Recording) -> Identification:
     if len(rec.sample_rows) < 100 or len(rec.command_rows) < 100:
         raise ValueError(f"too short a recording to identify: {len(rec.sample_rows)} estimates, "
                          f"{len(rec.command_rows)} commands")
-    (delay, wn, zeta), rate_ci, rate_rms, _ = fit_rate_loop(rec)
-    x, ci, vel_rms, _ = fit_translation(rec, delay)
+    (delay, wn, zeta), rate_ci, rate_rms, rates = fit_rate_loop(rec)
+    x, ci, vel_rms, velocity = fit_translation(rec, delay)
     smp = rec.samples
     return Identification(
         delay=Fitted(delay, rate_ci[0]), natural_freq=Fitted(wn, rate_ci[1]), damping=Fitted(zeta, rate_ci[2]),
         thrust_at_full=Fitted(x[0], ci[0]), motor_tau=Fitted(x[1], ci[1]), rotor_drag=Fitted(x[2], ci[2]),
         body_drag=Fitted(x[3], ci[3]), wind=(float(x[4]), float(x[5])), rate_residual_rms=rate_rms,
-        velocity_residual_rms=vel_rms, samples=len(smp), duration=float(smp[-1, 0] - smp[0, 0]))
+        velocity_residual_rms=vel_rms, samples=len(smp), duration=float(smp[-1, 0] - smp[0, 0]),
+        predicted_rates=rates, predicted_velocity=velocity)

@@ -8,8 +8,9 @@ import math
 
 import numpy as np
 
+from ..config import toml_value
 from .excitation import Recording
-from .fit import Fitted, Identification, fit_rate_loop, fit_translation
+from .fit import Fitted, Identification
 from .margins import Margins, Settings
 
 
@@ -61,16 +62,6 @@ def describe(ident: Identification, settings: Settings, default_margins: Margins
     ]
 
 
-def _toml_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return repr(value)
-
-
 def config_text(tables: dict[str, dict], ident: Identification, base: dict[str, dict]) -> str:
     """A configuration file with ``base``'s tables and ``tables`` on top of them."""
     merged = {name: dict(values) for name, values in base.items()}
@@ -85,7 +76,7 @@ def config_text(tables: dict[str, dict], ident: Identification, base: dict[str, 
     def emit(prefix: str, values: dict) -> None:
         scalars = {k: v for k, v in values.items() if not isinstance(v, dict)}
         if scalars:
-            lines.extend(["", f"[{prefix}]"] + [f"{k} = {_toml_value(v)}" for k, v in scalars.items()])
+            lines.extend(["", f"[{prefix}]"] + [f"{k} = {toml_value(v)}" for k, v in scalars.items()])
         for k, v in values.items():
             if isinstance(v, dict):
                 emit(f"{prefix}.{k}", v)
@@ -104,8 +95,7 @@ def plot(rec: Recording, ident: Identification, path: str) -> None:
 
     smp = rec.samples
     t = smp[:, 0] - smp[0, 0]
-    _, _, _, rates = fit_rate_loop(rec)
-    _, _, _, vel = fit_translation(rec, ident.delay.value)
+    rates, vel = ident.predicted_rates, ident.predicted_velocity
     use = np.arange(len(t))[-len(vel):]
     fig, axes = plt.subplots(5, 1, figsize=(11, 12), sharex=True)
     for ax, i, name in ((axes[0], 0, "roll rate"), (axes[1], 1, "pitch rate")):

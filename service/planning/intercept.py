@@ -35,9 +35,10 @@ from enum import IntEnum
 import numpy as np
 from numba import njit
 
-from .axis import _advance, _profile_for_switch, _solve_one
+from .axis import AccelBound, _advance, _profile_for_switch, _solve_one
 from .decoupling import (DecouplingParams, JerkBound, VehicleLimits, axis_bound_table, check_initial_state,
                          jerk_limit)
+from .generator import _to_frame
 from .plan import Plan, sample_world
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
@@ -62,27 +63,6 @@ def _position_at(p0, v0, a0, dur, jerk, t):
             return _advance(p, v, a, jerk[k], t - start)[0]
         p, v, a = _advance(p, v, a, jerk[k], d)
         start += d
-    return p
-
-
-@njit(**_JIT)
-def _extreme_motion(p0, v0, a0, J, b0, bB, Tb, t_hat):
-    """Position at t̂ of the motion that drives the acceleration at full jerk (+J) onto the
-    (ramping) upper bound b and rides it (Paper III Sec. 4.4's upper bound of the reachable set;
-    the lower one is this on the mirrored problem)."""
-    c = (bB - b0) / Tb if Tb > 0.0 else 0.0
-    t_touch = max((bB - a0) / J, 0.0)
-    if Tb > 0.0 and J > c:
-        on_ramp = (b0 - a0) / (J - c)
-        if 0.0 <= on_ramp <= Tb:
-            t_touch = on_ramp
-    p, v, a = p0, v0, a0
-    rise = min(t_touch, t_hat)
-    p, v, a = _advance(p, v, a, J, rise)
-    ramp = max(min(Tb, t_hat) - rise, 0.0)
-    p, v, a = _advance(p, v, a, c, ramp)
-    steady = max(t_hat - max(rise, Tb), 0.0) if t_touch <= t_hat else 0.0
-    p, v, a = _advance(p, v, a, 0.0, steady)
     return p
 
 
@@ -208,16 +188,21 @@ def intercept_axis(p0: float, v0: float, a0: float, jerk: float, lower, upper, t
     dur, jrk = np.zeros(7), np.zeros(7)
     case, tf, rest = _intercept_axis(p0, v0, a0, jerk, lower.start, lower.steady, lower.ramp_time,
                                      upper.start, upper.steady, upper.ramp_time, t_hat, q_hat, dur, jrk)
-    if case == Case.WAIT:
-        rest = q_hat
     return AxisInterception(Case(case), float(tf), float(rest), tuple(dur.tolist()), tuple(jrk.tolist()))
 
 
 def reachable_interval(p0: float, v0: float, a0: float, jerk: float, lower, upper,
                        t_hat: float) -> tuple[float, float]:
-    """The exact reachable positions at t̂ (Paper III Sec. 4.4)."""
-    high = _extreme_motion(p0, v0, a0, jerk, upper.start, upper.steady, upper.ramp_time, t_hat)
-    low = -_extreme_motion(-p0, -v0, -a0, jerk, -lower.start, -lower.steady, lower.ramp_time, t_hat)
+    """The exact reachable positions at t̂ (Paper III Sec. 4.4): the ends of the motions that
+    drive the acceleration at full jerk onto its bound and ride it until t̂, which are the first
+    two sections of the to-rest profiles (either sign) switching at t̂."""
+    dur, jrk = np.empty(7), np.empty(7)
+    _profile_for_switch(p0, v0, a0, jerk, lower.start, lower.steady, lower.ramp_time,
+                        upper.start, upper.steady, upper.ramp_time, t_hat, dur, jrk)
+    high = _position_at(p0, v0, a0, dur, jrk, t_hat)
+    _profile_for_switch(-p0, -v0, -a0, jerk, -upper.start, -upper.steady, upper.ramp_time,
+                        -lower.start, -lower.steady, lower.ramp_time, t_hat, dur, jrk)
+    low = -_position_at(-p0, -v0, -a0, dur, jrk, t_hat)
     return float(low), float(high)
 
 
@@ -299,11 +284,6 @@ class InterceptSettings:
     frame_yaw: float | None = None
 
 
-def _to_frame(vec: np.ndarray, yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([c * vec[0] + s * vec[1], -s * vec[0] + c * vec[1], vec[2]])
-
-
 def plan_interception(limits: VehicleLimits, pos, vel, acc, q_hat, t_hat: float,
                       space: SpaceLimits | None = None,
                       settings: InterceptSettings = InterceptSettings()) -> Interception:
@@ -366,8 +346,8 @@ def plan_interception(limits: VehicleLimits, pos, vel, acc, q_hat, t_hat: float,
 def _in_frame(limits, settings, yaw, origin, vel, acc, q_hat, t_hat, space, low, high):
     """The best interception with the decoupling frame at ``yaw``: (yaw, time to rest, params,
     the axes of :func:`_axes`, and the frame's initial state); InterceptionError saying why not."""
-    rel, v, a = np.zeros(3), _to_frame(vel, yaw), _to_frame(acc, yaw)
-    q = _to_frame(q_hat - origin, yaw)
+    q, v, a = _to_frame(q_hat, origin, vel, acc, yaw)  # about the start: rel = 0
+    rel = np.zeros(3)
 
     def search(lo, hi):
         return _coarse_to_fine(limits, settings, rel, v, a, t_hat, q, lo, hi)
@@ -400,9 +380,9 @@ def _axes(limits, settings, params, rel, v, a, t_hat, q):
     axis_bound_table(limits.a_max, limits.g, alpha_x, alpha_z, zdd_min, a, np.full(3, jerk), table)
     durations, jerks, rests, cases = np.zeros((3, 7)), np.zeros((3, 7)), np.zeros(3), []
     for i in range(3):
-        case, _, rest = _intercept_axis(rel[i], v[i], a[i], jerk, *table[i], t_hat, q[i], durations[i], jerks[i])
+        case, _, rests[i] = _intercept_axis(rel[i], v[i], a[i], jerk, *table[i], t_hat, q[i], durations[i],
+                                            jerks[i])
         cases.append(Case(case))
-        rests[i] = q[i] if case == Case.WAIT else rest
     return jerk, table, durations, jerks, rests, cases
 
 
@@ -414,7 +394,8 @@ def _coarse_to_fine(limits, settings, rel, v, a, t_hat, q, low, high) -> tuple[n
     """The best (alpha_x, alpha_z, zdd_min) and its time to rest (inf: none found)."""
     divisor = math.sqrt(12.0) if JerkBound(settings.jerk_bound) is JerkBound.PAPER else math.sqrt(3.0)
     lo_z, _ = limits.zdd_min_range
-    box = np.array([[0.0, 1.0], [0.0, 1.0], [lo_z, 0.0]])  #: alpha_x, alpha_z, zdd_min
+    whole = np.array([[0.0, 1.0], [0.0, 1.0], [lo_z, 0.0]])  #: alpha_x, alpha_z, zdd_min
+    box = whole
     params, best = np.empty(3), np.empty(1)
 
     def run(steps):
@@ -429,11 +410,8 @@ def _coarse_to_fine(limits, settings, rel, v, a, t_hat, q, low, high) -> tuple[n
         return params.copy(), found
     for _ in range(settings.levels - 1):
         cell = (box[:, 1] - box[:, 0]) / settings.steps
-        centre = params.copy()
-        limits_box = np.array([[0.0, 1.0], [0.0, 1.0], [lo_z, 0.0]])
-        box = np.column_stack([np.maximum(centre - cell, limits_box[:, 0]),
-                               np.minimum(centre + cell, limits_box[:, 1])])
         kept = params.copy()
+        box = np.column_stack([np.maximum(kept - cell, whole[:, 0]), np.minimum(kept + cell, whole[:, 1])])
         if not math.isfinite(run(settings.steps)) or best[0] > found:
             params[:] = kept  # the finer grid missed the coarse point: keep it
             best[0] = found
@@ -444,8 +422,6 @@ def _coarse_to_fine(limits, settings, rel, v, a, t_hat, q, low, high) -> tuple[n
 def _beyond_reach(limits, vel, acc, q, t_hat, settings) -> list[str]:
     """How far q̂ lies beyond the reachable set at t̂ along each axis, that set taken as wide as
     any effort distribution of the search makes it (empty: within reach on every axis)."""
-    from .axis import AccelBound
-
     lo_z, _ = limits.zdd_min_range
     beyond = []
     for i, name in enumerate(("x", "y", "z")):

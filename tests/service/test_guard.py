@@ -39,9 +39,9 @@ def test_the_guard_softens_then_gives_up_and_ignores_what_is_far_or_calm():
 
 def _fly(profile_name, seed=0, duration=10.0, **core_settings):
     profile = PROFILES[profile_name]
-    af = profile.airframe
     config = profile.apply(VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed)))
-    limits = VehicleLimits(a_min=max(1.5 * af.a_min, 0.5), a_max=0.9 * af.a_max, omega_xy_max=8.0, omega_z_max=3.0)
+    a_min, a_max = profile.planner_thrust()
+    limits = VehicleLimits(a_min=a_min, a_max=a_max, omega_xy_max=8.0, omega_z_max=3.0)
     # The default law, limits with the usual margins; planning budgeted in evaluations only, so the
     # flight does not depend on how busy the machine is (see test_core: reproducible for a seed).
     core = FlightCore(CoreConfig(limits=limits, plan_deadline=None, **core_settings))

@@ -33,8 +33,8 @@ def _vehicle_config(profile, seed, **plant):
 
 
 def _core_config(profile, **settings):
-    af = PROFILES[profile].airframe
-    limits = VehicleLimits(a_min=max(1.5 * af.a_min, 0.5), a_max=0.9 * af.a_max, omega_xy_max=8.0, omega_z_max=3.0)
+    a_min, a_max = PROFILES[profile].planner_thrust()
+    limits = VehicleLimits(a_min=a_min, a_max=a_max, omega_xy_max=8.0, omega_z_max=3.0)
     return CoreConfig(limits=limits, plan_deadline=None, **settings)
 
 

@@ -76,7 +76,11 @@ def test_3d_plans_pass_the_point_at_the_time_and_the_verifier(q_hat, t_hat):
     found = plan_interception(LIMITS, *HOVER, np.array(q_hat), t_hat)
     assert verify(found.plan).feasible
     assert found.intercept_error < 1e-3  # issue 13: within 1 mm, noise-free
-    assert found.time_to_rest >= min(t_hat, found.time_to_rest)
+    # An axis that passes q̂ is still moving at t̂; when every axis waits, the plan ends by t̂.
+    if Case.PASS in found.cases:
+        assert found.time_to_rest >= t_hat
+    else:
+        assert found.time_to_rest <= t_hat
     if t_hat == 3.0:  # far enough in the future: fly to rest at q̂ and wait there
         assert set(found.cases) == {Case.WAIT}
     assert 0 <= found.c_x <= 1 and LIMITS.g / LIMITS.a_max <= found.c_z <= 1  # Paper III Sec. 5.3
@@ -129,7 +133,7 @@ def test_every_point_in_reach_is_intercepted():
 def test_a_free_decoupling_frame_rests_sooner_when_moving():
     """Issue 13: the frame yaw free, as the generator's. Moving at 3.8 m/s across the way to q̂,
     the frame along the way rests 6 % sooner than the world's; both pass the verifier. (From
-    hover it never helped in 150 random cases; moving, in 31 of 105, by 0.7-11 %.)"""
+    hover it never helped in 150 random cases; moving, in 31 of 105, by 0.1-9.8 %.)"""
     from service.planning.intercept import InterceptSettings
 
     q, vel = np.array([-1.48, -2.14, -0.84]), np.array([2.65, -2.64, 0.51])
