@@ -27,7 +27,7 @@ def vehicle_cost(offboard: bool, attitude: bool = False, seconds: float = 5.0) -
     if offboard:
         vehicle.accept_setpoint(np.zeros(3), hover, level)  # before the first step: no offboard loss
     else:
-        vehicle.commander.set_mode(1, 4, 3, 0.0, vehicle.plant.state.pos)  # AUTO.LOITER
+        vehicle.commander.enter("HOLD", 0.0, vehicle.plant.state.pos)
     vehicle.step(0.01)  # compile and settle
     start = time.process_time()
     for k in range(int(seconds * 1000)):

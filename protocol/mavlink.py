@@ -1,4 +1,4 @@
-"""The MAVLink message set of the offboard link: connection URLs, decoding, encoding, PX4 modes.
+"""The MAVLink message set of the offboard link: connection URLs, decoding, encoding.
 
 Frames stay MAVLink's here (local NED, body FRD); :mod:`protocol.frames` converts. Datagrams are
 decoded one at a time with the parser reset in between, so a truncated frame never swallows the
@@ -15,14 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from .autopilots import PX4, Autopilot
 from .frames import quat_to_rot
 from .signing import SigningSetup
 
-# PX4 main modes (HEARTBEAT custom_mode bits 16-23) and AUTO sub modes (bits 24-31).
-MAIN_MANUAL, MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD = 1, 3, 4, 6
-SUB_LOITER, SUB_LAND = 3, 6
-MODE_NAMES = {(MAIN_MANUAL, 0): "MANUAL", (MAIN_POSCTL, 0): "POSCTL", (MAIN_OFFBOARD, 0): "OFFBOARD",
-              (MAIN_AUTO, SUB_LOITER): "HOLD", (MAIN_AUTO, SUB_LAND): "LAND"}
 RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
                 4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}
 # SET_ATTITUDE_TARGET type_mask bits, and the two masks skylap sends.
@@ -31,12 +27,9 @@ IGNORE_YAW_RATE = 4
 ATTITUDE_IGNORE = 128
 RATES_AND_THRUST = ATTITUDE_IGNORE  #: body rates + thrust
 ATTITUDE_AND_THRUST = IGNORE_ROLL_PITCH_RATES | IGNORE_YAW_RATE  #: attitude + thrust (PX4 ignores rates then)
-#: PX4's attitude controller gains (roll, pitch, yaw) [1/s], which turn an attitude error into rates
-ATTITUDE_GAIN_PARAMS = ("MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P")
 FORCE_DISARM_MAGIC = 21196  #: MAV_CMD_COMPONENT_ARM_DISARM param2 that forces a disarm in flight
 COMPONENT_AUTOPILOT = 1
 COMPONENT_ONBOARD_COMPUTER = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
-PX4_VERSION = 0x010F0000  #: AUTOPILOT_VERSION.flight_sw_version the SITL reports (1.15.0)
 
 
 @dataclass(frozen=True)
@@ -63,19 +56,6 @@ class Endpoint:
         return cls(scheme, host or "0.0.0.0", int(port))
 
 
-def custom_mode(main: int, sub: int = 0) -> int:
-    return (main << 16) | (sub << 24)
-
-
-def mode_of(custom: int) -> tuple[int, int]:
-    """(main, sub) PX4 mode from HEARTBEAT.custom_mode."""
-    return (custom >> 16) & 0xFF, (custom >> 24) & 0xFF
-
-
-def mode_name(main: int, sub: int) -> str:
-    return MODE_NAMES.get((main, sub if main == MAIN_AUTO else 0), f"mode {main}/{sub}")
-
-
 @dataclass(frozen=True)
 class VehicleSnapshot:
     """What a vehicle's telemetry reports at one instant, in MAVLink's frames (local NED, body FRD)."""
@@ -89,6 +69,7 @@ class VehicleSnapshot:
     custom_mode: int
     landed_state: int  #: MAV_LANDED_STATE_*
     position_ok: bool = True  #: the position estimate is healthy (SYS_STATUS's GPS bit)
+    autopilot: Autopilot = PX4  #: whose heartbeat, modes and version the vehicle reports
 
 
 SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -135,12 +116,12 @@ class Codec:
         return int((time.monotonic() - self._boot) * 1000) & 0xFFFFFFFF
 
     def telemetry(self, msg_id: int, snap: VehicleSnapshot) -> bytes:
-        """One streamed message of a PX4 quadrotor (ODOMETRY's velocity in body FRD, like PX4's)."""
+        """One streamed message of a quadrotor (ODOMETRY's velocity in body FRD, like PX4's)."""
         mav, ms = self.mav, int(snap.time * 1000) & 0xFFFFFFFF
         if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
                 mavlink.MAV_MODE_FLAG_SAFETY_ARMED if snap.armed else 0)
-            msg = mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, base,
+            msg = mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, snap.autopilot.mav_autopilot, base,
                                        snap.custom_mode, mavlink.MAV_STATE_ACTIVE if snap.armed
                                        else mavlink.MAV_STATE_STANDBY)
         elif msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
@@ -161,7 +142,7 @@ class Codec:
         elif msg_id == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             msg = mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, snap.landed_state)
         elif msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            msg = mav.autopilot_version_encode(0, PX4_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+            msg = mav.autopilot_version_encode(0, snap.autopilot.flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
                                                0, 0, 0)
         elif msg_id == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
             msg = mav.home_position_encode(0, 0, 0, 0.0, 0.0, 0.0, [1, 0, 0, 0], 0.0, 0.0, 0.0)
@@ -218,9 +199,11 @@ class Codec:
         return self.command_long(target_system, mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
                                  [1.0 if arm else 0.0], confirmation)
 
-    def set_mode(self, target_system: int, main: int, sub: int = 0, confirmation: int = 0) -> bytes:
+    def set_mode(self, target_system: int, autopilot: Autopilot, mode: str, confirmation: int = 0) -> bytes:
+        """MAV_CMD_DO_SET_MODE to ``mode``, by ``autopilot``'s name for it."""
         return self.command_long(target_system, mavlink.MAV_CMD_DO_SET_MODE,
-                                 [mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub], confirmation)
+                                 [mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                  *autopilot.set_mode_params(autopilot.custom_mode(mode))], confirmation)
 
 
 @dataclass(frozen=True)

@@ -24,8 +24,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from protocol import monitor
 from protocol.frames import flu_to_frd, ned_to_zup
-from protocol.mavlink import (ATTITUDE_GAIN_PARAMS, MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, SUB_LOITER, Codec,
-                              Endpoint, mode_name, mode_of, param_name)
+from protocol.autopilots import GUID_OPTIONS_THRUST, Autopilot, autopilot_of, heartbeat_mode
+from protocol.mavlink import Codec, Endpoint, param_name
 from protocol.signing import Policy, SigningSetup
 
 from .control.position import heading_of
@@ -44,8 +44,6 @@ from .reporting import Schedule, csv_row, plan_message, state_message, status_me
 log = logging.getLogger("skylap.daemon")
 
 TickObserver = Callable[[float, Estimate | None, Output], None]
-OFFBOARD_LOSS_PARAM = "COM_OF_LOSS_T"  #: PX4's offboard loss timeout
-HOVER_THRUST_PARAM = "MPC_THR_HOVER"  #: PX4's normalised hover thrust
 HOVER_THRUST_TOLERANCE = 0.1  #: relative disagreement with thrust_at_full that is warned about
 NO_KEY = ("the autopilot signs its MAVLink messages and skylap has no key, so its commands would "
           "be ignored: set [service] signing and signing_key_file; not taking OFFBOARD")
@@ -58,6 +56,9 @@ class ServiceConfig:
     """Daemon settings; the defaults fly the built-in SITL on PX4's default ports."""
 
     connect: str = "udpin:127.0.0.1:14540"  #: loopback: PX4 SITL, or an autopilot bridged locally
+    #: "px4", "ardupilot" or "auto" (from the heartbeat): whose modes and parameters to use; a
+    #: vehicle that announces another autopilot is not flown
+    autopilot: str = "auto"
     rate_hz: float = 100.0
     system_id: int = 1  #: our MAVLink system id (a companion shares the vehicle's)
     component_id: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
@@ -107,7 +108,9 @@ class ServiceConfig:
 
     def __post_init__(self) -> None:
         Endpoint.parse(self.connect)
-        self.autopilot()
+        self.autopilot_endpoint()
+        if self.autopilot not in ("auto", "px4", "ardupilot"):
+            raise ValueError(f"autopilot must be auto, px4 or ardupilot, got {self.autopilot!r}")
         if not 50.0 <= self.rate_hz <= 100.0:
             raise ValueError(f"rate_hz must be within 50..100 Hz, got {self.rate_hz}")
         if not self.thrust_at_full > 0:
@@ -144,7 +147,7 @@ class ServiceConfig:
             raise ValueError(f"setpoint must be attitude or rates, got {self.setpoint!r}")
         return SetpointSettings(SetpointKind(self.setpoint), self.attitude_gains)
 
-    def autopilot(self) -> tuple[str, int | None] | None:
+    def autopilot_endpoint(self) -> tuple[str, int | None] | None:
         """``autopilot_address`` as (host, port or None)."""
         if self.autopilot_address is None:
             return None
@@ -199,7 +202,8 @@ class Service:
         self.stats = LoopStats(cfg.rate_hz)
         self.flightlog: FlightLog | None = None
         self.link = MavlinkLink(Endpoint.parse(cfg.connect), self.codec, self.counters,
-                                cfg.target_system, tap=self._log_message, autopilot_address=cfg.autopilot())
+                                cfg.target_system, tap=self._log_message,
+                                autopilot_address=cfg.autopilot_endpoint())
         self.link.handlers = {"HEARTBEAT": self._on_heartbeat,
                               "EXTENDED_SYS_STATE": self._on_extended_sys_state,
                               "PARAM_VALUE": self._on_param_value,
@@ -210,6 +214,8 @@ class Service:
                                      cfg.zenoh_hub)
         self.vehicle = VehicleView()
         self.vehicle_id = cfg.vehicle_id
+        self.autopilot: Autopilot | None = None  #: known from the bound vehicle's heartbeat
+        self.autopilot_refused: str | None = None  #: why the vehicle's autopilot is not flown
         self.autopilot_params: dict[str, float] = {}  #: PARAM_VALUEs the autopilot sent
         self.last_output: Output | None = None
         self.tick_observers: list[TickObserver] = []
@@ -280,15 +286,34 @@ class Service:
     def _on_heartbeat(self, msg, now: float) -> None:
         if not is_autopilot_heartbeat(msg):
             return
-        mode = mode_of(msg.custom_mode)
+        if self.autopilot is None and self.autopilot_refused is None:
+            self._identify_autopilot(msg)
+        mode = heartbeat_mode(msg)
         armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         if mode != self.vehicle.mode or armed != self.vehicle.armed:
-            log.info("vehicle: %s, %s", mode_name(*mode), "armed" if armed else "disarmed")
-        self.vehicle = replace(self.vehicle, mode=mode, mode_time=now, armed=armed)
+            log.info("vehicle: %s, %s", mode, "armed" if armed else "disarmed")
+        offboard = self.autopilot is not None and mode == self.autopilot.offboard_mode
+        self.vehicle = replace(self.vehicle, mode=mode, offboard=offboard, mode_time=now, armed=armed)
         if self.vehicle_id is None:
             self.vehicle_id = f"sysid{self.target_system}"
         if self.config.zenoh:
             self.monitoring.start(self.vehicle_id, self._on_target_payload)
+
+    def _identify_autopilot(self, heartbeat) -> None:
+        """PX4 or ArduPilot, from the bound vehicle's first heartbeat, against ``autopilot``."""
+        announced, wanted = autopilot_of(heartbeat), self.config.autopilot
+        if announced is None:
+            self.autopilot_refused = (f"the vehicle's heartbeat announces MAV_AUTOPILOT {heartbeat.autopilot}, "
+                                      "neither PX4 nor ArduPilot, whose modes skylap knows")
+        elif wanted not in ("auto", announced.name):
+            self.autopilot_refused = (f"the vehicle announces {announced.label}, but autopilot is set "
+                                      f"to {wanted}: not flying it with the wrong modes")
+        else:
+            self.autopilot = announced
+            log.info("autopilot: %s (flies %s, hands back in %s)", announced.label,
+                     announced.offboard_mode, announced.hold_mode)
+            return
+        log.error(self.autopilot_refused)
 
     def _on_extended_sys_state(self, msg, now: float) -> None:
         self.vehicle = replace(self.vehicle, landed_state=msg.landed_state, landed_time=now)
@@ -296,53 +321,66 @@ class Service:
     def _on_param_value(self, msg, now: float) -> None:
         self.autopilot_params[param_name(msg)] = float(msg.param_value)
 
-    async def read_autopilot_params(self, wait: float = 1.0) -> None:
-        """Ask for the parameters that decide how a held setpoint is flown, and log them:
-        COM_OF_LOSS_T (how long the autopilot flies it after the daemon stops; a warning when
-        unknown or above 1 s), MPC_THR_HOVER (a warning when it disagrees with ``thrust_at_full``
-        by more than 10 %) and, for attitude setpoints, the attitude gains MC_*_P, which the
-        daemon then uses (the configured ones, with a warning, when the autopilot does not say)."""
-        names = (OFFBOARD_LOSS_PARAM, HOVER_THRUST_PARAM, *ATTITUDE_GAIN_PARAMS)
+    async def read_autopilot_params(self, wait: float = 1.0) -> str | None:
+        """Ask for the parameters that decide how a setpoint is flown, and log them: the loss
+        timeout (PX4 COM_OF_LOSS_T, ArduPilot GUID_TIMEOUT: how long a held setpoint is flown
+        after the daemon stops; a warning when unknown or above 1 s), the hover thrust
+        (MPC_THR_HOVER, MOT_THST_HOVER: a warning when it disagrees with ``thrust_at_full`` by
+        more than 10 %), for attitude setpoints the attitude gains, which the daemon then uses
+        (the configured ones, with a warning, when the autopilot does not say), and ArduPilot's
+        GUID_OPTIONS. Why the vehicle must not be flown, if it must not: ArduPilot reads the
+        thrust as a climb rate unless GUID_OPTIONS has bit 3."""
+        autopilot = self.autopilot
+        if autopilot is None:
+            return self.autopilot_refused or "the autopilot is not known yet"
+        loss, hover, gain_names = (autopilot.loss_timeout_param, autopilot.hover_thrust_param,
+                                   autopilot.attitude_gain_params)
+        names = (loss, hover, *gain_names, *(("GUID_OPTIONS",) if autopilot.name == "ardupilot" else ()))
         for name in names:
+            self.autopilot_params.pop(name, None)  # a ground station may have changed it
             self.link.send(self.codec.param_request_read(self.target_system, name))
         deadline = time.monotonic() + wait
         while any(n not in self.autopilot_params for n in names) and time.monotonic() < deadline:
             await asyncio.sleep(0.02)
-        value = self.autopilot_params.get(OFFBOARD_LOSS_PARAM)
+        value = self.autopilot_params.get(loss)
         if value is None:
             log.warning("the autopilot did not report %s: a held setpoint may be flown for an "
-                        "unknown time if the daemon stops", OFFBOARD_LOSS_PARAM)
+                        "unknown time if the daemon stops", loss)
         elif value > 1.0:
             log.warning("%s = %.1f s: the autopilot flies a held setpoint that long if the daemon "
-                        "stops (PX4's default is 1 s)", OFFBOARD_LOSS_PARAM, value)
+                        "stops (PX4's default is 1 s, ArduPilot's 3 s)", loss, value)
         else:
-            log.info("%s = %.2f s", OFFBOARD_LOSS_PARAM, value)
-        self._check_hover_thrust(self.autopilot_params.get(HOVER_THRUST_PARAM))
-        if self.setpoint.kind is not SetpointKind.ATTITUDE:
-            return
-        gains = tuple(self.autopilot_params.get(n, math.nan) for n in ATTITUDE_GAIN_PARAMS)
-        try:
-            self.setpoint = replace(self.setpoint, gains=gains)
-            log.info("attitude setpoints with the autopilot's gains %s = %s",
-                     "/".join(ATTITUDE_GAIN_PARAMS), gains)
-        except ValueError:
-            log.warning("the autopilot did not report usable %s (%s): attitude setpoints assume "
-                        "%s", "/".join(ATTITUDE_GAIN_PARAMS), gains, self.setpoint.gains)
+            log.info("%s = %.2f s", loss, value)
+        self._check_hover_thrust(hover, self.autopilot_params.get(hover))
+        if self.setpoint.kind is SetpointKind.ATTITUDE:
+            gains = tuple(self.autopilot_params.get(n, math.nan) for n in gain_names)
+            try:
+                self.setpoint = replace(self.setpoint, gains=gains)
+                log.info("attitude setpoints with the autopilot's gains %s = %s", "/".join(gain_names), gains)
+            except ValueError:
+                log.warning("the autopilot did not report usable %s (%s): attitude setpoints assume "
+                            "%s", "/".join(gain_names), gains, self.setpoint.gains)
+        options = self.autopilot_params.get("GUID_OPTIONS")
+        if autopilot.name == "ardupilot" and (options is None or not int(options) & GUID_OPTIONS_THRUST):
+            said = "did not report GUID_OPTIONS" if options is None else f"has GUID_OPTIONS = {int(options)}"
+            return (f"ArduPilot {said}: without bit 3 ({GUID_OPTIONS_THRUST}) it reads SET_ATTITUDE_TARGET's "
+                    "thrust as a climb rate; set GUID_OPTIONS to "
+                    f"{int(options or 0) | GUID_OPTIONS_THRUST} (a ground station's param set) and retry")
+        return None
 
-    def _check_hover_thrust(self, hover: float | None) -> None:
+    def _check_hover_thrust(self, name: str, hover: float | None) -> None:
         """The thrust the autopilot hovers at against the one ``thrust_at_full`` implies."""
         expected = self.core.config.limits.g / self.config.thrust_at_full
         if hover is None or not (math.isfinite(hover) and 0 < hover < 1):
             log.info("the autopilot did not report a usable %s (%s): thrust_at_full %.2f m/s^2 "
-                     "is taken as right", HOVER_THRUST_PARAM, hover, self.config.thrust_at_full)
+                     "is taken as right", name, hover, self.config.thrust_at_full)
         elif abs(hover / expected - 1) > HOVER_THRUST_TOLERANCE:
             log.warning("%s = %.3f, but thrust_at_full = %.2f m/s^2 implies %.3f: every thrust "
                         "sent is off by %+.0f %%; set [service] thrust_at_full = %.2f, or measure "
-                        "it with skylap identify", HOVER_THRUST_PARAM, hover, self.config.thrust_at_full,
+                        "it with skylap identify", name, hover, self.config.thrust_at_full,
                         expected, 100 * (expected / hover - 1), self.core.config.limits.g / hover)
         else:
-            log.info("%s = %.3f agrees with thrust_at_full %.2f m/s^2", HOVER_THRUST_PARAM, hover,
-                     self.config.thrust_at_full)
+            log.info("%s = %.3f agrees with thrust_at_full %.2f m/s^2", name, hover, self.config.thrust_at_full)
 
     def _on_estimate(self, msg, now: float) -> None:
         rejected = self.estimates.update(msg, now)
@@ -392,12 +430,12 @@ class Service:
     # -- the session's requests --------------------------------------------------------------------
 
     def _command_for(self, request: Request) -> tuple[int, Callable[[int], bytes]]:
-        sysid, codec = self.target_system, self.codec
+        sysid, codec, autopilot = self.target_system, self.codec, self.autopilot
         if request is Request.ARM:
             return mavlink.MAV_CMD_COMPONENT_ARM_DISARM, lambda c: codec.arm(sysid, True, c)
-        main, sub = {Request.OFFBOARD: (MAIN_OFFBOARD, 0), Request.HOLD: (MAIN_AUTO, SUB_LOITER),
-                     Request.LAND: (MAIN_AUTO, SUB_LAND)}[request]
-        return mavlink.MAV_CMD_DO_SET_MODE, lambda c: codec.set_mode(sysid, main, sub, c)
+        mode = {Request.OFFBOARD: autopilot.offboard_mode, Request.HOLD: autopilot.hold_mode,
+                Request.LAND: autopilot.land_mode}[request]
+        return mavlink.MAV_CMD_DO_SET_MODE, lambda c: codec.set_mode(sysid, autopilot, mode, c)
 
     async def _carry_out(self, request: Request | None) -> None:
         """Send ``request`` and what the session asks for next, until it asks for nothing."""
@@ -427,13 +465,15 @@ class Service:
             await asyncio.sleep(0.05)
 
     async def engage(self) -> None:
-        """Stream setpoints, arm if needed, take OFFBOARD (PX4's handshake); raises RuntimeError
-        with the autopilot's reason if it refuses."""
+        """Stream setpoints, arm if needed, take the offboard mode (PX4 OFFBOARD, ArduPilot
+        GUIDED_NOGPS); raises RuntimeError with the reason if the vehicle must not be flown or
+        its autopilot refuses."""
         await self.wait_vehicle()
         if self.link.peer_signs and not self.config.signing_setup().enabled:
             raise RuntimeError(NO_KEY)
-        if OFFBOARD_LOSS_PARAM not in self.autopilot_params:
-            await self.read_autopilot_params()
+        refused = await self.read_autopilot_params()
+        if refused is not None:
+            raise RuntimeError(refused)
         if self.core.target is None:
             self.hold_here()
         self.session.engage(time.monotonic())
@@ -505,7 +545,7 @@ class Service:
     def _row(self, now, wall, est, out, thrust, compute):
         """The CSV row of this tick, built on the log's thread (the mode's name too)."""
         mode, target = self.vehicle.mode, self.core.target
-        return lambda: csv_row(now, wall, est, out, thrust, compute, mode_name(*mode) if mode else None, target)
+        return lambda: csv_row(now, wall, est, out, thrust, compute, mode, target)
 
     def _publish_periodic(self, now: float, out: Output | None, est: Estimate | None) -> None:
         if not self.monitoring.open:

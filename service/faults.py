@@ -20,7 +20,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from protocol.frames import quat_to_rot
-from protocol.mavlink import MAIN_OFFBOARD, mode_name, mode_of
+from protocol.autopilots import heartbeat_mode
 
 STEADY = 1.0  #: [s] within the hold bounds before :meth:`FlightWatch.holding` says so
 Injector = Callable[[object, object], Iterator[float]]  #: (SitlProcess, daemon Popen) -> pauses
@@ -144,7 +144,7 @@ class FlightWatch:
     def __init__(self, sitl, hold_ned):
         self.gcs = sitl.gcs
         self.hold_ned = np.asarray(hold_ned, dtype=float)
-        self.mode: tuple[int, int] | None = None
+        self.mode: str | None = None
         self.pos: np.ndarray | None = None
         self.speed = math.inf
         self._steady_since: float | None = None
@@ -153,7 +153,7 @@ class FlightWatch:
 
     def reset(self) -> None:
         self.worst_off, self.lowest, self.worst_tilt = 0.0, math.inf, 0.0
-        self.modes: list[tuple[int, int]] = []
+        self.modes: list[str] = []
 
     def off(self) -> float:
         return math.inf if self.pos is None else float(np.linalg.norm(self.pos - self.hold_ned))
@@ -162,7 +162,7 @@ class FlightWatch:
         """In OFFBOARD, within 0.1 m and 0.1 m/s of the hold point for the last ``STEADY``
         seconds: a hold, not the apex of the arrival, where the command is anything but
         hover (a stall caught there sank the vehicle by 1.5 m)."""
-        return (self.mode == (MAIN_OFFBOARD, 0) and self._steady_since is not None
+        return (self.mode == "OFFBOARD" and self._steady_since is not None
                 and time.monotonic() - self._steady_since >= STEADY)
 
     def watch(self, seconds: float, until: Callable[["FlightWatch"], bool] | None = None) -> bool:
@@ -187,7 +187,7 @@ class FlightWatch:
     def _take(self, msg) -> None:
         kind = msg.get_type()
         if kind == "HEARTBEAT":
-            self.mode = mode_of(msg.custom_mode)
+            self.mode = heartbeat_mode(msg)
             self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             if not self.modes or self.modes[-1] != self.mode:
                 self.modes.append(self.mode)
@@ -205,8 +205,8 @@ class FlightWatch:
             self.worst_tilt = max(self.worst_tilt, math.degrees(math.acos(min(1.0, max(-1.0, R[2, 2])))))
 
     def outcome(self, hold_radius: float = 0.5, ground: float = 0.1) -> Outcome:
-        handed_back = any(m != (MAIN_OFFBOARD, 0) for m in self.modes)
+        handed_back = any(m != "OFFBOARD" for m in self.modes)
         return Outcome(held=self.worst_off < hold_radius and not handed_back, handed_back=handed_back,
                        impact=self.lowest < ground, worst_off_m=self.worst_off, lowest_m=self.lowest,
-                       worst_tilt_deg=self.worst_tilt, modes=tuple(mode_name(*m) for m in self.modes),
+                       worst_tilt_deg=self.worst_tilt, modes=tuple(self.modes),
                        armed_at_end=self.armed)

@@ -10,7 +10,7 @@ from collections import Counter
 
 import numpy as np
 
-from protocol.mavlink import mode_name, mode_of
+from protocol.autopilots import heartbeat_mode
 
 from .flightlog import CSV_COLUMNS
 
@@ -122,7 +122,7 @@ def summarise_tlog(path: str) -> dict:
         counts[kind] += 1
         if kind == "HEARTBEAT" and is_autopilot_heartbeat(msg):
             armed = bool(msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            label = f"{mode_name(*mode_of(msg.custom_mode))}, {'armed' if armed else 'disarmed'}"
+            label = f"{heartbeat_mode(msg)}, {'armed' if armed else 'disarmed'}"
             if not modes or modes[-1][1] != label:
                 modes.append((stamp, label))
         elif kind == "STATUSTEXT":

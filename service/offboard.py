@@ -1,7 +1,8 @@
 """The offboard session as a pure state machine: engage, supervise, hand back.
 
-PX4's handshake (Design, "MAVLink contract"): stream setpoints for ``prestream`` seconds, arm if
-needed, ask for OFFBOARD (retrying while TEMPORARILY_REJECTED), fly. While flying, the session
+PX4's handshake (Design, "MAVLink contract"), which ArduPilot accepts too: stream setpoints for
+``prestream`` seconds, arm if needed, ask for the offboard mode (PX4 OFFBOARD, ArduPilot
+GUIDED_NOGPS; retrying while TEMPORARILY_REJECTED), fly. While flying, the session
 hands the vehicle back (HOLD or LAND, then stops streaming) when
 
 * the core has been in failsafe for more than ``failsafe_grace`` seconds in total within the last
@@ -11,7 +12,7 @@ hands the vehicle back (HOLD or LAND, then stops streaming) when
 * nothing has been heard from the autopilot for ``link_timeout``;
 * the vehicle reports ground contact after it was seen in the air: it hit the ground in flight;
 
-and stops streaming without asking anything when the autopilot leaves OFFBOARD by itself (a pilot
+and stops streaming without asking anything when the autopilot leaves the offboard mode by itself (a pilot
 or the autopilot's own failsafe took over: never fight it). The daemon sends the requests
 :meth:`OffboardSession.update` returns and reports their outcome with :meth:`on_result`; time is
 passed in, so the machine runs on a fake clock in the tests.
@@ -26,25 +27,26 @@ from enum import Enum
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from protocol.mavlink import MAIN_OFFBOARD, RESULT_NAMES, mode_name
+from protocol.mavlink import RESULT_NAMES
 
 log = logging.getLogger("skylap.offboard")
 
 
 class Phase(Enum):
     IDLE = "idle"  #: not streaming
-    PRESTREAM = "prestream"  #: streaming setpoints before asking for OFFBOARD
+    PRESTREAM = "prestream"  #: streaming setpoints before asking for the offboard mode
     ARMING = "arming"  #: arm requested
-    SWITCHING = "switching"  #: OFFBOARD requested (or waiting to retry)
-    ENGAGED = "engaged"  #: in OFFBOARD, flying our setpoints
+    SWITCHING = "switching"  #: the offboard mode requested (or waiting to retry)
+    ENGAGED = "engaged"  #: in the offboard mode, flying our setpoints
     HANDING_BACK = "handing back"  #: HOLD or LAND requested, still streaming until answered
 
 
 class Request(Enum):
-    """A COMMAND_LONG the session asks the daemon to send."""
+    """A COMMAND_LONG the session asks the daemon to send (the daemon knows the autopilot's
+    names for the modes)."""
 
     ARM = "arm"
-    OFFBOARD = "OFFBOARD"
+    OFFBOARD = "offboard mode"
     HOLD = "HOLD"
     LAND = "LAND"
 
@@ -56,7 +58,8 @@ STREAMING = (Phase.PRESTREAM, Phase.ARMING, Phase.SWITCHING, Phase.ENGAGED, Phas
 class VehicleView:
     """What the link knows of the autopilot, each part with the time it was received."""
 
-    mode: tuple[int, int] | None = None  #: PX4 (main, sub) mode from the last HEARTBEAT
+    mode: str | None = None  #: the autopilot's name for its mode, from the last HEARTBEAT
+    offboard: bool = False  #: that mode flies the companion's setpoints
     mode_time: float = float("-inf")
     armed: bool = False
     landed_state: int = mavlink.MAV_LANDED_STATE_UNDEFINED  #: from EXTENDED_SYS_STATE
@@ -66,8 +69,8 @@ class VehicleView:
 
 @dataclass(frozen=True)
 class OffboardSettings:
-    prestream: float = 1.2  #: [s] of setpoints before asking for OFFBOARD (PX4: > 1 s)
-    offboard_attempts: int = 5  #: OFFBOARD requests while TEMPORARILY_REJECTED
+    prestream: float = 1.2  #: [s] of setpoints before asking for the offboard mode (PX4: > 1 s)
+    offboard_attempts: int = 5  #: offboard mode requests while TEMPORARILY_REJECTED
     retry_delay: float = 0.5  #: [s] between them
     failsafe_grace: float = 0.5  #: [s] of failsafe within the window before handing back
     failsafe_window: float = 2.0  #: [s]
@@ -179,9 +182,8 @@ class OffboardSession:
     def _supervise(self, now: float, vehicle: VehicleView, failsafe: str | None,
                    dt: float, lost: float) -> Request | None:
         s = self.settings
-        if vehicle.mode_time > self._since and vehicle.mode is not None \
-                and vehicle.mode[0] != MAIN_OFFBOARD:
-            self.handed_back = f"autopilot left OFFBOARD for {mode_name(*vehicle.mode)}"
+        if vehicle.mode_time > self._since and vehicle.mode is not None and not vehicle.offboard:
+            self.handed_back = f"autopilot left the offboard mode for {vehicle.mode}"
             log.warning("%s: stopped streaming", self.handed_back)
             self._enter(Phase.IDLE, now)
             return None
@@ -225,12 +227,12 @@ class OffboardSession:
             self._attempts += 1
             if result == mavlink.MAV_RESULT_ACCEPTED:
                 self._enter(Phase.ENGAGED, now)
-                log.info("OFFBOARD: flying")
+                log.info("offboard mode: flying")
             elif result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED \
                     and self._attempts < self.settings.offboard_attempts:
                 self._retry_at = now + self.settings.retry_delay
             else:
-                return self._refuse(now, f"OFFBOARD refused after {self._attempts} attempt(s): {name}")
+                return self._refuse(now, f"offboard mode refused after {self._attempts} attempt(s): {name}")
         return None
 
     def _refuse(self, now: float, reason: str) -> None:

@@ -12,7 +12,7 @@ import numpy as np
 
 from protocol import monitor
 from protocol.frames import flu_to_frd, rot_to_quat, rot_zup_to_ned, zup_to_ned
-from protocol.mavlink import euler_of, mode_name
+from protocol.mavlink import euler_of
 
 from .core import Estimate, Output
 
@@ -74,7 +74,7 @@ def status_message(now: float, vehicle, session, out: Output | None, est: Estima
     """The ``status`` message from the vehicle view, the offboard session, the last output, the
     estimate, the core's targets, the loop statistics and the counters."""
     return monitor.Status(
-        vehicle_mode=mode_name(*vehicle.mode) if vehicle.mode else None,
+        vehicle_mode=vehicle.mode,
         core_mode=out.mode.value if out else None, loop=loop, final=final, armed=vehicle.armed,
         engaged=session.engaged, session=session.phase.value,
         failsafe=str(out.failsafe) if out and out.failsafe else None, handed_back=session.handed_back,

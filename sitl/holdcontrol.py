@@ -1,4 +1,4 @@
-"""The simulated autopilot's own position controller, flying HOLD and LAND.
+"""The simulated autopilot's own position controller, flying HOLD, LAND and a level hover.
 
 A PD law on position and velocity gives the wanted acceleration; the thrust vector it needs is
 reached by turning the thrust axis at ``attitude_gain`` (body rates), yaw rate zero. Deliberately
@@ -25,14 +25,17 @@ class HoldGains:
 
 
 def hold_command(state: PlantState, target: np.ndarray, gains: HoldGains,
-                 landing: bool = False) -> tuple[np.ndarray, float]:
+                 landing: bool = False, level: bool = False) -> tuple[np.ndarray, float]:
     """Body rates (FRD, rad/s) and mass-normalised thrust holding ``target`` (NED), or, when
-    ``landing``, holding its horizontal position while descending at ``land_speed``."""
+    ``landing``, holding its horizontal position while descending at ``land_speed``, or, when
+    ``level``, levelling at zero climb rate wherever the vehicle drifts."""
     vel_ref = np.array([0.0, 0.0, gains.land_speed if landing else 0.0])
     err = target - state.pos
     if landing:
         err[2] = 0.0
     acc = gains.position * err + gains.velocity * (vel_ref - state.vel)
+    if level:
+        acc = np.array([0.0, 0.0, gains.velocity * -state.vel[2]])
     force = acc - np.array([0.0, 0.0, GRAVITY])  # specific force wanted, NED
     thrust = float(np.linalg.norm(force))
     R = quat_to_rot(state.quat)
@@ -42,3 +45,10 @@ def hold_command(state: PlantState, target: np.ndarray, gains: HoldGains,
     rates = gains.attitude * (R.T @ turn)
     rates[2] = 0.0
     return rates, thrust
+
+
+def climb_command(state: PlantState, climb_rate: float, gains: HoldGains) -> float:
+    """Mass-normalised thrust that climbs at ``climb_rate`` [m/s, up] at the present tilt."""
+    acc_down = gains.velocity * (-climb_rate - state.vel[2])
+    tilt_cos = max(quat_to_rot(state.quat)[2, 2], 0.3)
+    return float((GRAVITY - acc_down) / tilt_cos)

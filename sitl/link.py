@@ -34,11 +34,13 @@ class LinkEffects:
 class Setpoint:
     """A setpoint as the autopilot's controllers see it: body rates FRD [rad/s] or, when
     ``attitude`` (NED -> FRD, w first) is given, that attitude, which takes precedence as in PX4;
-    mass-normalised thrust [m/s^2]."""
+    mass-normalised thrust [m/s^2], or, when ``climb_rate`` [m/s, up] is given, the thrust that
+    climb rate needs (ArduPilot's reading of SET_ATTITUDE_TARGET without GUID_OPTIONS bit 3)."""
 
     rates: np.ndarray
     thrust: float
     attitude: np.ndarray | None = None
+    climb_rate: float | None = None
 
 
 class Link:

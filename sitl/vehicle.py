@@ -1,4 +1,7 @@
-"""The simulated PX4 vehicle: plant, commander, link effects and telemetry, with no sockets.
+"""The simulated vehicle: plant, commander, link effects and telemetry, with no sockets.
+
+It answers as PX4 or, with ``autopilot = "ardupilot"``, as ArduPilot Copter
+(:mod:`sitl.commander` has the two profiles' mode rules).
 
 :class:`SimVehicle` answers decoded MAVLink messages and steps in simulation time, so the UDP
 endpoint (:mod:`sitl.endpoint`) and the fast-time harness (:mod:`service.fasttime`) drive the
@@ -14,13 +17,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from protocol.mavlink import (ATTITUDE_GAIN_PARAMS, ATTITUDE_IGNORE, IGNORE_ROLL_PITCH_RATES, IGNORE_YAW_RATE,
-                              MAIN_OFFBOARD, VehicleSnapshot, param_name)
+from protocol.autopilots import AUTOPILOTS, GUID_OPTIONS_THRUST
+from protocol.mavlink import ATTITUDE_IGNORE, IGNORE_ROLL_PITCH_RATES, IGNORE_YAW_RATE, VehicleSnapshot, param_name
 from protocol.frames import GRAVITY
 from protocol.signing import Policy, SigningSetup
 
-from .commander import Commander, Event
-from .holdcontrol import HoldGains, hold_command
+from .commander import Behaviour, Commander, Event
+from .holdcontrol import HoldGains, climb_command, hold_command
 from .link import Link, LinkEffects, Setpoint
 from .plant import Plant, PlantConfig, PlantState
 from .ratecontrol import attitude_loop
@@ -37,6 +40,9 @@ POSITION_MESSAGES = (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_
 ON_REQUEST = (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MAVLINK_MSG_ID_HOME_POSITION)
 MAX_RATE_HZ = 200.0
 MAX_BODY_RATE = 50.0  #: setpoints beyond this [rad/s] are rejected as out of range
+#: ArduPilot's climb rates for SET_ATTITUDE_TARGET thrust 1 and 0 without GUID_OPTIONS bit 3
+#: (WPNAV_SPEED_UP, WPNAV_SPEED_DN defaults) [m/s]
+ARDUPILOT_CLIMB_UP, ARDUPILOT_CLIMB_DOWN = 2.5, 1.5
 
 
 @dataclass(frozen=True)
@@ -52,7 +58,11 @@ class VehicleConfig:
     gcs_remote_port: int | None = None
     telemetry_hz: float = 50.0
     speed: float = 1.0  #: real-time factor
-    offboard_loss_timeout: float = 1.0  #: COM_OF_LOSS_T [s]
+    autopilot: str = "px4"  #: "px4" or "ardupilot": whose heartbeat, modes and parameters
+    #: COM_OF_LOSS_T (PX4) or GUID_TIMEOUT (ArduPilot) [s]; None: the autopilot's default, 1 or 3 s
+    offboard_loss_timeout: float | None = None
+    #: ArduPilot's GUID_OPTIONS; bit 3 (8) makes SET_ATTITUDE_TARGET's thrust a thrust, not a climb rate
+    guid_options: int = 0
     estimate_latency: float = 0.015  #: [s]; with command_latency, ~30 ms loop latency
     command_latency: float = 0.015
     pos_noise: float = 0.002  #: estimate noise std [m]
@@ -61,7 +71,7 @@ class VehicleConfig:
     rate_noise: float = 0.0  #: gyro noise std [rad/s]; 0: the body rates as the plant has them
     packet_loss: float = 0.02  #: probability a SET_ATTITUDE_TARGET is dropped
     thrust_at_full: float = 20.0  #: mass-normalised thrust [m/s^2] at normalised thrust 1
-    #: attitude controller gains [1/s] for attitude setpoints: PX4's MC_ROLL_P, MC_PITCH_P, MC_YAW_P
+    #: attitude controller gains [1/s] for attitude setpoints: PX4's MC_*_P, ArduPilot's ATC_ANG_*_P
     attitude_gains: tuple[float, float, float] = (6.5, 6.5, 2.8)
     seed: int = 0
     signing: str = "off"  #: MAVLink 2 signing policy: off, sign or require (protocol.signing)
@@ -71,6 +81,10 @@ class VehicleConfig:
 
     def __post_init__(self) -> None:
         self.signing_setup()  # a bad policy or link id is an error before anything runs
+        if self.autopilot not in AUTOPILOTS:
+            raise ValueError(f"autopilot must be one of {', '.join(AUTOPILOTS)}, got {self.autopilot!r}")
+        if not (isinstance(self.guid_options, int) and 0 <= self.guid_options < 2 ** 32):
+            raise ValueError(f"guid_options must be an integer bit mask, got {self.guid_options!r}")
         if not (isinstance(self.instance, int) and 0 <= self.instance <= 254):
             raise ValueError(f"instance must be an integer 0-254, got {self.instance!r}")
         if not 1 <= self.system_id <= 255:  # 0 is MAVLink's broadcast id
@@ -110,12 +124,16 @@ class Response:
 
 
 class SimVehicle:
-    """A simulated PX4 quadrotor: ``handle`` messages, ``step`` time, read ``due_telemetry``."""
+    """A simulated quadrotor: ``handle`` messages, ``step`` time, read ``due_telemetry``."""
 
     def __init__(self, config: VehicleConfig | None = None, plant: Plant | None = None):
         self.config = config or VehicleConfig()
         self.plant = plant or Plant(self.config.plant, PlantState())
-        self.commander = Commander(self.config.offboard_loss_timeout)
+        loss_timeout = self.config.offboard_loss_timeout
+        if loss_timeout is None:
+            loss_timeout = {"px4": 1.0, "ardupilot": 3.0}[self.config.autopilot]
+        self.commander = Commander(loss_timeout, self.config.autopilot)
+        self.guid_options = self.config.guid_options
         self.link = Link(self.config.link_effects(), self.config.seed)
         self.hold_gains = HoldGains()
         self._attitude_gains = np.array(self.config.attitude_gains, dtype=float)
@@ -129,11 +147,11 @@ class SimVehicle:
 
     @classmethod
     def hovering(cls, config: VehicleConfig | None = None, pos_ned=(0.0, 0.0, -5.0)) -> "SimVehicle":
-        """Airborne at ``pos_ned``, armed and in OFFBOARD (the fast-time harness's start)."""
+        """Airborne at ``pos_ned``, armed and in the offboard mode (the fast-time harness's start)."""
         config = config or VehicleConfig()
         vehicle = cls(config, Plant.hovering(config.plant, pos_ned))
-        vehicle.commander.armed = True
-        vehicle.commander.main_mode, vehicle.commander.sub_mode = MAIN_OFFBOARD, 0
+        commander = vehicle.commander
+        commander.armed, commander.mode = True, commander.autopilot.offboard_mode
         return vehicle
 
     # -- bookkeeping ------------------------------------------------------------------------------
@@ -179,6 +197,8 @@ class SimVehicle:
             return self._on_param_read(msg)
         elif kind == "PARAM_SET":
             return self._on_param_set(msg)
+        elif kind == "SET_MODE":
+            self._request_mode(msg.base_mode, msg.custom_mode)
         else:
             self.count("ignored_messages")
         return Response()
@@ -205,6 +225,11 @@ class SimVehicle:
             return
         self.accept_setpoint(rates, msg.thrust, attitude)
 
+    @property
+    def thrust_is_climb_rate(self) -> bool:
+        """ArduPilot without GUID_OPTIONS bit 3 reads SET_ATTITUDE_TARGET's thrust as a climb rate."""
+        return self.config.autopilot == "ardupilot" and not self.guid_options & GUID_OPTIONS_THRUST
+
     def accept_setpoint(self, rates_frd: np.ndarray, thrust: float,
                         attitude: np.ndarray | None = None) -> None:
         """A valid setpoint (FRD rad/s or an attitude NED -> FRD, normalised thrust) arriving now:
@@ -212,7 +237,11 @@ class SimVehicle:
         setpoints in here."""
         if attitude is not None:
             attitude = np.asarray(attitude, dtype=float) / np.linalg.norm(attitude)
-        setpoint = Setpoint(np.asarray(rates_frd, dtype=float), thrust * self.config.thrust_at_full, attitude)
+        climb = None
+        if self.thrust_is_climb_rate:  # ArduPilot: 0.5 holds, 1 climbs at WPNAV_SPEED_UP
+            climb = 2 * (thrust - 0.5) * (ARDUPILOT_CLIMB_UP if thrust > 0.5 else ARDUPILOT_CLIMB_DOWN)
+        setpoint = Setpoint(np.asarray(rates_frd, dtype=float), thrust * self.config.thrust_at_full, attitude,
+                            climb)
         if not self.link.send_setpoint(self.sim_time, setpoint):
             self.count("setpoint_dropped")
             return
@@ -228,10 +257,7 @@ class SimVehicle:
             result = commander.arm(p1 >= 0.5, p2, state.pos, state.landed)
             log.info("arm %s: result %d", p1 >= 0.5, result)
         elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
-            result = commander.set_mode(int(p1), int(p2), int(p3), self.sim_time, state.pos)
-            if result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED:
-                self.count("offboard_refused_no_stream")
-            log.info("mode %d/%d requested: result %d", int(p2), int(p3), result)
+            result = self._request_mode(int(p1), commander.autopilot.custom_of_set_mode(int(p2), int(p3)))
         elif cmd == mavlink.MAV_CMD_GET_HOME_POSITION:
             self.count("commands")
             return Response(mavlink.MAV_RESULT_ACCEPTED, (mavlink.MAVLINK_MSG_ID_HOME_POSITION,))
@@ -250,15 +276,29 @@ class SimVehicle:
         self.count("commands")
         return Response(result)
 
+    def _request_mode(self, flags: int, custom_mode: int) -> int:
+        """A mode request, from DO_SET_MODE or SET_MODE; its MAV_RESULT."""
+        commander = self.commander
+        result = commander.set_mode(flags, custom_mode, self.sim_time, self.plant.state.pos)
+        if result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED:
+            self.count("offboard_refused_no_stream")
+        log.info("mode %s requested: result %d", commander.autopilot.mode_name(custom_mode), result)
+        return result
+
     def parameters(self) -> dict[str, tuple[float, int]]:
-        """The PX4 parameters a ground station or the daemon asks for: name -> (value, type)."""
+        """The parameters a ground station or the daemon asks for, by the autopilot's names:
+        name -> (value, type)."""
         cfg, real, integer = self.config, mavlink.MAV_PARAM_TYPE_REAL32, mavlink.MAV_PARAM_TYPE_INT32
-        return {"COM_OF_LOSS_T": (self.commander.offboard_loss_timeout, real),
-                "COM_OBL_RC_ACT": (0, integer),  # offboard loss: position hold, as PX4's default
-                "MPC_THR_HOVER": (GRAVITY / cfg.thrust_at_full, real),
-                **{name: (float(gain), real) for name, gain in zip(ATTITUDE_GAIN_PARAMS, self._attitude_gains)},
-                "MAV_SYS_ID": (cfg.system_id, integer),
-                "SYS_FAILURE_EN": (1, integer)}
+        autopilot = self.commander.autopilot
+        own = {"COM_OBL_RC_ACT": (0, integer),  # offboard loss: position hold, as PX4's default
+               "MAV_SYS_ID": (cfg.system_id, integer), "SYS_FAILURE_EN": (1, integer)}
+        if cfg.autopilot == "ardupilot":
+            own = {"GUID_OPTIONS": (self.guid_options, integer), "SYSID_THISMAV": (cfg.system_id, integer)}
+        return {autopilot.loss_timeout_param: (self.commander.offboard_loss_timeout, real),
+                autopilot.hover_thrust_param: (GRAVITY / cfg.thrust_at_full, real),
+                **{name: (float(gain), real)
+                   for name, gain in zip(autopilot.attitude_gain_params, self._attitude_gains)},
+                **own}
 
     def _on_param_read(self, msg) -> Response:
         names = list(self.parameters())
@@ -271,18 +311,22 @@ class SimVehicle:
         return Response(params=(name,))
 
     def _on_param_set(self, msg) -> Response:
-        """PARAM_SET of a parameter the SITL flies by (COM_OF_LOSS_T in (0, 60] s, MC_*_P in
-        (0, 20] 1/s); like PX4, the answer is the parameter's value after the request, so a
-        refused one comes back unchanged (and is logged)."""
+        """PARAM_SET of a parameter the SITL flies by (the loss timeout in (0, 60] s, the
+        attitude gains in (0, 20] 1/s, ArduPilot's GUID_OPTIONS); like PX4 and ArduPilot, the
+        answer is the parameter's value after the request, so a refused one comes back unchanged
+        (and is logged)."""
         name, value = param_name(msg), float(msg.param_value)
+        autopilot = self.commander.autopilot
         if name not in self.parameters():
             self.count("unknown_params")
             return Response()
         ok = math.isfinite(value)
-        if name == "COM_OF_LOSS_T" and ok and 0 < value <= 60:
+        if name == autopilot.loss_timeout_param and ok and 0 < value <= 60:
             self.commander.offboard_loss_timeout = value
-        elif name in ATTITUDE_GAIN_PARAMS and ok and 0 < value <= 20:
-            self._attitude_gains[ATTITUDE_GAIN_PARAMS.index(name)] = value
+        elif name in autopilot.attitude_gain_params and ok and 0 < value <= 20:
+            self._attitude_gains[autopilot.attitude_gain_params.index(name)] = value
+        elif name == "GUID_OPTIONS" and ok and value == int(value) and 0 <= value < 2 ** 32:
+            self.guid_options = int(value)
         else:
             self.count("params_refused")
             log.warning("PARAM_SET %s = %s refused (read-only or out of range)", name, value)
@@ -330,22 +374,28 @@ class SimVehicle:
             self._setpoint = arrived
         event = commander.update(now, state.pos, state.landed)
         if event is Event.OFFBOARD_LOST:
-            log.warning("%s (after %.1f s)", event.value, commander.offboard_loss_timeout)
+            log.warning("%s (after %.1f s): %s in %s", event.value, commander.offboard_loss_timeout,
+                        commander.behaviour.value, commander.mode)
             self.count("offboard_loss")
         elif event is not None:
             log.info(event.value)
+        behaviour = commander.behaviour
         if not commander.armed:
             rates, thrust, motors_on = np.zeros(3), 0.0, False
-        elif commander.offboard and self._setpoint is not None:
+        elif behaviour is Behaviour.SETPOINTS and self._setpoint is not None:
             sp = self._setpoint
             rates = sp.rates if sp.attitude is None else attitude_loop(state.quat, sp.attitude,
                                                                         self._attitude_gains)
-            thrust, motors_on = sp.thrust, True
-        elif state.landed and not commander.landing:
+            thrust = sp.thrust if sp.climb_rate is None else climb_command(state, sp.climb_rate, self.hold_gains)
+            motors_on = True
+        elif state.landed and behaviour is not Behaviour.LAND:
             rates, thrust, motors_on = np.zeros(3), 0.0, True  # armed, idling on the ground
+        elif behaviour in (Behaviour.LEVEL, Behaviour.SETPOINTS):  # no setpoint yet: level
+            rates, thrust = hold_command(state, state.pos, self.hold_gains, level=True)
+            motors_on = True
         else:
             (rates, thrust), motors_on = hold_command(state, commander.hold_position, self.hold_gains,
-                                                      landing=commander.landing), True
+                                                      landing=behaviour is Behaviour.LAND), True
         self.plant.step(dt, rates, thrust, motors_on=motors_on)
         self.link.record(self.plant.state)
 
@@ -379,4 +429,4 @@ class SimVehicle:
         return VehicleSnapshot(self.sim_time, est.pos, est.vel, est.quat, est.rates,
                                self.commander.armed, self.commander.custom_mode(),
                                self.landed_state(est.landed),
-                               self.position_fault == mavlink.FAILURE_TYPE_OK)
+                               self.position_fault == mavlink.FAILURE_TYPE_OK, self.commander.autopilot)

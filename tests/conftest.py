@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from protocol.mavlink import mode_of
+from protocol.autopilots import heartbeat_mode
 from service.harness import loopback_ports, running_sitl
 from sitl.endpoint import VehicleEndpoint
 from sitl.vehicle import VehicleConfig
@@ -47,11 +47,12 @@ class Sitl:
         self.connect = process.connect
 
     def mode(self, timeout=3.0):
-        """The mode of the next heartbeat (what was buffered before is dropped)."""
+        """The mode of the next heartbeat, by its autopilot's name (what was buffered before is
+        dropped)."""
         while self.gcs.recv_match(blocking=False) is not None:
             pass
         hb = self.gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=timeout)
-        return mode_of(hb.custom_mode) if hb is not None else None
+        return heartbeat_mode(hb) if hb is not None else None
 
     def wait_mode(self, wanted, timeout):
         deadline = time.monotonic() + timeout
@@ -69,6 +70,15 @@ class Sitl:
 def sitl():
     with running_sitl() as process:
         yield Sitl(process)
+
+
+@pytest.fixture(params=["px4", "ardupilot"])
+def any_autopilot_sitl(request):
+    """``skylap sitl`` as PX4, and as ArduPilot with its default GUID_OPTIONS (0)."""
+    with running_sitl(vehicle={"autopilot": request.param}) as process:
+        sitl = Sitl(process)
+        sitl.autopilot = request.param
+        yield sitl
 
 
 @pytest.fixture

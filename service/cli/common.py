@@ -97,6 +97,9 @@ def finite(text: str) -> float:
 
 def add_service_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", default=None, help="MAVLink URL (udpin:127.0.0.1:14540)")
+    p.add_argument("--autopilot", choices=("auto", "px4", "ardupilot"), default=None,
+                   help="whose modes and parameters to use; auto: from the vehicle's heartbeat "
+                        "([service] autopilot, auto)")
     p.add_argument("--config", default=None, help="TOML file: [service], [core], [limits] tables")
     p.add_argument("--rate", type=positive("--rate"), default=None, help="control rate, 50-100 Hz")
     p.add_argument("--log-dir", default=None, help="where .tlog and .csv logs go (logs)")
@@ -120,7 +123,7 @@ def service_config(args):
     from service.config import service_config as load
 
     overrides = {key: value for key, value in (
-        ("connect", args.connect), ("rate_hz", args.rate), ("log_dir", args.log_dir),
+        ("connect", args.connect), ("autopilot", args.autopilot), ("rate_hz", args.rate), ("log_dir", args.log_dir),
         ("zenoh_listen", args.zenoh_listen), ("zenoh_connect", args.zenoh_connect),
         ("zenoh_config", args.zenoh_config), ("zenoh_hub", args.zenoh_hub))
         if value is not None}
@@ -166,5 +169,5 @@ def run_service(config, body, realtime: bool = False):
 
     try:
         return asyncio.run(main())
-    except RuntimeError as exc:  # the daemon's refusals: no vehicle, arming or OFFBOARD refused
+    except RuntimeError as exc:  # the daemon's refusals: no vehicle, arming or the offboard mode refused
         raise CliError(str(exc)) from None

@@ -16,7 +16,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from protocol import monitor
-from protocol.mavlink import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER
+from protocol.autopilots import ARDUPILOT, PX4
 from service.daemon import Service, ServiceConfig
 from service.fly import FlySettings, fly_waypoints
 from service.harness import free_tcp_port
@@ -39,28 +39,42 @@ def _subscriber(endpoint, topic, sink):
     return session, sub
 
 
-async def test_goto_from_hover_arrives_holds_and_publishes_plans(sitl, tmp_path):
+async def test_goto_from_hover_arrives_holds_and_publishes_plans(any_autopilot_sitl, tmp_path):
+    """The same goto on both autopilots, each known from its heartbeat. ArduPilot is refused
+    until a ground station sets GUID_OPTIONS bit 3 (its default reads the thrust as a climb
+    rate), then flown in GUIDED_NOGPS and handed back in LOITER."""
+    sitl = any_autopilot_sitl
     service = _service(sitl, tmp_path)
     await service.start()
     plans: list = []
     session = None
     try:
         await service.wait_vehicle()
+        autopilot = service.autopilot
+        if autopilot is ARDUPILOT:
+            with pytest.raises(RuntimeError, match=r"GUID_OPTIONS = 0: without bit 3 \(8\)"):
+                await service.engage()
+            assert not service.vehicle_armed and service.vehicle.mode == "STABILIZE"
+            sitl.gcs.mav.param_set_send(1, 1, b"GUID_OPTIONS", 8, mavlink.MAV_PARAM_TYPE_INT32)
         session, _ = await asyncio.to_thread(_subscriber, service.config.zenoh_listen[0], "plan", plans)
         takeoff = await fly_waypoints(service, [(0, 0, -5)], FlySettings(hold=1.0, land=False))
         assert takeoff["reached"]
         await asyncio.sleep(1.0)
         plans.clear()
         summary = await fly_waypoints(service, [(10, 0, -8)], FlySettings(hold=5.0, land=False))
+        flying_mode = service.vehicle.mode
     finally:
         await service.stop()
         if session is not None:
             session.close()
+    assert autopilot.name == sitl.autopilot
+    assert flying_mode == autopilot.offboard_mode
+    assert await asyncio.to_thread(sitl.wait_mode, autopilot.hold_mode, 3)
     assert summary["reached"], summary
     assert summary["final_pos_error_m"] < 0.1 and summary["final_speed_mps"] < 0.1
     assert summary["flight_time_s"] <= 1.25 * summary["first_plan_duration_s"], summary
     assert summary["hold"]["rms_speed_mps"] < 0.05 and summary["hold"]["rms_rates_radps"] < 1.5
-    assert service.autopilot_params["COM_OF_LOSS_T"] == 1.0  # read at engagement
+    assert service.autopilot_params[autopilot.loss_timeout_param] == {"px4": 1.0, "ardupilot": 3.0}[autopilot.name]
     # An independent zenoh subscriber saw valid plans at >= 10 Hz while the service planned.
     stamps = [t for t, _ in plans]
     messages = [monitor.PlanMessage.from_json(p) for _, p in plans]  # each checked
@@ -127,7 +141,7 @@ async def test_lost_or_nan_estimates_hand_the_vehicle_back_in_hold(sitl, tmp_pat
         deadline = time.monotonic() + 5
         while service.handed_back is None and time.monotonic() < deadline:
             await asyncio.sleep(0.05)
-        held = await asyncio.to_thread(sitl.wait_mode, (MAIN_AUTO, SUB_LOITER), 3)
+        held = await asyncio.to_thread(sitl.wait_mode, "HOLD", 3)
     finally:
         await service.stop()
     assert service.handed_back is not None and "stale" in service.handed_back
@@ -164,11 +178,11 @@ def test_stopping_the_daemon_hands_back(sitl, tmp_path, sig):
     (Modes are read from the 1 Hz heartbeat, so only the SIGKILL case can be timed.)"""
     proc = _serve(sitl, tmp_path, free_tcp_port())
     try:
-        assert sitl.wait_mode((MAIN_OFFBOARD, 0), 25), "the daemon never took OFFBOARD"
+        assert sitl.wait_mode("OFFBOARD", 25), "the daemon never took OFFBOARD"
         time.sleep(1.0)
         killed = time.monotonic()
         proc.send_signal(sig)
-        assert sitl.wait_mode((MAIN_AUTO, SUB_LOITER), 5)
+        assert sitl.wait_mode("HOLD", 5)
         elapsed = time.monotonic() - killed
         proc.wait(timeout=10)
     finally:
@@ -260,7 +274,7 @@ async def test_spoofed_estimates_and_heartbeats_do_not_move_the_vehicle(sitl, tm
             hold = spoof.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
                                           mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
                                           | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
-                                          (MAIN_AUTO << 16) | (SUB_LOITER << 24), 4)
+                                          PX4.custom_mode("HOLD"), 4)
             refused += await asyncio.to_thread(_send_from_elsewhere, port,
                                                [lie.pack(spoof), hold.pack(spoof)], 0.01)
             truth = -np.array([-1, 1, 1]) * service.estimate().pos  # z-up -> NED

@@ -6,7 +6,6 @@ import json
 
 import pytest
 
-from protocol.mavlink import MAIN_AUTO, SUB_LOITER
 from service.config import service_config
 from sitl.airframes import PROFILES, true_parameters
 from sitl.vehicle import VehicleConfig
@@ -23,7 +22,7 @@ def test_identify_over_udp_finds_the_micro_airframe(micro_sitl, tmp_path, skylap
     result = skylap("identify", "--connect", micro_sitl.connect, "--rounds", "2", "--config", str(base),
                     "--out", str(out), "--json", "--no-land", "--start", "0,0,-4", *logs, timeout=150)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert micro_sitl.wait_mode((MAIN_AUTO, SUB_LOITER), 3)  # --no-land: handed back in HOLD
+    assert micro_sitl.wait_mode("HOLD", 3)  # --no-land: handed back in HOLD
     found = json.loads(result.stdout.strip().splitlines()[-1])["identified"]
     true = true_parameters(PROFILES["micro"].apply(VehicleConfig()))
     errors = {k: found[k]["value"] / true[k] - 1 for k in WELL_IDENTIFIED}

@@ -9,7 +9,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from protocol.frames import ned_to_zup
-from protocol.mavlink import MAIN_OFFBOARD, Codec
+from protocol.mavlink import Codec
 from protocol.signing import Policy, SigningSetup
 from service.daemon import Service, ServiceConfig
 from service.fly import FlySettings, fly_waypoints
@@ -71,7 +71,7 @@ async def test_signed_goto_and_unsigned_or_replayed_commands_are_ignored(signed_
     assert unsigned_ack is None and replay_ack is None
     assert worst < 0.1, worst  # the unsigned roll-rate stream did not move it
     assert signed_ack is not None and signed_ack.result == mavlink.MAV_RESULT_ACCEPTED
-    assert engaged and mode == (MAIN_OFFBOARD, 0)
+    assert engaged and mode == "OFFBOARD"
 
 
 async def test_a_daemon_without_the_key_refuses_offboard_and_says_why(signed_sitl, tmp_path):

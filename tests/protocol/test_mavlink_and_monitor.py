@@ -8,8 +8,8 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from protocol import monitor
-from protocol.mavlink import (MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, Codec, Endpoint, TlogWriter,
-                              attitude_of, custom_mode, mode_name, mode_of, position_of)
+from protocol.autopilots import ARDUPILOT, PX4, autopilot_named, heartbeat_mode
+from protocol.mavlink import Codec, Endpoint, TlogWriter, attitude_of, position_of
 
 
 @pytest.mark.parametrize("url,expected", [
@@ -46,8 +46,12 @@ def test_rate_setpoint_refuses_invalid_values(rates, thrust):
 
 def test_set_mode_and_arm_commands():
     codec, peer = Codec(), Codec(1, 1)
-    (mode,) = peer.decode(codec.set_mode(1, MAIN_AUTO, SUB_LAND))
-    assert (mode.command, mode.param1, mode.param2, mode.param3) == (176, 1, MAIN_AUTO, SUB_LAND)
+    (mode,) = peer.decode(codec.set_mode(1, PX4, "LAND"))
+    assert (mode.command, mode.param1, mode.param2, mode.param3) == (176, 1, 4, 6)  # AUTO.LAND
+    (mode,) = peer.decode(codec.set_mode(1, ARDUPILOT, "GUIDED_NOGPS"))
+    assert (mode.command, mode.param1, mode.param2, mode.param3) == (176, 1, 20, 0)
+    with pytest.raises(ValueError, match="PX4 has no mode 'GUIDED_NOGPS'"):
+        codec.set_mode(1, PX4, "GUIDED_NOGPS")
     (arm,) = peer.decode(codec.arm(1, True, confirmation=2))
     assert (arm.command, arm.param1, arm.confirmation) == (400, 1, 2)
 
@@ -64,9 +68,21 @@ def test_decoding_never_raises_and_does_not_carry_garbage_over():
     assert [m.get_type() for m in codec.decode(good)] == ["HEARTBEAT"]  # the truncation is forgotten
 
 
-def test_modes_from_custom_mode():
-    assert mode_of(custom_mode(MAIN_OFFBOARD)) == (MAIN_OFFBOARD, 0)
-    assert mode_name(*mode_of(custom_mode(MAIN_AUTO, SUB_LAND))) == "LAND"
+def test_modes_from_custom_mode_by_each_autopilots_numbers():
+    assert PX4.mode_name(6 << 16) == "OFFBOARD" and PX4.mode_name((4 << 16) | (6 << 24)) == "LAND"
+    assert PX4.mode_name((3 << 16) | (1 << 24)) == "POSCTL"  # a sub mode outside AUTO names nothing
+    assert PX4.mode_name(4 << 16) == "mode 0x40000"  # AUTO without a known sub mode
+    assert ARDUPILOT.mode_name(20) == "GUIDED_NOGPS" and ARDUPILOT.mode_name(9) == "LAND"
+    for autopilot in (PX4, ARDUPILOT):
+        for name, custom in autopilot.modes.items():
+            assert autopilot.custom_of_set_mode(*autopilot.set_mode_params(custom)) == custom, name
+    peer = mavlink.MAVLink(None, 1, 1)
+    beat = peer.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 1, 5, 4)
+    assert heartbeat_mode(beat) == "LOITER"
+    beat.autopilot = mavlink.MAV_AUTOPILOT_GENERIC
+    assert heartbeat_mode(beat) == "mode 0x5"
+    with pytest.raises(ValueError, match="px4, ardupilot"):
+        autopilot_named("betaflight")
 
 
 def test_estimates_from_position_attitude_and_odometry():

@@ -3,12 +3,11 @@
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from protocol.mavlink import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER
 from service.offboard import OffboardSession, OffboardSettings, Phase, Request, VehicleView
 
 ACCEPTED, REJECTED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 DT = 0.01
-HOLD = (MAIN_AUTO, SUB_LOITER)
+HOLD = "HOLD"
 
 
 class Clock:
@@ -85,7 +84,7 @@ def test_temporarily_rejected_offboard_is_retried_then_given_up():
     assert clock.run(0.6) == [Request.OFFBOARD]
     clock.session.on_result(Request.OFFBOARD, REJECTED, clock.now)  # the third: give up
     assert clock.session.phase is Phase.IDLE and not clock.session.streaming
-    assert "OFFBOARD refused after 3 attempt(s): TEMPORARILY_REJECTED" == clock.session.refused
+    assert "offboard mode refused after 3 attempt(s): TEMPORARILY_REJECTED" == clock.session.refused
 
 
 def test_denied_arming_or_no_ack_ends_the_attempt_with_the_reason():
@@ -103,12 +102,12 @@ def test_denied_arming_or_no_ack_ends_the_attempt_with_the_reason():
 def test_autopilot_leaving_offboard_stops_streaming_without_a_fight():
     clock = engaged_session()
     assert clock.run(1.0) == []
-    clock.hear(mode=(MAIN_OFFBOARD, 0))
+    clock.hear(mode="OFFBOARD", offboard=True)
     assert clock.run(1.0) == []
-    clock.hear(mode=(3, 0))  # a pilot switched to POSCTL
+    clock.hear(mode="POSCTL", offboard=False)  # a pilot switched to POSCTL
     assert clock.run(0.02) == []  # no HOLD or LAND request: the pilot has it
     assert clock.session.phase is Phase.IDLE and not clock.session.streaming
-    assert clock.session.handed_back == "autopilot left OFFBOARD for POSCTL"
+    assert clock.session.handed_back == "autopilot left the offboard mode for POSCTL"
 
 
 def test_a_heartbeat_sent_before_the_switch_does_not_disengage():
