@@ -379,6 +379,22 @@ async def test_a_thrust_at_full_the_autopilots_hover_thrust_disagrees_with_is_wa
     assert warned and "thrust_at_full = 24.53" in warned[0], warned
 
 
+async def test_a_vehicle_announcing_another_autopilot_than_configured_is_not_flown(tmp_path):
+    from service.harness import running_sitl
+
+    with running_sitl(vehicle={"autopilot": "ardupilot", "guid_options": 8}) as process:
+        service = _service(process, tmp_path, autopilot="px4")
+        await service.start()
+        try:
+            await service.wait_vehicle()
+            with pytest.raises(RuntimeError, match="announces ArduPilot, but autopilot is set to px4"):
+                await service.engage()
+            mode, armed = service.vehicle.mode, service.vehicle_armed
+        finally:
+            await service.stop()
+    assert service.autopilot is None and mode == "STABILIZE" and not armed
+
+
 def test_fly_goto_cli_json_summary_and_its_logs_cover_the_landing(sitl, tmp_path, skylap):
     """``fly goto --json``'s summary; it says where its logs went; the CSV has the wall clock
     the tlog has, the target, the autopilot's mode and the attitude, and goes on after the

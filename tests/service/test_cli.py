@@ -59,6 +59,10 @@ def test_sitl_rejects_a_bad_config_file(tmp_path):
     broken.write_text("[plant\n")
     r = run("sitl", "--config", str(broken))
     assert r.returncode == 2 and "--config" in r.stderr
+    other = tmp_path / "other.toml"
+    other.write_text('[vehicle]\nautopilot = "inav"\n')
+    r = run("sitl", "--config", str(other))
+    assert r.returncode == 2 and "autopilot must be one of px4, ardupilot, got 'inav'" in r.stderr
 
 
 @pytest.mark.parametrize("toml,word", [
@@ -74,6 +78,7 @@ def test_sitl_rejects_a_bad_config_file(tmp_path):
     ("[service]\nprofile = \"drone\"\n", "profile"),
     ("[service]\nsetpoint = \"velocity\"\n", "setpoint"),
     ("[service]\nautopilot_address = \"px4:14580\"\n", "autopilot_address"),
+    ("[service]\nautopilot = \"inav\"\n", "autopilot must be auto, px4 or ardupilot"),
 ])
 def test_service_rejects_bad_config_before_flying(tmp_path, toml, word):
     bad = tmp_path / "service.toml"
