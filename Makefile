@@ -10,6 +10,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet --no-deps 'MAVProxy==1.8.75'
 	touch $(STAMP)
 
 # Compile the numba kernels once (cached in __pycache__), so the two test workers of a fresh
