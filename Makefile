@@ -14,13 +14,14 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # Compile the numba kernels once (cached in __pycache__), so the two test workers of a fresh
-# checkout do not both compile them.
+# checkout do not both compile them, and skylap plan's ahead-of-time build (service/planning/aot.py).
 KERNELS := from service.core import FlightCore; from sitl.vehicle import SimVehicle; FlightCore(); SimVehicle().step(0.002)
 
 # Two phases: everything that runs in fast time on both cores, then the real-time flights
 # (the SITL and the daemon against the wall clock) one at a time, with the cores to themselves.
 test: $(STAMP)
 	$(PY) -c "$(KERNELS)"
+	$(PY) -m service.planning.aot --if-missing
 	$(PY) -m pytest -n 2 -q -m "not realtime"
 	$(PY) -m pytest -q -p no:xdist -m realtime
 

@@ -16,7 +16,7 @@ from .common import join_negative_values
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="skylap", description=__doc__.splitlines()[0])
-    parser.add_argument("--version", action="version", version=f"skylap {_version()}")
+    parser.add_argument("--version", action=_Version, nargs=0, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", required=True)
     for module in (plan, sitl, serve, identify, log, hub):
         module.add_parser(sub)
@@ -38,6 +38,14 @@ def _subparsers(parser: argparse.ArgumentParser):
             for child in action.choices.values():
                 yield child
                 yield from _subparsers(child)
+
+
+class _Version(argparse.Action):
+    """``--version``, read from the installed package's metadata only when asked (22 ms)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"skylap {_version()}")
+        parser.exit()
 
 
 def _version() -> str:

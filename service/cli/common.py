@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import asyncio
 import logging
 import math
 import os
@@ -142,6 +141,8 @@ def setup_logging(verbose: bool) -> None:
 def run_service(config, body, realtime: bool = False):
     """Run the daemon around ``await body(service)``: hand back and stop on return, on an error,
     on SIGINT or SIGTERM. ``body``'s result, or None when interrupted."""
+    import asyncio
+
     from service.daemon import Service
     from service.realtime import request_realtime
 

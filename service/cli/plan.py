@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 
@@ -69,6 +72,28 @@ def add_parser(sub) -> None:
                    help="also output samples every DT seconds")
     p.add_argument("--plot", type=output_file, default=None, help="write a plot of the plan to this PNG")
     p.add_argument("--json", action="store_true", help="last stdout line: one JSON object")
+
+
+def use_ahead_of_time_kernels() -> None:
+    """Plan with the kernels compiled ahead of time (:mod:`service.planning.jit`: 0.3 s of
+    start-up instead of 1.0 s), building them on the first run; numba's JIT if that fails or
+    ``SKYLAP_AOT=0``. Must run before the planner is imported."""
+    from service.planning import aot
+    from service.planning.jit import AOT_ENV
+
+    if os.environ.get(AOT_ENV) == "0":
+        return
+    if aot.load() is None:
+        print(f"skylap plan: first run: compiling the planner ahead of time, once (about 20 s; "
+              f"{AOT_ENV}=0 skips it) ...", file=sys.stderr, flush=True)
+        built = subprocess.run([sys.executable, "-m", "service.planning.aot"], capture_output=True,
+                               text=True, env={**os.environ, AOT_ENV: "0"})
+        if built.returncode != 0:
+            last = (built.stderr.strip().splitlines() or ["no output"])[-1]
+            print(f"skylap plan: the ahead-of-time build failed ({last}); planning with numba's JIT",
+                  file=sys.stderr)
+            return
+    os.environ[AOT_ENV] = "1"
 
 
 def _intercept_from_args(args):
@@ -154,6 +179,7 @@ def plan_summary(plan, samples_dt: float | None = None) -> dict:
 def run(args) -> int:
     if (args.to is None) == (args.intercept is None):
         raise CliError("give --to N,E,D, or --intercept N,E,D --at T")
+    use_ahead_of_time_kernels()
     interception = None
     if args.intercept is not None:
         interception = _intercept_from_args(args)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
-
 from .common import add_service_arguments, parse_vector, run_service, service_config, setup_logging
 
 
@@ -28,6 +26,8 @@ def run(args) -> int:
             await service.wait_vehicle(timeout=30.0)
             service.set_mission_ned(mission)
             await service.engage()
+        import asyncio
+
         await asyncio.Event().wait()  # until SIGINT/SIGTERM
 
     run_service(config, body, args.realtime)

@@ -30,7 +30,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from .jit import njit
 
 #: Phase names of the seven constant-jerk pieces a profile is stored in.
 PIECES = ("rise", "ride_upper_ramp", "ride_upper", "fall", "ride_lower_ramp", "ride_lower", "final")

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
-from numba import njit
+from .jit import njit
 
 from protocol.frames import GRAVITY
 

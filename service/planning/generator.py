@@ -29,7 +29,7 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from numba import njit
+from .jit import njit
 
 from .axis import _solve_one
 from .decoupling import (DecouplingParams, JerkBound, VehicleLimits, axis_bound_table,

@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from .jit import njit
 
 from .axis import _sample
 from .plan import Plan
@@ -62,6 +62,13 @@ def verify(plan: Plan, rtol: float = 1e-9, end_tol: float = 1e-6) -> Verdict:
 
 
 @njit(cache=True, nogil=True)
+def _dot(u, v):
+    """u . v of two 3-vectors, without BLAS (whose loading would cost the ahead-of-time
+    planner 0.2 s of start-up: :mod:`.jit`)."""
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+@njit(cache=True, nogil=True)
 def _verify_pieces(initial, durations, jerks, g):
     """The closed forms of the module docstring over every constant-jerk piece of the plan.
 
@@ -86,22 +93,22 @@ def _verify_pieces(initial, durations, jerks, g):
         f0 = at_start[2, k].copy()
         f0[2] += g
         j = at_mid[3, k]
-        jj = j @ j
-        tau = min(max(-(f0 @ j) / jj, 0.0), lengths[k]) if jj > 0 else 0.0
+        jj = _dot(j, j)
+        tau = min(max(-_dot(f0, j) / jj, 0.0), lengths[k]) if jj > 0 else 0.0
         closest = f0 + j * tau
-        f_min = np.sqrt(closest @ closest)
+        f_min = np.sqrt(_dot(closest, closest))
         f_end = f0 + j * lengths[k]
         f_lo = min(f_lo, f_min)
-        f_hi = max(f_hi, np.sqrt(f0 @ f0), np.sqrt(f_end @ f_end))
+        f_hi = max(f_hi, np.sqrt(_dot(f0, f0)), np.sqrt(_dot(f_end, f_end)))
         cross = np.array([f0[1] * j[2] - f0[2] * j[1], f0[2] * j[0] - f0[0] * j[2],
                           f0[0] * j[1] - f0[1] * j[0]])
-        rate_hi = max(rate_hi, np.sqrt(cross @ cross) / f_min ** 2 if f_min > 0 else np.inf)
+        rate_hi = max(rate_hi, np.sqrt(_dot(cross, cross)) / f_min ** 2 if f_min > 0 else np.inf)
     end = np.empty((4, 1, 3))
     for i in range(3):
         end[:, :, i] = _sample(initial[i, 0], initial[i, 1], initial[i, 2], durations[i], jerks[i],
                                cuts[-1:])
     p, v, a = end[0, 0], end[1, 0], end[2, 0]
-    return f_lo, f_hi, rate_hi, np.sqrt(p @ p), np.sqrt(v @ v), np.sqrt(a @ a)
+    return f_lo, f_hi, rate_hi, np.sqrt(_dot(p, p)), np.sqrt(_dot(v, v)), np.sqrt(_dot(a, a))
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
-from numba import njit
+from .jit import njit
 
 from .axis import AccelBound, _advance, _profile_for_switch, _solve_one
 from .decoupling import (DecouplingParams, JerkBound, VehicleLimits, axis_bound_table, check_initial_state,

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from numba import njit
+from .jit import njit
 
 from .axis import AccelBound, AxisProfile, _sample
 from .decoupling import AxisLimits, DecouplingParams, JerkBound, VehicleLimits

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from protocol.autopilots import PX4
 from protocol.frames import ned_to_zup
 from protocol.mavlink import Codec
 from protocol.signing import Policy, SigningSetup
@@ -45,7 +46,7 @@ async def test_signed_goto_and_unsigned_or_replayed_commands_are_ignored(signed_
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
             sock.bind(("127.0.0.1", 0))
             unsigned = Codec(245, 190)
-            land = unsigned.set_mode(1, 4, 6)
+            land = unsigned.set_mode(1, PX4, "LAND")
             sock.sendto(land, ("127.0.0.1", port))  # unsigned: ignored, no ACK, still OFFBOARD
             unsigned_ack = await asyncio.to_thread(ack_for, sock, unsigned, mavlink.MAV_CMD_DO_SET_MODE)
             signer = Codec(245, 190, SigningSetup(Policy.REQUIRE, key_file, 7))

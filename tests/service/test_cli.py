@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 
@@ -168,3 +169,48 @@ def test_plan_intercept_json_contract_and_an_unreachable_point(capsys):
     assert "m beyond the reachable set along x" in capsys.readouterr().err
     assert _main("plan", "--intercept", "3,0,-1") == 2
     assert "--at" in capsys.readouterr().err
+
+
+PLANS = (["--to", "10,0,-5"], ["--to", "3,4,2", "--samples", "0.25"], ["--to", "0,0,-0.5", "--optimize", "none"],
+         ["--to", "20,-5,-10", "--optimize", "alpha", "--frame-yaw", "30"],
+         ["--to", "5,0,-5", "--vel", "1,0,0", "--acc", "0.5,0,1", "--jerk-bound", "verified"],
+         ["--intercept", "3,1,-2", "--at", "2"],
+         ["--intercept", "3,1,-2", "--at", "2", "--space-min", "-10,-10,-10", "--space-max", "10,10,0"])
+#: ``skylap plan`` for each of PLANS in one process; prints their JSON, then whether numba was imported
+PLAN_ALL = """
+import contextlib, io, json, sys
+from service.cli import main
+for argv in json.loads(sys.argv[1]):
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["plan", *argv, "--json"]) == 0
+    result = json.loads(out.getvalue())
+    result.pop("compute_us")
+    print(json.dumps(result, sort_keys=True))
+print("numba imported" if "numba" in sys.modules else "no numba")
+"""
+
+
+def test_plan_runs_ahead_of_time_kernels_without_numba_and_plans_exactly_what_the_jit_plans():
+    """Issue 15: ``skylap plan`` starts in 0.3-0.5 s (bench/startup.py) because it runs the
+    kernels compiled ahead of time, without importing numba; its plans are bit for bit the JIT's."""
+    def plans(aot: str):
+        out = subprocess.run([sys.executable, "-c", PLAN_ALL, json.dumps(PLANS)], capture_output=True,
+                             text=True, timeout=120, env={**os.environ, "SKYLAP_AOT": aot})
+        assert out.returncode == 0, out.stderr[-2000:]
+        return out.stdout.strip().splitlines()
+    ahead, jit = plans("1"), plans("0")
+    assert ahead[-1] == "no numba" and jit[-1] == "numba imported"
+    assert len(ahead) == len(PLANS) + 1 and ahead == jit[:-1] + ["no numba"]
+
+
+def test_a_failed_ahead_of_time_build_is_said_and_the_plan_made_with_the_jit(tmp_path):
+    blocked = tmp_path / "not-a-directory"
+    blocked.write_text("")
+    out = subprocess.run([sys.executable, "-m", "service.cli", "plan", "--to", "1,0,0", "--json"],
+                         capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "SKYLAP_CACHE": str(blocked)})
+    assert out.returncode == 0, out.stderr
+    assert "first run: compiling the planner ahead of time" in out.stderr
+    assert "the ahead-of-time build failed" in out.stderr and "planning with numba's JIT" in out.stderr
+    assert json.loads(out.stdout)["feasible"] is True
