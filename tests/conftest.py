@@ -1,8 +1,8 @@
 """Fixtures shared by the tests: the SITL in a thread or in its own process, free ports, the CLI.
 
 Tests marked ``realtime`` fly against the wall clock (the SITL and the daemon in real time); the
-Makefile runs them in a phase of their own, after the parallel phase, so they never share the
-two cores with CPU-heavy tests.
+Makefile runs them in a phase of their own, two at a time, after the fast-time phase, so they
+never share the two cores with CPU-heavy tests.
 """
 
 import asyncio
