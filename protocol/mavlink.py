@@ -150,6 +150,11 @@ class Codec:
             raise ValueError(f"no telemetry encoder for message id {msg_id}")
         return self._pack(msg)
 
+    def ball_position(self, time_s: float, throw: int, pos_ned) -> bytes:
+        """A tracked ball's position (see :func:`ball_of`)."""
+        return self._pack(self.mav.debug_vect_encode(f"{BALL_NAME}{throw}".encode(), int(time_s * 1e6),
+                                                     *(float(v) for v in pos_ned)))
+
     def param_value(self, name: str, value: float, param_type: int, count: int, index: int) -> bytes:
         return self._pack(self.mav.param_value_encode(name.encode(), float(value), param_type, count, index))
 
@@ -227,6 +232,36 @@ def position_of(msg) -> PositionNed | None:
             vel = np.full(3, np.nan) if degenerate else quat_to_rot(q) @ vel
         return PositionNed(np.array([msg.x, msg.y, msg.z]), vel)
     return None
+
+
+BALL_NAME = "ball"  #: DEBUG_VECT.name prefix of a ball sighting, followed by the throw number
+
+
+@dataclass(frozen=True)
+class BallSighting:
+    """A motion-capture sighting of a thrown ball (issue 13): DEBUG_VECT named ``ball<N>`` from
+    the vehicle, time_usec on the vehicle's clock, x, y, z local NED [m]. MAVLink rather than
+    zenoh, so that it arrives on the bound, signed autopilot link: a ball decides where the
+    vehicle flies, and an unauthenticated sender must not be able to invent one. No autopilot
+    acts on DEBUG_VECT."""
+
+    time: float  #: [s] the vehicle's clock
+    throw: int
+    pos: np.ndarray
+
+
+def ball_of(msg) -> BallSighting | None:
+    """The sighting a DEBUG_VECT carries (None for any other message, or a malformed one)."""
+    if msg.get_type() != "DEBUG_VECT":
+        return None
+    name = msg.name if isinstance(msg.name, str) else msg.name.decode(errors="replace")
+    name = name.rstrip("\x00")
+    if not name.startswith(BALL_NAME) or not name[len(BALL_NAME):].isdigit():
+        return None
+    pos = np.array([msg.x, msg.y, msg.z], dtype=float)
+    if not np.all(np.isfinite(pos)):
+        return None
+    return BallSighting(msg.time_usec / 1e6, int(name[len(BALL_NAME):]), pos)
 
 
 def param_name(msg) -> str:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import tomllib
 
+from sitl.ball import BallConfig
 from sitl.plant import PlantConfig
 from sitl.vehicle import VehicleConfig
 
@@ -77,6 +78,7 @@ def service_config(path: str | None, overrides: dict) -> ServiceConfig:
 
 def vehicle_config(path: str | None, overrides: dict) -> VehicleConfig:
     """The SITL's configuration: the file's tables, then ``overrides`` of ``[vehicle]`` keys."""
-    tables = load_toml(path, ("vehicle", "plant"))
+    tables = load_toml(path, ("vehicle", "plant", "ball"))
     plant = build(PlantConfig, "plant", tables["plant"])
-    return build(VehicleConfig, "vehicle", {**tables["vehicle"], **overrides}, plant=plant)
+    ball = build(BallConfig, "ball", tables["ball"])
+    return build(VehicleConfig, "vehicle", {**tables["vehicle"], **overrides}, plant=plant, ball=ball)

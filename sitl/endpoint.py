@@ -97,9 +97,12 @@ class VehicleEndpoint:
                 while vehicle.sim_time < target - 1e-9:
                     vehicle.step(dt)
                     due, snapshot = vehicle.due_telemetry()
+                    sighting = vehicle.ball.measurement(vehicle.sim_time)
                     for link in self.links:
                         for mid in due:
                             link.send(link.codec.telemetry(mid, snapshot))
+                        if sighting is not None:
+                            link.send(link.codec.ball_position(vehicle.sim_time, *sighting))
                 vehicle.stats["realtime_overruns"] = clock.overruns
                 await asyncio.sleep(LOOP_SLEEP)
         finally:

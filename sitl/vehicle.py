@@ -22,6 +22,7 @@ from protocol.mavlink import ATTITUDE_IGNORE, IGNORE_ROLL_PITCH_RATES, IGNORE_YA
 from protocol.frames import GRAVITY
 from protocol.signing import Policy, SigningSetup
 
+from .ball import Ball, BallConfig
 from .commander import Behaviour, Commander, Event
 from .holdcontrol import HoldGains, climb_command, hold_command
 from .link import Link, LinkEffects, Setpoint
@@ -78,6 +79,7 @@ class VehicleConfig:
     signing_key_file: str | None = None
     signing_link_id: int = 0
     plant: PlantConfig = field(default_factory=PlantConfig)
+    ball: BallConfig = field(default_factory=BallConfig)  #: thrown balls ([ball]; none by default)
 
     def __post_init__(self) -> None:
         self.signing_setup()  # a bad policy or link id is an error before anything runs
@@ -135,6 +137,7 @@ class SimVehicle:
         self.commander = Commander(loss_timeout, self.config.autopilot)
         self.guid_options = self.config.guid_options
         self.link = Link(self.config.link_effects(), self.config.seed)
+        self.ball = Ball(self.config.ball)
         self.hold_gains = HoldGains()
         self._attitude_gains = np.array(self.config.attitude_gains, dtype=float)
         self.stats: dict[str, int] = {}
@@ -398,6 +401,7 @@ class SimVehicle:
                                                       landing=behaviour is Behaviour.LAND), True
         self.plant.step(dt, rates, thrust, motors_on=motors_on)
         self.link.record(self.plant.state)
+        self.ball.step(now, dt, self.plant.state.pos)
 
     def estimate(self) -> PlantState:
         """The delayed, noisy state the vehicle reports."""

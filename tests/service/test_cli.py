@@ -60,6 +60,10 @@ def test_sitl_rejects_a_bad_config_file(tmp_path):
     broken.write_text("[plant\n")
     r = run("sitl", "--config", str(broken))
     assert r.returncode == 2 and "--config" in r.stderr
+    ball = tmp_path / "ball.toml"
+    ball.write_text("[ball]\nthrows = -1\n")
+    r = run("sitl", "--config", str(ball))
+    assert r.returncode == 2 and "[ball]: throws must be an integer >= 0" in r.stderr
     other = tmp_path / "other.toml"
     other.write_text('[vehicle]\nautopilot = "inav"\n')
     r = run("sitl", "--config", str(other))
