@@ -298,7 +298,7 @@ class FlightCore:
         if self.heading is None:
             self.heading = heading_of(estimate.attitude)
         self._advance_mission(estimate.pos)
-        state, R, R_arrival = self._project(estimate, t)
+        state, R, R_arrival = self.project(estimate, t)
         err, vel = state.pos - self.target, state.vel
         if self._terminal:
             if np.linalg.norm(err) > 2 * cfg.capture_radius or np.linalg.norm(vel) > 2 * cfg.capture_speed:
@@ -333,6 +333,14 @@ class FlightCore:
                                                  f"{self.guard.rms:.1f} rad/s RMS at the longest horizon"))
         return out
 
+    def fly_plan(self, plan: Plan, R: np.ndarray, R_arrival: np.ndarray, t: float) -> Output:
+        """This tick's output flying ``plan``, made by another planner (the interception) from
+        :meth:`project`'s state, attitude ``R`` and arrival attitude: the core's look-ahead
+        command, recorded for the projection like its own."""
+        self._last_time = t
+        return self._record(t, Output(self._plan_command(plan, R), CoreMode.PLAN, plan=plan,
+                                      attitude=R_arrival))
+
     def failsafe_output(self, failsafe: Failsafe) -> Output:
         return Output(self.hover_command(), CoreMode.FAILSAFE, failsafe=failsafe,
                       attitude=self._last_attitude)
@@ -360,7 +368,7 @@ class FlightCore:
         self._history[self._sent] = (t, *cmd.rates, cmd.thrust)
         self._sent += 1
 
-    def _project(self, est: Estimate, t: float) -> tuple[InitialState, np.ndarray, np.ndarray]:
+    def project(self, est: Estimate, t: float) -> tuple[InitialState, np.ndarray, np.ndarray]:
         """Carry the estimate from (receive time - latency) to (t + rate_lag) with the sent
         commands: the initial state of this tick's plan, its attitude, and the attitude at ``t``,
         when a setpoint sent now arrives.

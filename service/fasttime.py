@@ -9,6 +9,7 @@ exactly as in the daemon, only many times faster than real time.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
@@ -48,10 +49,13 @@ def fly(controller: Controller, vehicle: SimVehicle, duration: float, rate_hz: f
         log: TickLog | None = None,
         on_tick: Callable[[float, Output], bool] | None = None,
         setpoint: SetpointSettings = SetpointSettings(),
-        thrust_at_full: float | None = None) -> TickLog:
+        thrust_at_full: float | None = None,
+        on_sighting: Callable[[float, float, int, np.ndarray], None] | None = None) -> TickLog:
     """Run ``duration`` seconds of simulated flight, sending commands as ``setpoint`` says and
     thrust normalised by ``thrust_at_full`` (the service's belief; None: the vehicle's true
-    value); ``on_tick(t, output)`` returning True stops."""
+    value); ``on_tick(t, output)`` returning True stops. ``on_sighting(received, taken, throw,
+    pos_ned)`` receives the ball's sightings ``estimate_latency`` after they are taken, as the
+    daemon would."""
     log = log if log is not None else TickLog()
     cfg = vehicle.config
     thrust_at_full = thrust_at_full or cfg.thrust_at_full
@@ -60,8 +64,15 @@ def fly(controller: Controller, vehicle: SimVehicle, duration: float, rate_hz: f
     estimate_every = max(1, round(1.0 / (cfg.telemetry_hz * dt)))
     estimate: Estimate | None = None
     steps = int(round(duration / dt))
+    sightings: deque = deque()
     for k in range(steps):
         now = vehicle.sim_time
+        if on_sighting is not None:
+            seen = vehicle.ball.measurement(now)
+            if seen is not None:
+                sightings.append((now, *seen))
+            while sightings and sightings[0][0] <= now - cfg.estimate_latency:
+                on_sighting(now, *sightings.popleft())
         if k % estimate_every == 0:
             est = vehicle.estimate()
             estimate = Estimate.from_ned(now, est.pos, est.vel, est.quat, est.rates)

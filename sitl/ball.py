@@ -25,10 +25,10 @@ class BallConfig:
     throws: int = 0
     first_throw: float = 2.0  #: [s] of simulation time
     interval: float = 6.0  #: [s] between throws
-    launcher_ned: tuple[float, float, float] = (6.0, 0.0, -1.0)  #: [m]
-    speed: float = 7.5  #: mean launch speed [m/s]
+    launcher_ned: tuple[float, float, float] = (5.0, 0.0, -1.5)  #: [m]
+    speed: float = 8.5  #: mean launch speed [m/s]
     speed_std: float = 0.4
-    elevation_deg: float = 60.0  #: mean launch elevation above the horizon
+    elevation_deg: float = 65.0  #: mean launch elevation above the horizon
     elevation_std_deg: float = 4.0
     azimuth_deg: float = 180.0  #: mean launch heading from north (180: towards -N)
     azimuth_std_deg: float = 12.0

@@ -10,7 +10,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from . import demo, goto, hub, identify, lap, log, monitor, plan, serve, sitl
+from . import demo, goto, hub, identify, intercept, lap, log, monitor, plan, serve, sitl
 from .common import join_negative_values
 
 
@@ -24,6 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     flights = fly.add_subparsers(dest="flight", required=True)
     goto.add_parser(flights)
     lap.add_parser(flights)
+    intercept.add_parser(flights)
     monitor.add_parser(sub)
     demo.add_parser(sub)
     for subparser in _subparsers(parser):
@@ -63,7 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if waypoints:
         args.waypoints = list(args.waypoints) + waypoints
-    command = {"fly": goto if getattr(args, "flight", None) == "goto" else lap}.get(args.command) \
+    command = {"fly": {"goto": goto, "lap": lap, "intercept": intercept}.get(getattr(args, "flight", None))}.get(args.command) \
         or {"plan": plan, "sitl": sitl, "serve": serve, "monitor": monitor, "demo": demo,
             "identify": identify, "log": log, "hub": hub}[args.command]
     try:

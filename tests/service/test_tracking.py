@@ -55,6 +55,6 @@ def test_bad_sightings_are_rejected_and_a_new_throw_restarts_the_filter():
     assert not tracker.update(t + 0.005, 1, before.pos + [1.0, 0, 0])  # 1 m off: outside the gate
     assert not tracker.update(t - 0.1, 1, before.pos)  # out of order
     assert tracker.rejected == 3 and tracker.estimate().time == t
-    assert tracker.update(t + 0.005, 2, np.array([6.0, 0.0, -1.0]))  # throw 2
+    assert tracker.update(t + 0.005, 2, np.array([5.0, 0.0, -1.5]))  # throw 2
     restarted = tracker.estimate()
     assert restarted.sightings == 1 and np.allclose(restarted.vel, 0) and tracker.throw == 2

@@ -90,5 +90,5 @@ def test_the_sitl_publishes_sightings_over_udp_as_documented():
         client.close()
     assert len(sightings) > 200 and {s.throw for s in sightings} == {1}
     truth = endpoint.vehicle.ball.throws[0]
-    assert sightings[0].time >= 0.2 and np.linalg.norm(sightings[0].pos - (6.0, 0.0, -1.0)) < 0.1
+    assert sightings[0].time >= 0.2 and np.linalg.norm(sightings[0].pos - (5.0, 0.0, -1.5)) < 0.1
     assert truth.closest_m < math.inf

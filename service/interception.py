@@ -1,0 +1,233 @@
+"""The interception mission (issue 13; thesis Paper III Sec. 6): meet a thrown ball mid-flight,
+then come to rest, as a :class:`service.fasttime.Controller` like the replanning core.
+
+* WAITING: the core holds the vehicle; ball sightings (:meth:`InterceptRunner.sighting`) feed
+  the tracker (:mod:`service.tracking`).
+* Choosing the interception time (Sec. 6.2): once the ball is tracked and flying, its flight is
+  predicted up to where it falls below ``floor``; each predicted point, every ``candidate_step``
+  seconds, is tried as an interception inside the geofence; the mean of the feasible times is
+  t̂, kept from then on. No feasible time: the vehicle keeps holding (it never chases).
+* INTERCEPTING: every tick, the interception of the latest prediction of the ball at t̂ is
+  planned from the projected state (an implicit feedback law, like the core's plans) and flown
+  with the core's look-ahead command.
+* RESTING: after t̂ (or when a replan fails within ``commit_time`` of it), the core flies to
+  the last plan's rest point. Paper III's result: the
+  interception that rests soonest is the time-optimal to-rest maneuver to that point, so the
+  core's own plans continue it.
+* ABORTED: the ball became unreachable mid-flight: the core stops and holds where the vehicle
+  is, logged, and never chases.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from protocol.frames import ned_to_zup, zup_to_ned
+
+from .core import Estimate, FlightCore, Output
+from .planning.intercept import InterceptionError, SpaceLimits, plan_interception
+from .tracking import BallTracker
+
+log = logging.getLogger("skylap.intercept")
+
+
+class Phase(Enum):
+    WAITING = "waiting"
+    INTERCEPTING = "intercepting"
+    RESTING = "resting"
+    ABORTED = "aborted"
+    INFEASIBLE = "infeasible"  #: no feasible interception time at first detection
+
+
+@dataclass(frozen=True)
+class InterceptMissionSettings:
+    min_sightings: int = 20  #: [-] before t̂ is chosen (0.1 s at 200 Hz)
+    floor: float = 0.5  #: [m] above the ground: the prediction ends there
+    candidate_step: float = 0.04  #: [s] between the candidate interception times
+    earliest: float = 0.15  #: [s] from now: no candidate sooner
+    horizon: float = 3.0  #: [s] of prediction at most
+    #: [s] before t̂: a replan that fails later than this continues the last interception (its
+    #: to-rest maneuver, flown by the core) instead of stopping
+    commit_time: float = 0.25
+
+
+@dataclass
+class InterceptRecord:
+    """What one throw's interception did (the fast-time harness adds the truth)."""
+
+    throw: int | None = None
+    chosen_at: float = math.nan  #: [s] when t̂ was chosen
+    t_hat: float = math.nan
+    candidates: int = 0
+    feasible_candidates: int = 0
+    first_q_hat_ned: list | None = None  #: the predicted point when t̂ was chosen
+    q_hat_ned: list | None = None  #: the last one planned to
+    q_hat_shift_m: float = 0.0  #: how far the predicted point moved while intercepting
+    compute_s: list[float] = field(default_factory=list)  #: per replanned tick
+    aborted: str | None = None
+
+
+class InterceptRunner:
+    """Holds at its start, meets the tracked ball at t̂, rests (module docstring)."""
+
+    def __init__(self, core: FlightCore, settings: InterceptMissionSettings | None = None,
+                 tracker: BallTracker | None = None):
+        self.core, self.settings = core, settings or InterceptMissionSettings()
+        self.tracker = tracker or BallTracker()
+        self.phase = Phase.WAITING
+        self.record = InterceptRecord()
+        fence = core.geofence
+        self.space = None if fence is None else SpaceLimits(fence.lower, fence.upper)
+        self._clock_offset = 0.0  #: controller time - the vehicle's clock, from the sightings
+        self._rest_point: np.ndarray | None = None  #: of the last interception planned
+
+    def sighting(self, received: float, vehicle_time: float, throw: int, pos_ned: np.ndarray) -> None:
+        """A ball sighting received at ``received`` (controller clock), taken at ``vehicle_time``
+        (the vehicle's clock). Like an estimate, it describes ``received - latency`` on the
+        core's time axis (:meth:`FlightCore.project`); the smallest such offset of a throw is
+        kept, as a late datagram only adds delay."""
+        new_throw = throw != self.tracker.throw
+        if self.tracker.update(vehicle_time, throw, pos_ned):
+            offset = received - self.core.config.latency - vehicle_time
+            self._clock_offset = offset if new_throw else min(self._clock_offset, offset)
+
+    def step(self, estimate: Estimate | None, t: float) -> Output:
+        if self.phase is Phase.WAITING and estimate is not None:
+            self._maybe_choose(estimate, t)
+        if self.phase is Phase.INTERCEPTING and estimate is not None:
+            out = self._intercept(estimate, t)
+            if out is not None:
+                return out
+        return self.core.step(estimate, t)
+
+    # -- parts ----------------------------------------------------------------------------------
+
+    def _prediction(self):
+        """Predicted (controller times, z-up points) of the ball, or None before it is tracked."""
+        ball = self.tracker.estimate()
+        if ball is None or ball.sightings < self.settings.min_sightings:
+            return None
+        times, points = ball.predict(self.settings.horizon)
+        above = points[:, 2] < -self.settings.floor
+        return times[above] + self._clock_offset, ned_to_zup(points[above])
+
+    def _maybe_choose(self, estimate: Estimate, t: float) -> None:
+        prediction = self._prediction()
+        if prediction is None:
+            return
+        times, points = prediction
+        state, _, _ = self.core.project(estimate, t)
+        start = t + self.core.config.rate_lag
+        s = self.settings
+        candidates = np.arange(start + s.earliest, times[-1] if len(times) else start, s.candidate_step)
+        feasible = []
+        for when in candidates:
+            q = _point_at(times, points, when)
+            try:
+                plan_interception(self.core.config.limits, state.pos, state.vel, state.acc, q,
+                                  when - start, self.space)
+            except InterceptionError:
+                continue
+            feasible.append(when)
+        record = self.record
+        record.throw, record.chosen_at = self.tracker.throw, t
+        record.candidates, record.feasible_candidates = len(candidates), len(feasible)
+        if not feasible:
+            self.phase = Phase.INFEASIBLE
+            log.warning("ball %s: no feasible interception among %d candidate times: holding",
+                        self.tracker.throw, len(candidates))
+            return
+        record.t_hat = float(np.mean(feasible))
+        q = _point_at(times, points, record.t_hat)
+        record.first_q_hat_ned = record.q_hat_ned = zup_to_ned(q).tolist()
+        self.phase = Phase.INTERCEPTING
+        log.info("ball %s: intercepting at t̂ = %.2f s from now (%d of %d candidates feasible)",
+                 self.tracker.throw, record.t_hat - t, len(feasible), len(candidates))
+
+    def _intercept(self, estimate: Estimate, t: float) -> Output | None:
+        core, record = self.core, self.record
+        start = t + core.config.rate_lag
+        state, R, R_arrival = core.project(estimate, t)
+        prediction = self._prediction()
+        if start >= record.t_hat or prediction is None:
+            self._rest()
+            return None
+        q = _point_at(*prediction, record.t_hat)
+        try:
+            interception = plan_interception(core.config.limits, state.pos, state.vel, state.acc, q,
+                                             record.t_hat - start, self.space)
+        except InterceptionError as exc:
+            if record.t_hat - start < self.settings.commit_time and self._rest_point is not None:
+                self._rest()  # too late to correct: carry on with the last interception (below)
+                return None
+            record.aborted = str(exc)
+            self.phase = Phase.ABORTED
+            log.warning("ball %s became unreachable (%s): stopping to hold", self.tracker.throw, exc)
+            fence = core.geofence
+            core.set_target(state.pos if fence is None else np.clip(state.pos, fence.lower, fence.upper))
+            return None
+        record.compute_s.append(interception.compute_s)
+        ned = zup_to_ned(q)
+        record.q_hat_shift_m = max(record.q_hat_shift_m, float(np.linalg.norm(ned - record.first_q_hat_ned)))
+        record.q_hat_ned = ned.tolist()
+        self._rest_point = interception.plan.target
+        return core.fly_plan(interception.plan, R, R_arrival, t)
+
+    def _rest(self) -> None:
+        self.phase = Phase.RESTING
+        if self._rest_point is not None:
+            self.core.set_target(self._rest_point)
+
+
+def _point_at(times: np.ndarray, points: np.ndarray, when: float) -> np.ndarray:
+    """The predicted point at ``when`` (linear between the prediction's samples)."""
+    return np.array([np.interp(when, times, points[:, k]) for k in range(3)])
+
+
+def fly_throws(runner_for, vehicle, throws: int, hold: float = 1.5) -> list[dict]:
+    """Fast time: for each of the vehicle's ``throws`` thrown balls, a fresh runner from
+    ``runner_for()`` waits for it, intercepts it and rests; the record of each with the truth
+    (the vehicle's and the ball's true positions at t̂, the ball's closest approach)."""
+    from .fasttime import fly
+
+    results = []
+    interval = vehicle.config.ball.interval
+    for number in range(1, throws + 1):
+        runner = runner_for()
+        truth: dict = {}
+        before: list = []  #: the last tick's (t, vehicle - ball) true offset
+
+        def on_tick(t: float, out: Output) -> bool:
+            """The miss at t̂ itself, between the ticks around it (the ball moves ~7 cm a tick).
+            t̂ is on the core's time axis, shifted by the command delay: on the vehicle's clock
+            the meeting is ``command_latency`` later."""
+            record, ball = runner.record, vehicle.ball.current
+            if ball is None or "miss_m" in truth:
+                return False
+            offset = vehicle.plant.state.pos - ball.pos
+            meeting = record.t_hat + vehicle.config.command_latency
+            if math.isfinite(meeting) and t >= meeting and before:
+                t0, offset0 = before
+                w = (meeting - t0) / (t - t0)
+                truth["miss_m"] = float(np.linalg.norm((1 - w) * offset0 + w * offset))
+            before[:] = [t, offset]
+            return False
+
+        release = vehicle.config.ball.first_throw + (number - 1) * interval
+        fly(runner, vehicle, release + interval - vehicle.sim_time, on_tick=on_tick,
+            on_sighting=runner.sighting)
+        record, ball = runner.record, vehicle.ball.throws[number - 1]
+        results.append({"throw": number, "phase": runner.phase.value,
+                        "feasible": math.isfinite(record.t_hat),
+                        "t_hat_after_release_s": record.t_hat - release,
+                        "miss_m": truth.get("miss_m", math.nan), "closest_m": ball.closest_m,
+                        "q_hat_shift_m": record.q_hat_shift_m, "aborted": record.aborted,
+                        "candidates": record.candidates, "feasible_candidates": record.feasible_candidates,
+                        "compute_ms_median": float(np.median(record.compute_s) * 1e3) if record.compute_s else math.nan,
+                        "compute_ms_max": float(np.max(record.compute_s) * 1e3) if record.compute_s else math.nan})
+    return results
