@@ -51,23 +51,17 @@ def test_errors_exit_non_zero_with_one_line(args, word):
     assert word in r.stderr.strip().splitlines()[-1]
 
 
-def test_sitl_rejects_a_bad_config_file(tmp_path):
+@pytest.mark.parametrize("toml,said", [
+    ("[plant]\nbogus = 1\n", "bogus"),
+    ("[plant\n", "--config"),
+    ("[ball]\nthrows = -1\n", "[ball]: throws must be an integer >= 0"),
+    ('[vehicle]\nautopilot = "inav"\n', "autopilot must be one of px4, ardupilot, got 'inav'"),
+])
+def test_sitl_rejects_a_bad_config_file(tmp_path, toml, said):
     bad = tmp_path / "bad.toml"
-    bad.write_text("[plant]\nbogus = 1\n")
+    bad.write_text(toml)
     r = run("sitl", "--config", str(bad))
-    assert r.returncode == 2 and "bogus" in r.stderr
-    broken = tmp_path / "broken.toml"
-    broken.write_text("[plant\n")
-    r = run("sitl", "--config", str(broken))
-    assert r.returncode == 2 and "--config" in r.stderr
-    ball = tmp_path / "ball.toml"
-    ball.write_text("[ball]\nthrows = -1\n")
-    r = run("sitl", "--config", str(ball))
-    assert r.returncode == 2 and "[ball]: throws must be an integer >= 0" in r.stderr
-    other = tmp_path / "other.toml"
-    other.write_text('[vehicle]\nautopilot = "inav"\n')
-    r = run("sitl", "--config", str(other))
-    assert r.returncode == 2 and "autopilot must be one of px4, ardupilot, got 'inav'" in r.stderr
+    assert r.returncode == 2 and said in r.stderr
 
 
 @pytest.mark.parametrize("toml,word", [
