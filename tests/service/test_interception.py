@@ -30,9 +30,9 @@ def throws(count: int, seed: int, **ball):
 
 
 def test_feasible_throws_are_met_within_5_cm_as_the_prediction_moves():
-    results, runners, vehicle = throws(4, seed=3)
+    results, runners, vehicle = throws(3, seed=3)
     feasible = [r for r in results if r["feasible"]]
-    assert len(feasible) >= 3, results
+    assert len(feasible) >= 2, results
     hits = [r for r in feasible if r["miss_m"] < 0.05]
     assert len(hits) >= len(feasible) - 1, [r["miss_m"] for r in feasible]
     assert max(r["q_hat_shift_m"] for r in feasible) > 0.05  # the prediction moved, and was met

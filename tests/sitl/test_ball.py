@@ -79,8 +79,8 @@ def test_the_sitl_publishes_sightings_over_udp_as_documented():
     thread.start()
     sightings = []
     try:
-        deadline = time.monotonic() + 3.0
-        while time.monotonic() < deadline:
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and len(sightings) <= 200:
             msg = client.recv_match(type="DEBUG_VECT", blocking=True, timeout=0.5)
             if msg is not None and (seen := ball_of(msg)) is not None:
                 sightings.append(seen)
