@@ -108,12 +108,15 @@ class InterceptRunner:
     # -- parts ----------------------------------------------------------------------------------
 
     def _prediction(self):
-        """Predicted (controller times, z-up points) of the ball, or None before it is tracked."""
+        """Predicted (controller times, z-up points) of the ball above ``floor``, or None before
+        it is tracked and once it is below."""
         ball = self.tracker.estimate()
         if ball is None or ball.sightings < self.settings.min_sightings:
             return None
         times, points = ball.predict(self.settings.horizon)
         above = points[:, 2] < -self.settings.floor
+        if not above.any():
+            return None
         return times[above] + self._clock_offset, ned_to_zup(points[above])
 
     def _maybe_choose(self, estimate: Estimate, t: float) -> None:
@@ -124,7 +127,7 @@ class InterceptRunner:
         state, _, _ = self.core.project(estimate, t)
         start = t + self.core.config.rate_lag
         s = self.settings
-        candidates = np.arange(start + s.earliest, times[-1] if len(times) else start, s.candidate_step)
+        candidates = np.arange(start + s.earliest, times[-1], s.candidate_step)
         feasible = []
         for when in candidates:
             q = _point_at(times, points, when)

@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from protocol.frames import ned_to_zup
-from service.core import FlightCore
+from service.core import Estimate, FlightCore
 from service.daemon import ServiceConfig
 from service.interception import InterceptRunner, Phase, fly_throws
 from sitl.ball import BallConfig
@@ -47,3 +47,16 @@ def test_a_ball_out_of_reach_is_never_chased():
     assert results[0]["feasible_candidates"] == 0 < results[0]["candidates"]
     assert np.linalg.norm(vehicle.plant.state.pos - START) < 0.1
     assert math.isnan(results[0]["miss_m"])
+
+
+def test_a_ball_below_the_floor_is_no_candidate_and_nothing_breaks():
+    config = ServiceConfig()
+    core = FlightCore(config.core, config.geofence())
+    core.set_target(ned_to_zup(START))
+    runner = InterceptRunner(core)
+    vehicle = SimVehicle.hovering(VehicleConfig(), pos_ned=START)
+    for k in range(40):  # rolling on the ground 0.2 m below the prediction's floor
+        runner.sighting(k * 0.005, k * 0.005, 1, np.array([2.0 - 0.01 * k, 0.0, -0.2]))
+    est = vehicle.estimate()
+    out = runner.step(Estimate.from_ned(0.2, est.pos, est.vel, est.quat, est.rates), 0.2)
+    assert runner.phase is Phase.WAITING and np.all(np.isfinite(out.command.rates))
