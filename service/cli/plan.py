@@ -86,8 +86,10 @@ def use_ahead_of_time_kernels() -> None:
     if aot.load() is None:
         print(f"skylap plan: first run: compiling the planner ahead of time, once (about 20 s; "
               f"{AOT_ENV}=0 skips it) ...", file=sys.stderr, flush=True)
+        ours = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(aot.__file__))))
         built = subprocess.run([sys.executable, "-m", "service.planning.aot"], capture_output=True,
-                               text=True, env={**os.environ, AOT_ENV: "0"})
+                               text=True, env={**os.environ, AOT_ENV: "0"},
+                               cwd=ours)  # not a user's directory with a service/ of its own
         if built.returncode != 0:
             last = (built.stderr.strip().splitlines() or ["no output"])[-1]
             print(f"skylap plan: the ahead-of-time build failed ({last}); planning with numba's JIT",
