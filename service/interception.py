@@ -8,8 +8,8 @@ then come to rest, as a :class:`service.fasttime.Controller` like the replanning
   seconds, is tried as an interception inside the geofence; the mean of the feasible times is
   t̂, kept from then on. No feasible time: the vehicle keeps holding (it never chases).
 * INTERCEPTING: every tick, the interception of the latest prediction of the ball at t̂ is
-  planned from the projected state (an implicit feedback law, like the core's plans) and flown
-  with the core's look-ahead command.
+  planned from the projected state (an implicit feedback law, like the core's plans), warm
+  started from the last tick's, and flown with the core's look-ahead command.
 * RESTING: after t̂ (or when a replan fails within ``commit_time`` of it), the core flies to
   the last plan's rest point. Paper III's result: the
   interception that rests soonest is the time-optimal to-rest maneuver to that point, so the
@@ -30,7 +30,7 @@ import numpy as np
 from protocol.frames import ned_to_zup, zup_to_ned
 
 from .core import Estimate, FlightCore, Output
-from .planning.intercept import InterceptionError, SpaceLimits, plan_interception
+from .planning.intercept import Interception, InterceptionError, SpaceLimits, plan_interception
 from .tracking import BallTracker
 
 log = logging.getLogger("skylap.intercept")
@@ -84,6 +84,7 @@ class InterceptRunner:
         fence = core.geofence
         self.space = None if fence is None else SpaceLimits(fence.lower, fence.upper)
         self._clock_offset = 0.0  #: controller time - the vehicle's clock, from the sightings
+        self._last: Interception | None = None  #: the last tick's interception
         self._rest_point: np.ndarray | None = None  #: of the last interception planned
 
     def sighting(self, received: float, vehicle_time: float, throw: int, pos_ned: np.ndarray) -> None:
@@ -163,7 +164,7 @@ class InterceptRunner:
         q = _point_at(*prediction, record.t_hat)
         try:
             interception = plan_interception(core.config.limits, state.pos, state.vel, state.acc, q,
-                                             record.t_hat - start, self.space)
+                                             record.t_hat - start, self.space, warm_start=self._last)
         except InterceptionError as exc:
             if record.t_hat - start < self.settings.commit_time and self._rest_point is not None:
                 self._rest()  # too late to correct: carry on with the last interception (below)
@@ -178,6 +179,7 @@ class InterceptRunner:
         ned = zup_to_ned(q)
         record.q_hat_shift_m = max(record.q_hat_shift_m, float(np.linalg.norm(ned - record.first_q_hat_ned)))
         record.q_hat_ned = ned.tolist()
+        self._last = interception
         self._rest_point = interception.plan.target
         return core.fly_plan(interception.plan, R, R_arrival, t)
 
@@ -231,6 +233,13 @@ def fly_throws(runner_for, vehicle, throws: int, hold: float = 1.5) -> list[dict
                         "miss_m": truth.get("miss_m", math.nan), "closest_m": ball.closest_m,
                         "q_hat_shift_m": record.q_hat_shift_m, "aborted": record.aborted,
                         "candidates": record.candidates, "feasible_candidates": record.feasible_candidates,
-                        "compute_ms_median": float(np.median(record.compute_s) * 1e3) if record.compute_s else math.nan,
-                        "compute_ms_max": float(np.max(record.compute_s) * 1e3) if record.compute_s else math.nan})
+                        "compute_ms": _percentiles(record.compute_s)})
     return results
+
+
+def _percentiles(seconds: list[float]) -> dict:
+    """Median, p99 and max of per-tick compute times, in ms (nan without any)."""
+    if not seconds:
+        return {"median": math.nan, "p99": math.nan, "max": math.nan}
+    ms = np.asarray(seconds) * 1e3
+    return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)), "max": float(ms.max())}

@@ -286,11 +286,17 @@ class InterceptSettings:
 
 def plan_interception(limits: VehicleLimits, pos, vel, acc, q_hat, t_hat: float,
                       space: SpaceLimits | None = None,
-                      settings: InterceptSettings = InterceptSettings()) -> Interception:
+                      settings: InterceptSettings = InterceptSettings(),
+                      warm_start: Interception | None = None) -> Interception:
     """Pass ``q_hat`` (z-up world) at ``t_hat`` seconds from now, starting from ``pos``, ``vel``,
     ``acc`` (z-up world), within ``space``; the interception with the shortest time to rest
     over the effort distributions searched (module docstring). Raises
-    :class:`InterceptionError` when there is none, saying why."""
+    :class:`InterceptionError` when there is none, saying why.
+
+    ``warm_start``, the last tick's interception of a slowly changing problem (a replanning
+    loop): its frame, and a 3 x 3 x 3 grid one finest cell around its effort distribution, are
+    searched first, 27 evaluations instead of hundreds; the full search runs only when that
+    finds nothing. So the optimum is tracked from tick to tick, not searched for again."""
     started = time.perf_counter()
     pos, vel, acc, q_hat = (np.asarray(v, dtype=float) for v in (pos, vel, acc, q_hat))
     for name, v in (("position", pos), ("velocity", vel), ("acceleration", acc), ("q_hat", q_hat)):
@@ -317,6 +323,9 @@ def plan_interception(limits: VehicleLimits, pos, vel, acc, q_hat, t_hat: float,
     if space is not None and any(y != 0.0 for y in yaws):
         raise InterceptionError("space limits need the decoupling frame aligned with the world (yaw 0)")
     found, reasons = None, []
+    if warm_start is not None:
+        found = _near(limits, settings, warm_start, origin, vel, acc, q_hat, t_hat, space, low, high)
+        yaws = [] if found is not None else yaws
     for yaw in yaws:
         try:
             candidate = _in_frame(limits, settings, yaw, origin, vel, acc, q_hat, t_hat, space, low, high)
@@ -372,6 +381,23 @@ def _in_frame(limits, settings, yaw, origin, vel, acc, q_hat, t_hat, space, low,
     return yaw, best, params, axes, rel, v, a
 
 
+def _near(limits, settings, warm, origin, vel, acc, q_hat, t_hat, space, low, high):
+    """:func:`_in_frame`'s result from the local search around ``warm`` (None: nothing there)."""
+    yaw, p = warm.plan.frame_yaw, warm.plan.params
+    if space is not None and yaw != 0.0:
+        return None
+    q, v, a = _to_frame(q_hat, origin, vel, acc, yaw)
+    rel = np.zeros(3)
+    if not np.all(np.isfinite([p.alpha_x, p.alpha_z, p.zdd_min])):
+        return None
+    centre = np.array([p.alpha_x, p.alpha_z, p.zdd_min])
+    params, best = _grid_search(limits, settings, rel, v, a, t_hat, q, low, high,
+                                _clipped(centre, _finest_cell(limits, settings)), 3)
+    if not math.isfinite(best):
+        return None
+    return yaw, best, params, _axes(limits, settings, params, rel, v, a, t_hat, q), rel, v, a
+
+
 def _axes(limits, settings, params, rel, v, a, t_hat, q):
     """The three axes' interceptions for (alpha_x, alpha_z, zdd_min) = ``params``."""
     alpha_x, alpha_z, zdd_min = params
@@ -390,32 +416,51 @@ def _cell_centres(low: float, high: float, steps: int) -> np.ndarray:
     return low + (np.arange(steps) + 0.5) / steps * (high - low)
 
 
+def _whole(limits) -> np.ndarray:
+    """The search's box: rows alpha_x, alpha_z, zdd_min; columns low, high."""
+    lo_z, _ = limits.zdd_min_range
+    return np.array([[0.0, 1.0], [0.0, 1.0], [lo_z, 0.0]])
+
+
+def _finest_cell(limits, settings) -> np.ndarray:
+    whole = _whole(limits)
+    return (whole[:, 1] - whole[:, 0]) / settings.steps ** settings.levels
+
+
+def _clipped(centre: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """The box ``centre`` +- ``half``, within the search's whole box."""
+    return np.column_stack([centre - half, centre + half])
+
+
+def _grid_search(limits, settings, rel, v, a, t_hat, q, low, high, box, steps) -> tuple[np.ndarray, float]:
+    """The best grid point of ``steps`` cell centres per parameter over ``box``, clipped to the
+    whole box, and its time to rest (inf: none intercepts)."""
+    divisor = math.sqrt(12.0) if JerkBound(settings.jerk_bound) is JerkBound.PAPER else math.sqrt(3.0)
+    whole = _whole(limits)
+    box = np.column_stack([np.maximum(box[:, 0], whole[:, 0]), np.minimum(box[:, 1], whole[:, 1])])
+    params, best = np.empty(3), np.empty(1)
+    grids = [_cell_centres(lo, hi, steps) for lo, hi in box]
+    _search(limits.a_max, limits.g, limits.omega_xy_max, divisor, grids[2], grids[1], grids[0], rel, v, a,
+            t_hat, q, low, high, params, best)
+    return params, float(best[0])
+
+
 def _coarse_to_fine(limits, settings, rel, v, a, t_hat, q, low, high) -> tuple[np.ndarray, float]:
     """The best (alpha_x, alpha_z, zdd_min) and its time to rest (inf: none found)."""
-    divisor = math.sqrt(12.0) if JerkBound(settings.jerk_bound) is JerkBound.PAPER else math.sqrt(3.0)
-    lo_z, _ = limits.zdd_min_range
-    whole = np.array([[0.0, 1.0], [0.0, 1.0], [lo_z, 0.0]])  #: alpha_x, alpha_z, zdd_min
-    box = whole
-    params, best = np.empty(3), np.empty(1)
+    box = whole = _whole(limits)
 
     def run(steps):
-        grids = [_cell_centres(lo, hi, steps) for lo, hi in box]
-        _search(limits.a_max, limits.g, limits.omega_xy_max, divisor, grids[2], grids[1], grids[0], rel, v, a,
-                t_hat, q, low, high, params, best)
-        return float(best[0])
+        return _grid_search(limits, settings, rel, v, a, t_hat, q, low, high, box, steps)
 
-    found = run(settings.steps)
+    params, found = run(settings.steps)
     if not math.isfinite(found):
-        found = run(settings.fallback_steps)
-        return params.copy(), found
+        return run(settings.fallback_steps)
     for _ in range(settings.levels - 1):
         cell = (box[:, 1] - box[:, 0]) / settings.steps
-        kept = params.copy()
-        box = np.column_stack([np.maximum(kept - cell, whole[:, 0]), np.minimum(kept + cell, whole[:, 1])])
-        if not math.isfinite(run(settings.steps)) or best[0] > found:
-            params[:] = kept  # the finer grid missed the coarse point: keep it
-            best[0] = found
-        found = float(best[0])
+        box = np.column_stack([np.maximum(params - cell, whole[:, 0]), np.minimum(params + cell, whole[:, 1])])
+        finer, time_to_rest = run(settings.steps)
+        if time_to_rest <= found:  # else the finer grid missed the coarse point: keep that
+            params, found = finer, time_to_rest
     return params.copy(), found
 
 
