@@ -150,6 +150,9 @@ class Codec:
             raise ValueError(f"no telemetry encoder for message id {msg_id}")
         return self._pack(msg)
 
+    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> bytes:
+        return self._pack(self.mav.statustext_encode(severity, text.encode()[:50]))
+
     def ball_position(self, time_s: float, throw: int, pos_ned) -> bytes:
         """A tracked ball's position (see :func:`ball_of`)."""
         return self._pack(self.mav.debug_vect_encode(f"{BALL_NAME}{throw}".encode(), int(time_s * 1e6),

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -26,6 +26,13 @@ class Controller(Protocol):
     """What the daemon's loop and this harness step: one command per tick, pure."""
 
     def step(self, estimate: Estimate | None, t: float) -> Output: ...
+
+
+@runtime_checkable
+class SightingConsumer(Protocol):
+    """A controller that also takes ball sightings (:class:`service.interception.InterceptRunner`)."""
+
+    def sighting(self, received: float, vehicle_time: float, throw: int, pos_ned: np.ndarray) -> None: ...
 
 
 @dataclass

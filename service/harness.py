@@ -65,17 +65,19 @@ class SitlProcess:
 
 @contextmanager
 def running_sitl(vehicle: dict | None = None, plant: dict | None = None,
-                 start_timeout: float = 30.0, airframe: str | None = None) -> Iterator[SitlProcess]:
-    """``skylap sitl`` on free loopback ports with ``[vehicle]``/``[plant]`` overrides and
-    optionally an ``--airframe`` profile."""
+                 start_timeout: float = 30.0, airframe: str | None = None,
+                 ball: dict | None = None) -> Iterator[SitlProcess]:
+    """``skylap sitl`` on free loopback ports with ``[vehicle]``/``[plant]``/``[ball]`` overrides
+    and optionally an ``--airframe`` profile."""
     ports = loopback_ports()
     with tempfile.TemporaryDirectory(prefix="skylap-sitl-") as tmp:
         config = os.path.join(tmp, "sitl.toml")
         with open(config, "w") as fh:
             fh.write("[vehicle]\n" + "".join(f"{k} = {toml_value(v)}\n"
                                              for k, v in {**ports, **(vehicle or {})}.items()))
-            if plant:
-                fh.write("[plant]\n" + "".join(f"{k} = {toml_value(v)}\n" for k, v in plant.items()))
+            for name, table in (("plant", plant), ("ball", ball)):
+                if table:
+                    fh.write(f"[{name}]\n" + "".join(f"{k} = {toml_value(v)}\n" for k, v in table.items()))
         gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['gcs_remote_port']}",
                                          source_system=255, source_component=190)
         log = open(os.path.join(tmp, "sitl.log"), "w+")

@@ -14,14 +14,16 @@ then come to rest, as a :class:`service.fasttime.Controller` like the replanning
   the last plan's rest point. Paper III's result: the
   interception that rests soonest is the time-optimal to-rest maneuver to that point, so the
   core's own plans continue it.
-* ABORTED: the ball became unreachable mid-flight: the core stops and holds where the vehicle
-  is, logged, and never chases.
+* ABORTED: the ball became unreachable mid-flight, its predicted point more than
+  ``hold_point_within`` from the last one planned to (closer, the last point is kept): the core
+  stops and holds where the vehicle is, logged, and never chases.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import time
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -30,7 +32,7 @@ import numpy as np
 from protocol.frames import ned_to_zup, zup_to_ned
 
 from .core import Estimate, FlightCore, Output
-from .planning.intercept import Interception, InterceptionError, SpaceLimits, plan_interception
+from .planning.intercept import Interception, InterceptionError, InterceptSettings, SpaceLimits, plan_interception
 from .tracking import BallTracker
 
 log = logging.getLogger("skylap.intercept")
@@ -54,6 +56,13 @@ class InterceptMissionSettings:
     #: [s] before t̂: a replan that fails later than this continues the last interception (its
     #: to-rest maneuver, flown by the core) instead of stopping
     commit_time: float = 0.25
+    #: [m] a predicted point this close to the last one planned to, but out of reach, keeps the
+    #: last one (the reachable set shrinks to a point as t̂ nears: a few cm of prediction noise
+    #: would otherwise stop a good interception)
+    hold_point_within: float = 0.05
+    #: the candidates' search, coarser than the interception's (4^3 grid, then 6^3): feasibility
+    #: is what is asked of them, and most candidates are infeasible, the search's dearest case
+    choice_search: InterceptSettings = InterceptSettings(steps=4, levels=1, fallback_steps=6)
 
 
 @dataclass
@@ -68,6 +77,7 @@ class InterceptRecord:
     first_q_hat_ned: list | None = None  #: the predicted point when t̂ was chosen
     q_hat_ned: list | None = None  #: the last one planned to
     q_hat_shift_m: float = 0.0  #: how far the predicted point moved while intercepting
+    choice_s: float = math.nan  #: [s] of compute to choose t̂ (every candidate)
     compute_s: list[float] = field(default_factory=list)  #: per replanned tick
     aborted: str | None = None
 
@@ -125,20 +135,24 @@ class InterceptRunner:
         if prediction is None:
             return
         times, points = prediction
+        began = time.perf_counter()
         state, _, _ = self.core.project(estimate, t)
         start = t + self.core.config.rate_lag
         s = self.settings
         candidates = np.arange(start + s.earliest, times[-1], s.candidate_step)
-        feasible = []
-        for when in candidates:
+        feasible, found, previous = [], [], None
+        for when in candidates:  # each warm started from its neighbour: a similar problem
             q = _point_at(times, points, when)
             try:
-                plan_interception(self.core.config.limits, state.pos, state.vel, state.acc, q,
-                                  when - start, self.space)
+                previous = plan_interception(self.core.config.limits, state.pos, state.vel, state.acc, q,
+                                             when - start, self.space, s.choice_search, warm_start=previous)
             except InterceptionError:
+                previous = None
                 continue
             feasible.append(when)
+            found.append(previous)
         record = self.record
+        record.choice_s = time.perf_counter() - began
         record.throw, record.chosen_at = self.tracker.throw, t
         record.candidates, record.feasible_candidates = len(candidates), len(feasible)
         if not feasible:
@@ -147,6 +161,7 @@ class InterceptRunner:
                         self.tracker.throw, len(candidates))
             return
         record.t_hat = float(np.mean(feasible))
+        self._last = found[int(np.argmin(np.abs(np.subtract(feasible, record.t_hat))))]  # the first warm start
         q = _point_at(times, points, record.t_hat)
         record.first_q_hat_ned = record.q_hat_ned = zup_to_ned(q).tolist()
         self.phase = Phase.INTERCEPTING
@@ -162,9 +177,19 @@ class InterceptRunner:
             self._rest()
             return None
         q = _point_at(*prediction, record.t_hat)
+
+        def plan(point):
+            return plan_interception(core.config.limits, state.pos, state.vel, state.acc, point,
+                                     record.t_hat - start, self.space, warm_start=self._last)
         try:
-            interception = plan_interception(core.config.limits, state.pos, state.vel, state.acc, q,
-                                             record.t_hat - start, self.space, warm_start=self._last)
+            try:
+                interception = plan(q)
+            except InterceptionError:
+                last = None if self._last is None else self._last.q_hat
+                if last is None or np.linalg.norm(q - last) > self.settings.hold_point_within:
+                    raise
+                interception = plan(last)  # the prediction is that close: keep the last point
+                q = last
         except InterceptionError as exc:
             if record.t_hat - start < self.settings.commit_time and self._rest_point is not None:
                 self._rest()  # too late to correct: carry on with the last interception (below)
@@ -233,7 +258,7 @@ def fly_throws(runner_for, vehicle, throws: int, hold: float = 1.5) -> list[dict
                         "miss_m": truth.get("miss_m", math.nan), "closest_m": ball.closest_m,
                         "q_hat_shift_m": record.q_hat_shift_m, "aborted": record.aborted,
                         "candidates": record.candidates, "feasible_candidates": record.feasible_candidates,
-                        "compute_ms": _percentiles(record.compute_s)})
+                        "choice_ms": record.choice_s * 1e3, "compute_ms": _percentiles(record.compute_s)})
     return results
 
 

@@ -11,6 +11,7 @@ local NED, ground at z = 0; a ball on the ground stops.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,9 +81,14 @@ class Throw:
     closest_m: float = math.inf  #: nearest distance to the vehicle's centre so far
     closest_time: float = math.nan
 
-    def summary(self) -> dict:
-        return {"throw": self.number, "release_s": self.start, "closest_m": self.closest_m,
-                "closest_time_s": self.closest_time}
+    def report(self) -> str:
+        """The STATUSTEXT the SITL sends when the ball lands (:data:`LANDED`; within its 50
+        characters up to throw 99,999)."""
+        return f"ball {self.number} landed, closest {self.closest_m:.4f} m at {self.closest_time:.3f} s"
+
+
+#: The landing report's pattern: the throw, the closest approach [m] and when [s, vehicle clock]
+LANDED = re.compile(r"^ball (\d+) landed, closest ([\d.]+|inf) m at ([\d.]+|nan) s$")
 
 
 class Ball:
@@ -109,20 +115,23 @@ class Ball:
                                 math.cos(elevation) * math.sin(azimuth), -math.sin(elevation)])
         return Throw(len(self.throws) + 1, now, np.array(c.launcher_ned, dtype=float), vel)
 
-    def step(self, now: float, dt: float, vehicle_pos: np.ndarray) -> None:
-        """Advance to ``now + dt``: release a due throw, fly the current one, track its approach."""
+    def step(self, now: float, dt: float, vehicle_pos: np.ndarray) -> Throw | None:
+        """Advance to ``now + dt``: release a due throw, fly the current one, track its approach;
+        the throw that landed in this step, if one did."""
         c = self.config
         if len(self.throws) < c.throws and now >= c.first_throw + len(self.throws) * c.interval:
             self.throws.append(self._launch(now))
         ball = self.current
         if ball is None or not ball.flying:
-            return
+            return None
         ball.pos, ball.vel = rk4_step(ball.pos, ball.vel, c.drag, dt)
         distance = float(np.linalg.norm(ball.pos - vehicle_pos))
         if distance < ball.closest_m:
             ball.closest_m, ball.closest_time = distance, now + dt
         if ball.pos[2] >= 0.0:  # on the ground
             ball.pos[2], ball.vel[:], ball.flying = 0.0, 0.0, False
+            return ball
+        return None
 
     def measurement(self, now: float) -> tuple[int, np.ndarray] | None:
         """(throw number, noisy position NED) when the tracker is due and a ball flies."""

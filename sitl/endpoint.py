@@ -103,6 +103,9 @@ class VehicleEndpoint:
                             link.send(link.codec.telemetry(mid, snapshot))
                         if sighting is not None:
                             link.send(link.codec.ball_position(vehicle.sim_time, *sighting))
+                        for text in vehicle.reports:
+                            link.send(link.codec.statustext(text))
+                    vehicle.reports.clear()
                 vehicle.stats["realtime_overruns"] = clock.overruns
                 await asyncio.sleep(LOOP_SLEEP)
         finally:

@@ -138,6 +138,7 @@ class SimVehicle:
         self.guid_options = self.config.guid_options
         self.link = Link(self.config.link_effects(), self.config.seed)
         self.ball = Ball(self.config.ball)
+        self.reports: list[str] = []  #: STATUSTEXTs to send (the ball's landings), oldest first
         self.hold_gains = HoldGains()
         self._attitude_gains = np.array(self.config.attitude_gains, dtype=float)
         self.stats: dict[str, int] = {}
@@ -401,7 +402,10 @@ class SimVehicle:
                                                       landing=behaviour is Behaviour.LAND), True
         self.plant.step(dt, rates, thrust, motors_on=motors_on)
         self.link.record(self.plant.state)
-        self.ball.step(now, dt, self.plant.state.pos)
+        landed = self.ball.step(now, dt, self.plant.state.pos)
+        if landed is not None:
+            self.reports.append(landed.report())
+            log.info(landed.report())
 
     def estimate(self) -> PlantState:
         """The delayed, noisy state the vehicle reports."""

@@ -7,33 +7,54 @@ import math
 import sys
 from dataclasses import replace
 
-from .common import CliError, parse_vector, positive_int
+from .common import (CliError, add_service_arguments, parse_vector, positive, positive_int, run_service,
+                     service_config, setup_logging)
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("intercept", help="meet thrown balls mid-flight, then rest (Paper III)")
-    p.add_argument("--throws", type=positive_int("--throws"), default=10, help="balls to throw")
+    add_service_arguments(p)
+    p.add_argument("--throws", type=positive_int("--throws"), default=10, help="balls to meet")
     p.add_argument("--fast-time", action="store_true",
-                   help="fly in fast time against the SITL vehicle in this process (the only mode so far)")
+                   help="fly in fast time against the SITL vehicle in this process, instead of over MAVLink")
     p.add_argument("--start", default="0,0,-3", metavar="N,E,D", help="where the vehicle hovers [m]")
-    p.add_argument("--seed", type=int, default=0, help="seed of the throws and the SITL's noise")
-    p.add_argument("--config", default=None, help="TOML file: [service], [core], [limits]")
+    p.add_argument("--seed", type=int, default=0, help="--fast-time: seed of the throws and the SITL's noise")
     p.add_argument("--sitl-config", default=None,
-                   help="TOML file: the SITL's [vehicle], [plant] and [ball] (the launcher) tables")
+                   help="--fast-time: TOML file, the SITL's [vehicle], [plant] and [ball] (the launcher) tables")
+    p.add_argument("--timeout", type=positive("--timeout"), default=30.0,
+                   help="over MAVLink: [s] to wait for each throw")
     p.add_argument("--json", action="store_true", help="last stdout line: JSON summary")
 
 
 def run(args) -> int:
+    start = parse_vector(args.start, "--start")
+    config = service_config(args)
+    setup_logging(args.verbose)
+    say = (lambda text: print(text, file=sys.stderr)) if args.json else print
+    if args.fast_time:
+        results = _fast_time(args, config, start, say)
+    else:
+        results = run_service(config, lambda service: _over_mavlink(service, args, start, say), args.realtime)
+        if results is None:
+            return 130
+    feasible = [r for r in results if r["feasible"]]
+    hits = [r for r in feasible if r["miss_m"] < 0.05]
+    summary = {"throws": results, "feasible": len(feasible), "hits_within_5cm": len(hits),
+               "hit_fraction_of_feasible": len(hits) / len(feasible) if feasible else math.nan}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{len(hits)} of {len(feasible)} feasible throws met within 5 cm ({len(results)} thrown)")
+    return 0
+
+
+def _fast_time(args, config, start, say) -> list[dict]:
     from protocol.frames import ned_to_zup
-    from service.config import service_config, vehicle_config
+    from service.config import vehicle_config
     from service.core import FlightCore
     from service.interception import InterceptRunner, fly_throws
     from sitl.vehicle import SimVehicle
 
-    if not args.fast_time:
-        raise CliError("fly intercept: only --fast-time is available so far (over UDP: not yet)")
-    start = parse_vector(args.start, "--start")
-    config = service_config(args.config, {})
     vehicle_cfg = vehicle_config(args.sitl_config, {"seed": args.seed})
     vehicle_cfg = replace(vehicle_cfg, ball=replace(vehicle_cfg.ball, throws=args.throws, seed=args.seed))
     vehicle = SimVehicle.hovering(vehicle_cfg, pos_ned=tuple(start))
@@ -43,18 +64,57 @@ def run(args) -> int:
         core.set_target(ned_to_zup(start))
         return InterceptRunner(core)
 
+    results = fly_throws(runner, vehicle, args.throws)
+    for r in results:
+        say(f"throw {r['throw']}: {r['phase']}, miss {r['miss_m'] * 100:.1f} cm at t̂ "
+            f"{r['t_hat_after_release_s']:.2f} s after release, predicted point moved {r['q_hat_shift_m'] * 100:.0f} cm")
+    return results
+
+
+async def _over_mavlink(service, args, start, say) -> list[dict]:
+    """Take off to ``start``; for each throw, intercept it with a fresh runner, and take the
+    SITL's landing report (STATUSTEXT, :data:`sitl.ball.LANDED`) as the truth: the closest
+    approach; then back to ``start``."""
+    import asyncio
+    import time
+
+    from protocol.frames import ned_to_zup
+    from service.fly import FlySettings, fly_waypoints
+    from service.interception import InterceptRunner
+    from sitl.ball import LANDED
+
+    await service.wait_vehicle(timeout=15.0)
+    landed: dict[int, float] = {}
+
+    def on_text(msg, now: float) -> None:
+        text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+        found = LANDED.match(text.rstrip("\x00"))
+        if found:
+            landed[int(found.group(1))] = float(found.group(2))
+
+    service.link.handlers["STATUSTEXT"] = on_text
+    takeoff = await fly_waypoints(service, [start], FlySettings(hold=1.0, land=False), say)
+    if not takeoff["reached"]:
+        raise CliError(f"fly intercept: the vehicle did not reach {args.start}: {takeoff}")
     results = []
-    for result in fly_throws(runner, vehicle, args.throws):
+    for _ in range(args.throws):
+        runner = InterceptRunner(service.core)
+        service.set_controller(runner)
+        deadline = time.monotonic() + args.timeout
+        while (runner.tracker.throw is None or runner.tracker.throw not in landed) and time.monotonic() < deadline:
+            if not service.engaged:
+                raise CliError(f"fly intercept: the vehicle was handed back: {service.handed_back}")
+            await asyncio.sleep(0.05)
+        service.set_controller(None)
+        service.core.set_target(ned_to_zup(start))
+        record, throw = runner.record, runner.tracker.throw
+        if throw is None or throw not in landed:
+            raise CliError(f"fly intercept: no ball landed within {args.timeout:g} s (is the SITL throwing: [ball] throws?)")
+        result = {"throw": throw, "phase": runner.phase.value, "feasible": math.isfinite(record.t_hat),
+                  "miss_m": landed[throw] if math.isfinite(record.t_hat) else math.nan,
+                  "closest_m": landed[throw], "q_hat_shift_m": record.q_hat_shift_m, "aborted": record.aborted,
+                  "candidates": record.candidates, "feasible_candidates": record.feasible_candidates,
+                  "choice_ms": record.choice_s * 1e3}
         results.append(result)
-        print(f"throw {result['throw']}: {result['phase']}, miss {result['miss_m'] * 100:.1f} cm at t̂ "
-              f"{result['t_hat_after_release_s']:.2f} s after release, predicted point moved "
-              f"{result['q_hat_shift_m'] * 100:.0f} cm", file=sys.stderr if args.json else sys.stdout)
-    feasible = [r for r in results if r["feasible"]]
-    hits = [r for r in feasible if r["miss_m"] < 0.05]
-    summary = {"throws": results, "feasible": len(feasible), "hits_within_5cm": len(hits),
-               "hit_fraction_of_feasible": len(hits) / len(feasible) if feasible else math.nan}
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        print(f"{len(hits)} of {len(feasible)} feasible throws met within 5 cm ({args.throws} thrown)")
-    return 0
+        say(f"ball {throw}: {result['phase']}, closest approach {landed[throw] * 100:.1f} cm")
+    return results

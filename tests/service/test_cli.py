@@ -212,8 +212,3 @@ def test_a_failed_ahead_of_time_build_is_said_and_the_plan_made_with_the_jit(tmp
     assert "first run: compiling the planner ahead of time" in out.stderr
     assert "the ahead-of-time build failed" in out.stderr and "planning with numba's JIT" in out.stderr
     assert json.loads(out.stdout)["feasible"] is True
-
-
-def test_fly_intercept_says_what_it_cannot_do_yet():
-    r = run("fly", "intercept", "--throws", "1")
-    assert r.returncode == 2 and "only --fast-time is available so far" in r.stderr
