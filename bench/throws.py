@@ -26,7 +26,7 @@ def report(name: str, summary: dict) -> None:
     print(f"{name}: {len(throws)} thrown, {len(feasible)} feasible, {summary['hits_within_5cm']} within 5 cm "
           f"({summary['hit_fraction_of_feasible'] * 100:.1f} % of feasible; target 95 %); phases {phases}")
     if len(miss):
-        print(f"  miss median / p90 / p95 / max: " + " / ".join(f"{v:.1f}" for v in np.percentile(miss, [50, 90, 95, 100]))
+        print("  miss median / p90 / p95 / max: " + " / ".join(f"{v:.1f}" for v in np.percentile(miss, [50, 90, 95, 100]))
               + " cm; predicted point's shift median / max: "
               + " / ".join(f"{v * 100:.0f}" for v in np.percentile([t["q_hat_shift_m"] for t in feasible], [50, 100])) + " cm")
         print(f"  choosing t̂: median {np.median([t['choice_ms'] for t in feasible]):.0f} ms, "

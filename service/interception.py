@@ -131,42 +131,26 @@ class InterceptRunner:
         return times[above] + self._clock_offset, ned_to_zup(points[above])
 
     def _maybe_choose(self, estimate: Estimate, t: float) -> None:
+        """Choose t̂ once the ball is tracked."""
         prediction = self._prediction()
         if prediction is None:
             return
-        times, points = prediction
-        began = time.perf_counter()
         state, _, _ = self.core.project(estimate, t)
-        start = t + self.core.config.rate_lag
-        s = self.settings
-        candidates = np.arange(start + s.earliest, times[-1], s.candidate_step)
-        feasible, found, previous = [], [], None
-        for when in candidates:  # each warm started from its neighbour: a similar problem
-            q = _point_at(times, points, when)
-            try:
-                previous = plan_interception(self.core.config.limits, state.pos, state.vel, state.acc, q,
-                                             when - start, self.space, s.choice_search, warm_start=previous)
-            except InterceptionError:
-                previous = None
-                continue
-            feasible.append(when)
-            found.append(previous)
+        choice = choose_interception_time(self.core.config.limits, self.space, self.settings, state,
+                                          t + self.core.config.rate_lag, *prediction)
         record = self.record
-        record.choice_s = time.perf_counter() - began
-        record.throw, record.chosen_at = self.tracker.throw, t
-        record.candidates, record.feasible_candidates = len(candidates), len(feasible)
-        if not feasible:
+        record.choice_s, record.throw, record.chosen_at = choice.compute_s, self.tracker.throw, t
+        record.candidates, record.feasible_candidates = choice.candidates, choice.feasible
+        if choice.interception is None:
             self.phase = Phase.INFEASIBLE
             log.warning("ball %s: no feasible interception among %d candidate times: holding",
-                        self.tracker.throw, len(candidates))
+                        self.tracker.throw, choice.candidates)
             return
-        record.t_hat = float(np.mean(feasible))
-        self._last = found[int(np.argmin(np.abs(np.subtract(feasible, record.t_hat))))]  # the first warm start
-        q = _point_at(times, points, record.t_hat)
-        record.first_q_hat_ned = record.q_hat_ned = zup_to_ned(q).tolist()
+        record.t_hat, self._last = choice.t_hat, choice.interception  # the first replan's warm start
+        record.first_q_hat_ned = record.q_hat_ned = zup_to_ned(choice.q_hat).tolist()
         self.phase = Phase.INTERCEPTING
         log.info("ball %s: intercepting at t̂ = %.2f s from now (%d of %d candidates feasible)",
-                 self.tracker.throw, record.t_hat - t, len(feasible), len(candidates))
+                 self.tracker.throw, choice.t_hat - t, choice.feasible, choice.candidates)
 
     def _intercept(self, estimate: Estimate, t: float) -> Output | None:
         core, record = self.core, self.record
@@ -212,6 +196,44 @@ class InterceptRunner:
         self.phase = Phase.RESTING
         if self._rest_point is not None:
             self.core.set_target(self._rest_point)
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The interception time chosen (Sec. 6.2), and the candidate interception nearest it."""
+
+    t_hat: float  #: nan when no candidate is feasible
+    q_hat: np.ndarray | None
+    interception: Interception | None
+    candidates: int
+    feasible: int
+    compute_s: float
+
+
+def choose_interception_time(limits, space, settings: InterceptMissionSettings, state, start: float,
+                             times: np.ndarray, points: np.ndarray) -> Choice:
+    """Try the predicted points (``times`` on the core's axis, z-up ``points``) every
+    ``candidate_step`` from ``earliest`` on as interceptions from ``state`` at ``start``; t̂ is
+    the mean of the feasible times."""
+    began = time.perf_counter()
+    candidates = np.arange(start + settings.earliest, times[-1], settings.candidate_step)
+    feasible, found, previous = [], [], None
+    for when in candidates:  # each warm started from its neighbour: a similar problem
+        q = _point_at(times, points, when)
+        try:
+            previous = plan_interception(limits, state.pos, state.vel, state.acc, q, when - start, space,
+                                         settings.choice_search, warm_start=previous)
+        except InterceptionError:
+            previous = None
+            continue
+        feasible.append(when)
+        found.append(previous)
+    if not feasible:
+        return Choice(math.nan, None, None, len(candidates), 0, time.perf_counter() - began)
+    t_hat = float(np.mean(feasible))
+    nearest = found[int(np.argmin(np.abs(np.subtract(feasible, t_hat))))]
+    return Choice(t_hat, _point_at(times, points, t_hat), nearest, len(candidates), len(feasible),
+                  time.perf_counter() - began)
 
 
 def _point_at(times: np.ndarray, points: np.ndarray, when: float) -> np.ndarray:
