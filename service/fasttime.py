@@ -9,7 +9,6 @@ exactly as in the daemon, only many times faster than real time.
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, runtime_checkable
 
@@ -61,8 +60,8 @@ def fly(controller: Controller, vehicle: SimVehicle, duration: float, rate_hz: f
     """Run ``duration`` seconds of simulated flight, sending commands as ``setpoint`` says and
     thrust normalised by ``thrust_at_full`` (the service's belief; None: the vehicle's true
     value); ``on_tick(t, output)`` returning True stops. ``on_sighting(received, taken, throw,
-    pos_ned)`` receives the ball's sightings ``estimate_latency`` after they are taken, as the
-    daemon would."""
+    pos_ned)`` receives the ball's sightings when the vehicle sends them (``estimate_latency``
+    after they are taken), as the daemon would."""
     log = log if log is not None else TickLog()
     cfg = vehicle.config
     thrust_at_full = thrust_at_full or cfg.thrust_at_full
@@ -71,15 +70,11 @@ def fly(controller: Controller, vehicle: SimVehicle, duration: float, rate_hz: f
     estimate_every = max(1, round(1.0 / (cfg.telemetry_hz * dt)))
     estimate: Estimate | None = None
     steps = int(round(duration / dt))
-    sightings: deque = deque()
     for k in range(steps):
         now = vehicle.sim_time
         if on_sighting is not None:
-            seen = vehicle.ball.measurement(now)
-            if seen is not None:
-                sightings.append((now, *seen))
-            while sightings and sightings[0][0] <= now - cfg.estimate_latency:
-                on_sighting(now, *sightings.popleft())
+            for sighting in vehicle.due_sightings():
+                on_sighting(now, *sighting)
         if k % estimate_every == 0:
             est = vehicle.estimate()
             estimate = Estimate.from_ned(now, est.pos, est.vel, est.quat, est.rates)

@@ -14,9 +14,10 @@ then come to rest, as a :class:`service.fasttime.Controller` like the replanning
   the last plan's rest point. Paper III's result: the
   interception that rests soonest is the time-optimal to-rest maneuver to that point, so the
   core's own plans continue it.
-* ABORTED: the ball became unreachable mid-flight, its predicted point more than
-  ``hold_point_within`` from the last one planned to (closer, the last point is kept): the core
-  stops and holds where the vehicle is, logged, and never chases.
+* ABORTED: the ball became unreachable mid-flight: its point at t̂, the last point planned to
+  if the prediction is within ``hold_point_within`` of it, and its points up to 100 ms later
+  along its flight (one in reach moves t̂ there) are all out of reach. The core stops and holds
+  where the vehicle is, logged, and never chases.
 """
 
 from __future__ import annotations
@@ -57,9 +58,12 @@ class InterceptMissionSettings:
     #: to-rest maneuver, flown by the core) instead of stopping
     commit_time: float = 0.25
     #: [m] a predicted point this close to the last one planned to, but out of reach, keeps the
-    #: last one (the reachable set shrinks to a point as t̂ nears: a few cm of prediction noise
-    #: would otherwise stop a good interception)
+    #: last one (the reachable set shrinks to a point as t̂ nears)
     hold_point_within: float = 0.05
+    #: when neither is in reach, the ball's points up to ``later_steps`` x
+    #: ``later_step`` seconds later along its flight are tried (t̂ moves to the first in reach)
+    later_step: float = 0.01
+    later_steps: int = 10
     #: the candidates' search, coarser than the interception's (4^3 grid, then 6^3): feasibility
     #: is what is asked of them, and most candidates are infeasible, the search's dearest case
     choice_search: InterceptSettings = InterceptSettings(steps=4, levels=1, fallback_steps=6)
@@ -86,8 +90,10 @@ class InterceptRunner:
     """Holds at its start, meets the tracked ball at t̂, rests (module docstring)."""
 
     def __init__(self, core: FlightCore, settings: InterceptMissionSettings | None = None,
-                 tracker: BallTracker | None = None):
-        self.core, self.settings = core, settings or InterceptMissionSettings()
+                 tracker: BallTracker | None = None, after_throw: int = 0):
+        """``after_throw``: sightings of this throw and earlier ones are ignored (a throw already
+        flown, whose last sightings arrive after its landing)."""
+        self.core, self.settings, self.after_throw = core, settings or InterceptMissionSettings(), after_throw
         self.tracker = tracker or BallTracker()
         self.phase = Phase.WAITING
         self.record = InterceptRecord()
@@ -102,6 +108,8 @@ class InterceptRunner:
         (the vehicle's clock). Like an estimate, it describes ``received - latency`` on the
         core's time axis (:meth:`FlightCore.project`); the smallest such offset of a throw is
         kept, as a late datagram only adds delay."""
+        if throw <= self.after_throw:
+            return
         new_throw = throw != self.tracker.throw
         if self.tracker.update(vehicle_time, throw, pos_ned):
             offset = received - self.core.config.latency - vehicle_time
@@ -158,25 +166,32 @@ class InterceptRunner:
         state, R, R_arrival = core.project(estimate, t)
         prediction = self._prediction()
         if start >= record.t_hat or prediction is None:
-            self._rest()
+            self._rest("t̂ reached" if start >= record.t_hat else "the ball's track lost or below the floor")
             return None
         q = _point_at(*prediction, record.t_hat)
 
-        def plan(point):
+        def plan(point, when):
             return plan_interception(core.config.limits, state.pos, state.vel, state.acc, point,
-                                     record.t_hat - start, self.space, warm_start=self._last)
+                                     when - start, self.space, warm_start=self._last)
         try:
             try:
-                interception = plan(q)
-            except InterceptionError:
+                interception = plan(q, record.t_hat)
+            except InterceptionError as exc:
                 last = None if self._last is None else self._last.q_hat
-                if last is None or np.linalg.norm(q - last) > self.settings.hold_point_within:
-                    raise
-                interception = plan(last)  # the prediction is that close: keep the last point
-                q = last
+                if last is not None and np.linalg.norm(q - last) <= self.settings.hold_point_within:
+                    try:
+                        interception = plan(last, record.t_hat)  # so close: keep the last point
+                    except InterceptionError:
+                        interception = None
+                else:
+                    interception = None
+                interception = interception or self._later(plan, prediction, record.t_hat)
+                if interception is None:
+                    raise exc
+                q = interception.q_hat
         except InterceptionError as exc:
             if record.t_hat - start < self.settings.commit_time and self._rest_point is not None:
-                self._rest()  # too late to correct: carry on with the last interception (below)
+                self._rest(f"too late to correct ({exc}): the last interception goes on")
                 return None
             record.aborted = str(exc)
             self.phase = Phase.ABORTED
@@ -192,7 +207,23 @@ class InterceptRunner:
         self._rest_point = interception.plan.target
         return core.fly_plan(interception.plan, R, R_arrival, t)
 
-    def _rest(self) -> None:
+    def _later(self, plan, prediction, t_hat: float) -> Interception | None:
+        """Meet the ball a little later along its predicted flight, when its point at t̂ has
+        just slipped out of reach (a few cm of prediction change, or of the vehicle lagging its
+        plan, near the reachable set's edge); t̂ moves with it. None: still out of reach."""
+        for delay in np.arange(1, self.settings.later_steps + 1) * self.settings.later_step:
+            point = _point_at(*prediction, t_hat + delay)
+            try:
+                interception = plan(point, t_hat + delay)
+            except InterceptionError:
+                continue
+            log.info("ball %s: meeting it %.0f ms later, out of reach at t̂", self.tracker.throw, delay * 1e3)
+            self.record.t_hat = t_hat + delay
+            return interception
+        return None
+
+    def _rest(self, why: str) -> None:
+        log.info("ball %s: resting at the last plan's rest point: %s", self.tracker.throw, why)
         self.phase = Phase.RESTING
         if self._rest_point is not None:
             self.core.set_target(self._rest_point)

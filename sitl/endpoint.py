@@ -97,12 +97,12 @@ class VehicleEndpoint:
                 while vehicle.sim_time < target - 1e-9:
                     vehicle.step(dt)
                     due, snapshot = vehicle.due_telemetry()
-                    sighting = vehicle.ball.measurement(vehicle.sim_time)
+                    sightings = vehicle.due_sightings()
                     for link in self.links:
                         for mid in due:
                             link.send(link.codec.telemetry(mid, snapshot))
-                        if sighting is not None:
-                            link.send(link.codec.ball_position(vehicle.sim_time, *sighting))
+                        for sighting in sightings:
+                            link.send(link.codec.ball_position(*sighting))
                         for text in vehicle.reports:
                             link.send(link.codec.statustext(text))
                     vehicle.reports.clear()

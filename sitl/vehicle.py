@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -139,6 +140,7 @@ class SimVehicle:
         self.link = Link(self.config.link_effects(), self.config.seed)
         self.ball = Ball(self.config.ball)
         self.reports: list[str] = []  #: STATUSTEXTs to send (the ball's landings), oldest first
+        self._sightings: deque = deque(maxlen=1024)  #: (time taken, throw, position), until due
         self.hold_gains = HoldGains()
         self._attitude_gains = np.array(self.config.attitude_gains, dtype=float)
         self.stats: dict[str, int] = {}
@@ -403,9 +405,21 @@ class SimVehicle:
         self.plant.step(dt, rates, thrust, motors_on=motors_on)
         self.link.record(self.plant.state)
         landed = self.ball.step(now, dt, self.plant.state.pos)
+        seen = self.ball.measurement(now + dt)
+        if seen is not None:
+            self._sightings.append((now + dt, *seen))
         if landed is not None:
             self.reports.append(landed.report())
             log.info(landed.report())
+
+    def due_sightings(self) -> list[tuple[float, int, np.ndarray]]:
+        """The ball's sightings (time taken, throw, NED position) due now: ``estimate_latency``
+        after they were taken, as old as the estimates when they arrive, as from a motion-capture
+        pipeline."""
+        due, now = [], self.sim_time
+        while self._sightings and self._sightings[0][0] <= now - self.config.estimate_latency + 1e-9:
+            due.append(self._sightings.popleft())
+        return due
 
     def estimate(self) -> PlantState:
         """The delayed, noisy state the vehicle reports."""

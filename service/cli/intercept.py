@@ -34,7 +34,10 @@ def run(args) -> int:
     if args.fast_time:
         results = _fast_time(args, config, start, say)
     else:
-        results = run_service(config, lambda service: _over_mavlink(service, args, start, say), args.realtime)
+        # Rate setpoints, as Papers II and III fly: an attitude setpoint lags by the autopilot's
+        # attitude loop, which the interception cannot afford (bench/throws.py: 2 of 6 met with it).
+        results = run_service(replace(config, setpoint="rates"),
+                              lambda service: _over_mavlink(service, args, start, say), args.realtime)
         if results is None:
             return 130
     feasible = [r for r in results if r["feasible"]]
@@ -96,9 +99,9 @@ async def _over_mavlink(service, args, start, say) -> list[dict]:
     takeoff = await fly_waypoints(service, [start], FlySettings(hold=1.0, land=False), say)
     if not takeoff["reached"]:
         raise CliError(f"fly intercept: the vehicle did not reach {args.start}: {takeoff}")
-    results = []
+    results, last = [], 0
     for _ in range(args.throws):
-        runner = InterceptRunner(service.core)
+        runner = InterceptRunner(service.core, after_throw=last)
         service.set_controller(runner)
         deadline = time.monotonic() + args.timeout
         while (runner.tracker.throw is None or runner.tracker.throw not in landed) and time.monotonic() < deadline:
@@ -116,5 +119,6 @@ async def _over_mavlink(service, args, start, say) -> list[dict]:
                   "candidates": record.candidates, "feasible_candidates": record.feasible_candidates,
                   "choice_ms": record.choice_s * 1e3}
         results.append(result)
+        last = throw
         say(f"ball {throw}: {result['phase']}, closest approach {landed[throw] * 100:.1f} cm")
     return results
