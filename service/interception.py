@@ -34,7 +34,7 @@ from protocol.frames import ned_to_zup, zup_to_ned
 
 from .core import Estimate, FlightCore, Output
 from .planning.intercept import Interception, InterceptionError, InterceptSettings, SpaceLimits, plan_interception
-from .tracking import BallTracker
+from .tracking import BallTracker, warm_up
 
 log = logging.getLogger("skylap.intercept")
 
@@ -73,13 +73,10 @@ class InterceptMissionSettings:
 class InterceptRecord:
     """What one throw's interception did (the fast-time harness adds the truth)."""
 
-    throw: int | None = None
-    chosen_at: float = math.nan  #: [s] when t̂ was chosen
     t_hat: float = math.nan
     candidates: int = 0
     feasible_candidates: int = 0
     first_q_hat_ned: list | None = None  #: the predicted point when t̂ was chosen
-    q_hat_ned: list | None = None  #: the last one planned to
     q_hat_shift_m: float = 0.0  #: how far the predicted point moved while intercepting
     choice_s: float = math.nan  #: [s] of compute to choose t̂ (every candidate)
     compute_s: list[float] = field(default_factory=list)  #: per replanned tick
@@ -102,6 +99,7 @@ class InterceptRunner:
         self._clock_offset = 0.0  #: controller time - the vehicle's clock, from the sightings
         self._last: Interception | None = None  #: the last tick's interception
         self._rest_point: np.ndarray | None = None  #: of the last interception planned
+        warm_up()
 
     def sighting(self, received: float, vehicle_time: float, throw: int, pos_ned: np.ndarray) -> None:
         """A ball sighting received at ``received`` (controller clock), taken at ``vehicle_time``
@@ -114,6 +112,15 @@ class InterceptRunner:
         if self.tracker.update(vehicle_time, throw, pos_ned):
             offset = received - self.core.config.latency - vehicle_time
             self._clock_offset = offset if new_throw else min(self._clock_offset, offset)
+
+    def summary(self) -> dict:
+        """What this throw's interception did, for ``skylap fly intercept --json`` (the
+        caller adds the truth)."""
+        record = self.record
+        return {"phase": self.phase.value, "feasible": math.isfinite(record.t_hat),
+                "q_hat_shift_m": record.q_hat_shift_m, "aborted": record.aborted,
+                "candidates": record.candidates, "feasible_candidates": record.feasible_candidates,
+                "choice_ms": record.choice_s * 1e3, "compute_ms": _percentiles(record.compute_s)}
 
     def step(self, estimate: Estimate | None, t: float) -> Output:
         if self.phase is Phase.WAITING and estimate is not None:
@@ -147,7 +154,7 @@ class InterceptRunner:
         choice = choose_interception_time(self.core.config.limits, self.space, self.settings, state,
                                           t + self.core.config.rate_lag, *prediction)
         record = self.record
-        record.choice_s, record.throw, record.chosen_at = choice.compute_s, self.tracker.throw, t
+        record.choice_s = choice.compute_s
         record.candidates, record.feasible_candidates = choice.candidates, choice.feasible
         if choice.interception is None:
             self.phase = Phase.INFEASIBLE
@@ -155,7 +162,7 @@ class InterceptRunner:
                         self.tracker.throw, choice.candidates)
             return
         record.t_hat, self._last = choice.t_hat, choice.interception  # the first replan's warm start
-        record.first_q_hat_ned = record.q_hat_ned = zup_to_ned(choice.q_hat).tolist()
+        record.first_q_hat_ned = zup_to_ned(choice.q_hat).tolist()
         self.phase = Phase.INTERCEPTING
         log.info("ball %s: intercepting at t̂ = %.2f s from now (%d of %d candidates feasible)",
                  self.tracker.throw, choice.t_hat - t, choice.feasible, choice.candidates)
@@ -168,59 +175,55 @@ class InterceptRunner:
         if start >= record.t_hat or prediction is None:
             self._rest("t̂ reached" if start >= record.t_hat else "the ball's track lost or below the floor")
             return None
-        q = _point_at(*prediction, record.t_hat)
-
-        def plan(point, when):
-            return plan_interception(core.config.limits, state.pos, state.vel, state.acc, point,
-                                     when - start, self.space, warm_start=self._last)
-        try:
-            try:
-                interception = plan(q, record.t_hat)
-            except InterceptionError as exc:
-                last = None if self._last is None else self._last.q_hat
-                if last is not None and np.linalg.norm(q - last) <= self.settings.hold_point_within:
-                    try:
-                        interception = plan(last, record.t_hat)  # so close: keep the last point
-                    except InterceptionError:
-                        interception = None
-                else:
-                    interception = None
-                interception = interception or self._later(plan, prediction, record.t_hat)
-                if interception is None:
-                    raise exc
-                q = interception.q_hat
-        except InterceptionError as exc:
+        interception, unreachable = self._first_in_reach(state, start, prediction)
+        if interception is None:
             if record.t_hat - start < self.settings.commit_time and self._rest_point is not None:
-                self._rest(f"too late to correct ({exc}): the last interception goes on")
+                self._rest(f"too late to correct ({unreachable}): the last interception goes on")
                 return None
-            record.aborted = str(exc)
+            record.aborted = str(unreachable)
             self.phase = Phase.ABORTED
-            log.warning("ball %s became unreachable (%s): stopping to hold", self.tracker.throw, exc)
+            log.warning("ball %s became unreachable (%s): stopping to hold", self.tracker.throw, unreachable)
             fence = core.geofence
             core.set_target(state.pos if fence is None else np.clip(state.pos, fence.lower, fence.upper))
             return None
         record.compute_s.append(interception.compute_s)
-        ned = zup_to_ned(q)
-        record.q_hat_shift_m = max(record.q_hat_shift_m, float(np.linalg.norm(ned - record.first_q_hat_ned)))
-        record.q_hat_ned = ned.tolist()
+        shift = np.linalg.norm(zup_to_ned(interception.q_hat) - record.first_q_hat_ned)
+        record.q_hat_shift_m = max(record.q_hat_shift_m, float(shift))
         self._last = interception
         self._rest_point = interception.plan.target
         return core.fly_plan(interception.plan, R, R_arrival, t)
 
-    def _later(self, plan, prediction, t_hat: float) -> Interception | None:
-        """Meet the ball a little later along its predicted flight, when its point at t̂ has
-        just slipped out of reach (a few cm of prediction change, or of the vehicle lagging its
-        plan, near the reachable set's edge); t̂ moves with it. None: still out of reach."""
-        for delay in np.arange(1, self.settings.later_steps + 1) * self.settings.later_step:
-            point = _point_at(*prediction, t_hat + delay)
+    def _first_in_reach(self, state, start: float, prediction) -> tuple[Interception | None, InterceptionError | None]:
+        """The interception of the first of these in reach: the ball's point at t̂; the last point
+        planned to, if the prediction is within ``hold_point_within`` of it; the ball's points up
+        to ``later_steps`` x ``later_step`` later along its flight (t̂ moves there). These cover
+        a point that has just slipped out of reach (a few cm of prediction change, or of the
+        vehicle lagging its plan, near the reachable set's edge). (None, why the first was out
+        of reach) when none is."""
+        s, t_hat, last = self.settings, self.record.t_hat, self._last
+        q = _point_at(*prediction, t_hat)
+
+        def tries():
+            yield q, t_hat
+            if last is not None and np.linalg.norm(q - last.q_hat) <= s.hold_point_within:
+                yield last.q_hat, t_hat
+            for delay in np.arange(1, s.later_steps + 1) * s.later_step:
+                yield _point_at(*prediction, t_hat + delay), t_hat + delay
+
+        first = None
+        for point, when in tries():
             try:
-                interception = plan(point, t_hat + delay)
-            except InterceptionError:
+                interception = plan_interception(self.core.config.limits, state.pos, state.vel, state.acc,
+                                                 point, when - start, self.space, warm_start=last)
+            except InterceptionError as exc:
+                first = first or exc
                 continue
-            log.info("ball %s: meeting it %.0f ms later, out of reach at t̂", self.tracker.throw, delay * 1e3)
-            self.record.t_hat = t_hat + delay
-            return interception
-        return None
+            if when != t_hat:
+                log.info("ball %s: meeting it %.0f ms later, out of reach at t̂", self.tracker.throw,
+                         (when - t_hat) * 1e3)
+                self.record.t_hat = when
+            return interception, None
+        return None, first
 
     def _rest(self, why: str) -> None:
         log.info("ball %s: resting at the last plan's rest point: %s", self.tracker.throw, why)
@@ -272,7 +275,7 @@ def _point_at(times: np.ndarray, points: np.ndarray, when: float) -> np.ndarray:
     return np.array([np.interp(when, times, points[:, k]) for k in range(3)])
 
 
-def fly_throws(runner_for, vehicle, throws: int, hold: float = 1.5) -> list[dict]:
+def fly_throws(runner_for, vehicle, throws: int) -> list[dict]:
     """Fast time: for each of the vehicle's ``throws`` thrown balls, a fresh runner from
     ``runner_for()`` waits for it, intercepts it and rests; the record of each with the truth
     (the vehicle's and the ball's true positions at t̂, the ball's closest approach)."""
@@ -304,14 +307,10 @@ def fly_throws(runner_for, vehicle, throws: int, hold: float = 1.5) -> list[dict
         release = vehicle.config.ball.first_throw + (number - 1) * interval
         fly(runner, vehicle, release + interval - vehicle.sim_time, on_tick=on_tick,
             on_sighting=runner.sighting)
-        record, ball = runner.record, vehicle.ball.throws[number - 1]
-        results.append({"throw": number, "phase": runner.phase.value,
-                        "feasible": math.isfinite(record.t_hat),
-                        "t_hat_after_release_s": record.t_hat - release,
-                        "miss_m": truth.get("miss_m", math.nan), "closest_m": ball.closest_m,
-                        "q_hat_shift_m": record.q_hat_shift_m, "aborted": record.aborted,
-                        "candidates": record.candidates, "feasible_candidates": record.feasible_candidates,
-                        "choice_ms": record.choice_s * 1e3, "compute_ms": _percentiles(record.compute_s)})
+        results.append({"throw": number, **runner.summary(),
+                        "t_hat_after_release_s": runner.record.t_hat - release,
+                        "miss_m": truth.get("miss_m", math.nan),
+                        "closest_m": vehicle.ball.throws[number - 1].closest_m})
     return results
 
 

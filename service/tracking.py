@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from protocol.frames import GRAVITY
 
@@ -33,9 +34,34 @@ class TrackerSettings:
     gate_sigmas: float = 6.0
 
 
-def ball_derivative(vel: np.ndarray, drag: float) -> np.ndarray:
-    """v' of a ball with quadratic drag, NED."""
-    return DOWN - drag * math.sqrt(vel @ vel) * vel
+@njit(cache=True)
+def _derivative(vel, drag, g):
+    """v' of a ball with quadratic drag, NED: g e_d - k |v| v."""
+    acc = -drag * math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2]) * vel
+    acc[2] += g
+    return acc
+
+
+@njit(cache=True)
+def _flight(pos, vel, drag, g, horizon, step):
+    """RK4 from ``pos``, ``vel`` (NED) for ``horizon`` seconds or until the ground: (times from 0,
+    positions). Compiled: the mission predicts every tick, and in numpy the 300 steps of a flight
+    took 6 ms."""
+    n = int(horizon / step) + 2
+    times, points = np.empty(n), np.empty((n, 3))
+    times[0], points[0] = 0.0, pos
+    p, v = pos.copy(), vel.copy()
+    m = 1
+    while m < n and times[m - 1] < horizon and p[2] < 0.0:
+        a1 = _derivative(v, drag, g)
+        a2 = _derivative(v + 0.5 * step * a1, drag, g)
+        a3 = _derivative(v + 0.5 * step * a2, drag, g)
+        a4 = _derivative(v + step * a3, drag, g)
+        p = p + step * (v + step / 6 * (a1 + a2 + a3))
+        v = v + step / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        times[m], points[m] = times[m - 1] + step, p
+        m += 1
+    return times[:m], points[:m]
 
 
 @dataclass(frozen=True)
@@ -51,18 +77,13 @@ class BallEstimate:
     def predict(self, horizon: float, step: float = 0.005) -> tuple[np.ndarray, np.ndarray]:
         """Times (from this estimate's, inclusive) and NED positions of the predicted flight over
         ``horizon`` seconds, or until it reaches the ground; RK4 at ``step``."""
-        times, points = [0.0], [self.pos.copy()]
-        p, v, k = self.pos.copy(), self.vel.copy(), self.drag
-        while times[-1] < horizon and p[2] < 0.0:
-            a1 = ball_derivative(v, k)
-            a2 = ball_derivative(v + 0.5 * step * a1, k)
-            a3 = ball_derivative(v + 0.5 * step * a2, k)
-            a4 = ball_derivative(v + step * a3, k)
-            p = p + step * (v + step / 6 * (a1 + a2 + a3))
-            v = v + step / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-            times.append(times[-1] + step)
-            points.append(p)
-        return self.time + np.array(times), np.array(points)
+        times, points = _flight(self.pos, self.vel, self.drag, GRAVITY, horizon, step)
+        return self.time + times, points
+
+
+def warm_up() -> None:
+    """Compile (or load) the prediction's kernel now, not in a tick."""
+    BallEstimate(0.0, np.array([0.0, 0.0, -1.0]), np.zeros(3), 0.1, 0.0, 0.0, 1).predict(0.01)
 
 
 class BallTracker:

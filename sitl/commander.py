@@ -53,18 +53,20 @@ class Rules:
     stream_before_offboard: bool  #: PX4's > 1 s of setpoints before its offboard mode
     loss_mode: str | None  #: the mode the setpoint loss switches to; None: level in place
     after_landing: str  #: the mode once landed and disarmed
+    loss_timeout: float  #: [s] the default COM_OF_LOSS_T or GUID_TIMEOUT
 
 
 RULES = {
     "px4": Rules(PX4, {"OFFBOARD": Behaviour.SETPOINTS, "HOLD": Behaviour.HOLD, "POSCTL": Behaviour.HOLD,
                        "LAND": Behaviour.LAND},
-                 boot_mode="HOLD", stream_before_offboard=True, loss_mode="HOLD", after_landing="HOLD"),
+                 boot_mode="HOLD", stream_before_offboard=True, loss_mode="HOLD", after_landing="HOLD",
+                 loss_timeout=1.0),
     "ardupilot": Rules(ARDUPILOT, {"GUIDED": Behaviour.SETPOINTS, "GUIDED_NOGPS": Behaviour.SETPOINTS,
                                    "LOITER": Behaviour.HOLD, "BRAKE": Behaviour.HOLD,
                                    "LAND": Behaviour.LAND, "STABILIZE": Behaviour.LEVEL,
                                    "ALT_HOLD": Behaviour.LEVEL},
                        boot_mode="STABILIZE", stream_before_offboard=False, loss_mode=None,
-                       after_landing="LAND"),
+                       after_landing="LAND", loss_timeout=3.0),
 }
 
 
@@ -78,9 +80,10 @@ class Event(Enum):
 class Commander:
     """Arming and mode state of the simulated autopilot; every method takes the simulation time."""
 
-    def __init__(self, offboard_loss_timeout: float = 1.0, autopilot: str = "px4"):
+    def __init__(self, offboard_loss_timeout: float | None = None, autopilot: str = "px4"):
         self.rules = RULES[autopilot]
-        self.offboard_loss_timeout = offboard_loss_timeout
+        self.offboard_loss_timeout = (self.rules.loss_timeout if offboard_loss_timeout is None
+                                      else offboard_loss_timeout)
         self.armed = False
         self.mode = self.rules.boot_mode
         self.hold_position = np.zeros(3)  #: NED, where HOLD/LAND entered

@@ -29,13 +29,14 @@ def hold_command(state: PlantState, target: np.ndarray, gains: HoldGains,
     """Body rates (FRD, rad/s) and mass-normalised thrust holding ``target`` (NED), or, when
     ``landing``, holding its horizontal position while descending at ``land_speed``, or, when
     ``level``, levelling at zero climb rate wherever the vehicle drifts."""
-    vel_ref = np.array([0.0, 0.0, gains.land_speed if landing else 0.0])
-    err = target - state.pos
-    if landing:
-        err[2] = 0.0
-    acc = gains.position * err + gains.velocity * (vel_ref - state.vel)
     if level:
         acc = np.array([0.0, 0.0, gains.velocity * -state.vel[2]])
+    else:
+        vel_ref = np.array([0.0, 0.0, gains.land_speed if landing else 0.0])
+        err = target - state.pos
+        if landing:
+            err[2] = 0.0
+        acc = gains.position * err + gains.velocity * (vel_ref - state.vel)
     force = acc - np.array([0.0, 0.0, GRAVITY])  # specific force wanted, NED
     thrust = float(np.linalg.norm(force))
     R = quat_to_rot(state.quat)

@@ -132,10 +132,7 @@ class SimVehicle:
     def __init__(self, config: VehicleConfig | None = None, plant: Plant | None = None):
         self.config = config or VehicleConfig()
         self.plant = plant or Plant(self.config.plant, PlantState())
-        loss_timeout = self.config.offboard_loss_timeout
-        if loss_timeout is None:
-            loss_timeout = {"px4": 1.0, "ardupilot": 3.0}[self.config.autopilot]
-        self.commander = Commander(loss_timeout, self.config.autopilot)
+        self.commander = Commander(self.config.offboard_loss_timeout, self.config.autopilot)
         self.guid_options = self.config.guid_options
         self.link = Link(self.config.link_effects(), self.config.seed)
         self.ball = Ball(self.config.ball)

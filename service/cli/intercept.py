@@ -110,14 +110,11 @@ async def _over_mavlink(service, args, start, say) -> list[dict]:
             await asyncio.sleep(0.05)
         service.set_controller(None)
         service.core.set_target(ned_to_zup(start))
-        record, throw = runner.record, runner.tracker.throw
+        throw = runner.tracker.throw
         if throw is None or throw not in landed:
             raise CliError(f"fly intercept: no ball landed within {args.timeout:g} s (is the SITL throwing: [ball] throws?)")
-        result = {"throw": throw, "phase": runner.phase.value, "feasible": math.isfinite(record.t_hat),
-                  "miss_m": landed[throw] if math.isfinite(record.t_hat) else math.nan,
-                  "closest_m": landed[throw], "q_hat_shift_m": record.q_hat_shift_m, "aborted": record.aborted,
-                  "candidates": record.candidates, "feasible_candidates": record.feasible_candidates,
-                  "choice_ms": record.choice_s * 1e3}
+        result = {"throw": throw, **runner.summary(), "closest_m": landed[throw]}
+        result["miss_m"] = landed[throw] if result["feasible"] else math.nan
         results.append(result)
         last = throw
         say(f"ball {throw}: {result['phase']}, closest approach {landed[throw] * 100:.1f} cm")

@@ -388,11 +388,11 @@ def _near(limits, settings, warm, origin, vel, acc, q_hat, t_hat, space, low, hi
         return None
     q, v, a = _to_frame(q_hat, origin, vel, acc, yaw)
     rel = np.zeros(3)
-    if not np.all(np.isfinite([p.alpha_x, p.alpha_z, p.zdd_min])):
-        return None
     centre = np.array([p.alpha_x, p.alpha_z, p.zdd_min])
+    whole = _whole(limits)
+    cell = (whole[:, 1] - whole[:, 0]) / settings.steps ** settings.levels  # the finest one
     params, best = _grid_search(limits, settings, rel, v, a, t_hat, q, low, high,
-                                _clipped(centre, _finest_cell(limits, settings)), 3)
+                                np.column_stack([centre - cell, centre + cell]), 3)
     if not math.isfinite(best):
         return None
     return yaw, best, params, _axes(limits, settings, params, rel, v, a, t_hat, q), rel, v, a
@@ -420,16 +420,6 @@ def _whole(limits) -> np.ndarray:
     """The search's box: rows alpha_x, alpha_z, zdd_min; columns low, high."""
     lo_z, _ = limits.zdd_min_range
     return np.array([[0.0, 1.0], [0.0, 1.0], [lo_z, 0.0]])
-
-
-def _finest_cell(limits, settings) -> np.ndarray:
-    whole = _whole(limits)
-    return (whole[:, 1] - whole[:, 0]) / settings.steps ** settings.levels
-
-
-def _clipped(centre: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """The box ``centre`` +- ``half``, within the search's whole box."""
-    return np.column_stack([centre - half, centre + half])
 
 
 def _grid_search(limits, settings, rel, v, a, t_hat, q, low, high, box, steps) -> tuple[np.ndarray, float]:
