@@ -2,7 +2,7 @@
 ``skylap sitl`` throwing. What holds over UDP is tested here: the sightings reach the mission, a
 t̂ is chosen for each throw and the interception flown, the vehicle stays the daemon's, and the
 SITL's landing reports (the truth) arrive. How close it comes is measured by ``bench/throws.py``
-(README): over UDP it misses issue 13's target (2 of 10 throws met within 5 cm)."""
+(README): over UDP 9 of 10 throws were met within 5 cm, against issue 13's 95 %."""
 
 import json
 
