@@ -3,7 +3,10 @@
     python bench/plan_speed.py [--n 2000] [--json]
 
 Targets (issue "Foundation"): minimal 3-D plan < 50 us, full optimisation < 5 ms. The thesis
-reports 24.6 us for the minimal plan in compiled code on a 2011 laptop. Issue 9 asks for ratios
+reports 24.6 us for the minimal plan in compiled code on a 2011 laptop. Issue 13: the
+interception plan must fit a 100 Hz tick (10 ms), both from scratch (random points from hover,
+as in ``bench/intercept.py``) and as the mission replans it every tick (warm started from the last
+tick's, the state 10 ms along the last plan, t̂ 10 ms nearer, q̂ moved by a few mm). Issue 9 asks for ratios
 against ruckig's Python calls in the same run: one 1-D solve <= 3x ruckig's 1-DoF call, a
 minimal 3-D plan <= 5x its 3-DoF call (ruckig plans a different problem, to a target state with
 symmetric box limits; it is the well-kept reference for what one Python call can cost).
@@ -26,6 +29,7 @@ from service.planning.axis import AccelBound, AxisProblem, solve  # noqa: E402
 from service.planning.decoupling import DecouplingParams, VehicleLimits  # noqa: E402
 from service.planning.generator import (Generator, InitialState, PlannerSettings, plan_batch,  # noqa: E402
                                         warm_up)
+from service.planning.intercept import InterceptionError, plan_interception  # noqa: E402
 
 
 def random_states(rng, n, limits):
@@ -47,6 +51,37 @@ def timed(fn, items):
         times.append(time.perf_counter() - t0)
     us = np.array(times) * 1e6
     return {"median": float(np.median(us)), "p99": float(np.percentile(us, 99))}
+
+
+def interception_calls(rng, limits, n: int, ticks: int = 30):
+    """Compute of interceptions from hover to random points (the first of each sequence) and of
+    the per-tick replans that follow each, in microseconds."""
+    first, replans, started = [], [], 0
+    plan_interception(limits, np.zeros(3), np.zeros(3), np.zeros(3), np.array([1.0, 0, 0]), 1.0)  # compile
+    while started < n:
+        q, t_hat = rng.uniform([-4, -4, -2], [4, 4, 2]), rng.uniform(0.6, 1.5)
+        t0 = time.perf_counter()
+        try:
+            last = plan_interception(limits, np.zeros(3), np.zeros(3), np.zeros(3), q, t_hat)
+        except InterceptionError:
+            continue
+        first.append(time.perf_counter() - t0)
+        started += 1
+        for _ in range(ticks):
+            pos, vel, acc, _ = (x[0] for x in last.plan.sample(0.01))
+            q, t_hat = q + rng.normal(0.0, 0.005, 3), t_hat - 0.01
+            t0 = time.perf_counter()
+            try:
+                last = plan_interception(limits, pos, vel, acc, q, t_hat, warm_start=last)
+            except InterceptionError:
+                break
+            finally:
+                replans.append(time.perf_counter() - t0)
+
+    def stats(seconds):
+        us = np.array(seconds) * 1e6
+        return {"median": float(np.median(us)), "p99": float(np.percentile(us, 99)), "n": len(us)}
+    return stats(first), stats(replans)
 
 
 def ruckig_calls(states, dofs: int):
@@ -85,6 +120,7 @@ def main() -> None:
         "plan_minimal_us": timed(lambda s: gen_fixed.plan_fixed(s, target, params), states),
         "plan_full_us": timed(lambda s: gen_full.plan(s, target), states[: max(args.n // 4, 50)]),
     }
+    res["intercept_first_us"], res["intercept_replan_us"] = interception_calls(rng, limits, max(args.n // 20, 20))
     res["ruckig_1dof_us"] = ruckig_calls(states, 1)
     res["ruckig_3dof_us"] = ruckig_calls(states, 3)
     pos = np.array([s.pos for s in states])
@@ -98,11 +134,15 @@ def main() -> None:
     if args.json:
         print(json.dumps(res))
         return
-    for key in ("axis_solve_us", "ruckig_1dof_us", "plan_minimal_us", "ruckig_3dof_us", "plan_full_us"):
-        print(f"{key:16s} median {res[key]['median']:9.1f} us   p99 {res[key]['p99']:9.1f} us")
+    for key in ("axis_solve_us", "ruckig_1dof_us", "plan_minimal_us", "ruckig_3dof_us", "plan_full_us",
+                "intercept_first_us", "intercept_replan_us"):
+        print(f"{key:19s} median {res[key]['median']:9.1f} us   p99 {res[key]['p99']:9.1f} us")
     print(f"batch_plans_per_s {res['batch_plans_per_s']:.0f} (minimal plans, compiled loop)")
     print(f"ratios: minimal/50us target = {res['plan_minimal_us']['median'] / 50:.2f}, "
           f"full/5ms target = {res['plan_full_us']['median'] / 5000:.2f}")
+    first, replan = res["intercept_first_us"], res["intercept_replan_us"]
+    print(f"interception / 10 ms tick (p99): from scratch {first['p99'] / 1e4:.2f} ({first['n']} plans), "
+          f"replanned per tick {replan['p99'] / 1e4:.2f} ({replan['n']} replans)")
     one = res["axis_solve_us"]["median"] / res["ruckig_1dof_us"]["median"]
     three = res["plan_minimal_us"]["median"] / res["ruckig_3dof_us"]["median"]
     print(f"ratios to ruckig (medians, same run): 1-D solve / 1-DoF = {one:.2f} (target <= 3), "

@@ -208,9 +208,17 @@ class Status(Message):
             _number(getattr(self, name), name, optional=True)
 
 
+INTERCEPT_ROLES = ("candidate", "chosen", "replan")
+
+
 @dataclass(frozen=True)
 class PlanMessage(Message):
-    """Each published replan: per-axis switching times (planning frame) and an NED polyline."""
+    """Each published replan: per-axis switching times (planning frame) and an NED polyline.
+
+    An interception's plan also says what it meets: ``intercept`` = {``role``: "candidate"
+    (one of the times weighed when the ball is first tracked), "chosen" (the candidate nearest
+    the t̂ chosen), or "replan" (flown this tick); ``t_hat_s``: seconds after the plan's start;
+    ``q_hat_ned``: the ball's predicted point}."""
 
     KIND: ClassVar[str] = "plan"
     t: float
@@ -220,6 +228,7 @@ class PlanMessage(Message):
     compute_ms: float
     axes: list  #: three {duration_s, switch_times, jerk}
     polyline: dict  #: {t: [...], ned: [[N, E, D], ...]}
+    intercept: dict | None = None
 
     def check(self) -> None:
         _number(self.duration_s, "duration_s")
@@ -235,6 +244,12 @@ class PlanMessage(Message):
         poly = self.polyline
         if not (isinstance(poly, dict) and len(poly.get("t", [])) == len(poly.get("ned", [])) > 0):
             raise PayloadError("polyline needs matching non-empty 't' and 'ned'")
+        meets = self.intercept
+        if meets is not None:
+            if not isinstance(meets, dict) or meets.get("role") not in INTERCEPT_ROLES:
+                raise PayloadError(f"intercept needs a role among {INTERCEPT_ROLES}, got {meets!r}")
+            _number(meets.get("t_hat_s"), "intercept.t_hat_s")
+            _vector(meets.get("q_hat_ned"), "intercept.q_hat_ned")
 
 
 @dataclass(frozen=True)

@@ -202,6 +202,10 @@ class Output:
     #: the attitude (body FLU -> world z-up) the rates start from, for an attitude setpoint
     #: (:mod:`service.control.setpoint`); None before any estimate
     attitude: np.ndarray | None = None
+    #: the interceptions behind this tick (:mod:`service.interception`) as (role, Interception):
+    #: ("replan", the one ``plan`` flies, last), and in the tick t̂ is chosen, before it, every
+    #: "candidate" and the "chosen" one; published on zenoh ``plan``
+    interceptions: tuple = ()
 
 
 class FlightCore:

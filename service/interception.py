@@ -3,10 +3,13 @@ then come to rest, as a :class:`service.fasttime.Controller` like the replanning
 
 * WAITING: the core holds the vehicle; ball sightings (:meth:`InterceptRunner.sighting`) feed
   the tracker (:mod:`service.tracking`).
-* Choosing the interception time (Sec. 6.2): once the ball is tracked and flying, its flight is
+* CHOOSING the interception time (Sec. 6.2): once the ball is tracked and flying, its flight is
   predicted up to where it falls below ``floor``; each predicted point, every ``candidate_step``
-  seconds, is tried as an interception inside the geofence; the mean of the feasible times is
-  t̂, kept from then on. No feasible time: the vehicle keeps holding (it never chases).
+  seconds, is tried as an interception inside the geofence (:class:`CandidateSearch`: in real
+  time a few each tick within ``choice_budget`` while the core holds, as all of them take 1-4
+  ticks' budgets; in fast time all in one tick, :data:`AT_ONCE`); the mean of the feasible
+  range of times is t̂, kept from then on. No feasible time: the vehicle keeps holding
+  (INFEASIBLE; it never chases).
 * INTERCEPTING: every tick, the interception of the latest prediction of the ball at t̂ is
   planned from the projected state (an implicit feedback law, like the core's plans), warm
   started from the last tick's, and flown with the core's look-ahead command.
@@ -25,7 +28,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 import numpy as np
@@ -41,6 +44,7 @@ log = logging.getLogger("skylap.intercept")
 
 class Phase(Enum):
     WAITING = "waiting"
+    CHOOSING = "choosing"
     INTERCEPTING = "intercepting"
     RESTING = "resting"
     ABORTED = "aborted"
@@ -67,6 +71,18 @@ class InterceptMissionSettings:
     #: the candidates' search, coarser than the interception's (4^3 grid, then 6^3): feasibility
     #: is what is asked of them, and most candidates are infeasible, the search's dearest case
     choice_search: InterceptSettings = InterceptSettings(steps=4, levels=1, fallback_steps=6)
+    #: [s] of candidates tried per tick at most (the last one started is finished), so a real-time
+    #: tick keeps its deadline; None: all of them in one tick (fast time, where compute is free)
+    choice_budget: float | None = 0.006
+    #: [s] the candidates are planned as if from this much later: the vehicle holds while the
+    #: choice is spread over ticks (2 of them median; 0 with ``choice_budget`` None)
+    choice_lead: float = 0.03
+    #: [s] after t̂ the flown path is still recorded (for the plot)
+    record_after: float = 0.5
+
+
+#: fast time's: the choice in one tick, as compute takes no simulated time there
+AT_ONCE = InterceptMissionSettings(choice_budget=None, choice_lead=0.0)
 
 
 @dataclass
@@ -79,8 +95,18 @@ class InterceptRecord:
     first_q_hat_ned: list | None = None  #: the predicted point when t̂ was chosen
     q_hat_shift_m: float = 0.0  #: how far the predicted point moved while intercepting
     choice_s: float = math.nan  #: [s] of compute to choose t̂ (every candidate)
+    choice_ticks: int = 0  #: ticks the choice was spread over
+    choice_tick_s: float = 0.0  #: [s] of the choice's compute in its dearest tick
     compute_s: list[float] = field(default_factory=list)  #: per replanned tick
     aborted: str | None = None
+    # What Paper III Figs. 3 and 4 show (:func:`service.plots.plot_interception`):
+    start_ned: list | None = None  #: the vehicle's projected position when choosing began
+    predicted_ned: list | None = None  #: the ball's predicted points at the candidate times
+    feasible: list[Interception] = field(default_factory=list)  #: the feasible candidates
+    chosen: Interception | None = None  #: the one nearest t̂, the first replan's warm start
+    replans: list[Interception] = field(default_factory=list)  #: one per intercepting tick
+    flown_ned: list = field(default_factory=list)  #: the estimates, from choosing on
+    ball_ned: list = field(default_factory=list)  #: the sightings accepted
 
 
 class InterceptRunner:
@@ -97,6 +123,7 @@ class InterceptRunner:
         fence = core.geofence
         self.space = None if fence is None else SpaceLimits(fence.lower, fence.upper)
         self._clock_offset = 0.0  #: controller time - the vehicle's clock, from the sightings
+        self._search: CandidateSearch | None = None  #: while CHOOSING
         self._last: Interception | None = None  #: the last tick's interception
         self._rest_point: np.ndarray | None = None  #: of the last interception planned
         warm_up()
@@ -112,6 +139,7 @@ class InterceptRunner:
         if self.tracker.update(vehicle_time, throw, pos_ned):
             offset = received - self.core.config.latency - vehicle_time
             self._clock_offset = offset if new_throw else min(self._clock_offset, offset)
+            self.record.ball_ned.append(np.asarray(pos_ned, dtype=float).tolist())
 
     def summary(self) -> dict:
         """What this throw's interception did, for ``skylap fly intercept --json`` (the
@@ -120,16 +148,26 @@ class InterceptRunner:
         return {"phase": self.phase.value, "feasible": math.isfinite(record.t_hat),
                 "q_hat_shift_m": record.q_hat_shift_m, "aborted": record.aborted,
                 "candidates": record.candidates, "feasible_candidates": record.feasible_candidates,
-                "choice_ms": record.choice_s * 1e3, "compute_ms": _percentiles(record.compute_s)}
+                "choice_ms": record.choice_s * 1e3, "choice_ticks": record.choice_ticks,
+                "choice_tick_ms": record.choice_tick_s * 1e3, "compute_ms": _percentiles(record.compute_s)}
 
     def step(self, estimate: Estimate | None, t: float) -> Output:
+        """One tick. Its Output carries the interceptions behind it, for zenoh ``plan``: the
+        candidates and the chosen one in the tick t̂ is chosen, and each tick's replan."""
+        if estimate is not None and (self.phase is Phase.CHOOSING
+                                     or t <= self.record.t_hat + self.settings.record_after):  # nan: False
+            self.record.flown_ned.append(zup_to_ned(estimate.pos).tolist())
+        weighed: tuple = ()
         if self.phase is Phase.WAITING and estimate is not None:
-            self._maybe_choose(estimate, t)
+            self._begin_choice(estimate, t)
+        if self.phase is Phase.CHOOSING:
+            weighed = self._choose()
         if self.phase is Phase.INTERCEPTING and estimate is not None:
             out = self._intercept(estimate, t)
             if out is not None:
-                return out
-        return self.core.step(estimate, t)
+                return replace(out, interceptions=weighed + (("replan", self._last),))
+        out = self.core.step(estimate, t)
+        return replace(out, interceptions=weighed) if weighed else out
 
     # -- parts ----------------------------------------------------------------------------------
 
@@ -145,27 +183,45 @@ class InterceptRunner:
             return None
         return times[above] + self._clock_offset, ned_to_zup(points[above])
 
-    def _maybe_choose(self, estimate: Estimate, t: float) -> None:
-        """Choose t̂ once the ball is tracked."""
+    def _begin_choice(self, estimate: Estimate, t: float) -> None:
+        """Start choosing t̂ once the ball is tracked, from the state projected now."""
         prediction = self._prediction()
         if prediction is None:
             return
         state, _, _ = self.core.project(estimate, t)
-        choice = choose_interception_time(self.core.config.limits, self.space, self.settings, state,
-                                          t + self.core.config.rate_lag, *prediction)
-        record = self.record
-        record.choice_s = choice.compute_s
+        self._search = CandidateSearch(self.core.config.limits, self.space, self.settings, state,
+                                       t + self.core.config.rate_lag + self.settings.choice_lead, *prediction)
+        self.record.start_ned = zup_to_ned(state.pos).tolist()
+        self.record.predicted_ned = zup_to_ned(self._search.points).tolist()
+        self.phase = Phase.CHOOSING
+
+    def _choose(self) -> tuple:
+        """Try this tick's share of the candidates; once all are tried, t̂. Returns the
+        candidates weighed and the chosen one, in the tick t̂ is chosen (else nothing)."""
+        search, record = self._search, self.record
+        budget = self.settings.choice_budget
+        spent = search.advance(math.inf if budget is None else budget)
+        record.choice_ticks += 1
+        record.choice_tick_s = max(record.choice_tick_s, spent)
+        if not search.done:
+            return ()
+        choice = search.choice()
+        self._search = None
+        record.choice_s, record.feasible = search.compute_s, search.found
         record.candidates, record.feasible_candidates = choice.candidates, choice.feasible
         if choice.interception is None:
             self.phase = Phase.INFEASIBLE
             log.warning("ball %s: no feasible interception among %d candidate times: holding",
                         self.tracker.throw, choice.candidates)
-            return
-        record.t_hat, self._last = choice.t_hat, choice.interception  # the first replan's warm start
+            return ()
+        record.t_hat, record.chosen = choice.t_hat, choice.interception
+        self._last = choice.interception  # the first replan's warm start
         record.first_q_hat_ned = zup_to_ned(choice.q_hat).tolist()
         self.phase = Phase.INTERCEPTING
-        log.info("ball %s: intercepting at t̂ = %.2f s from now (%d of %d candidates feasible)",
-                 self.tracker.throw, choice.t_hat - t, choice.feasible, choice.candidates)
+        log.info("ball %s: intercepting at t̂ = %.2f s after the choice began (%d of %d candidates "
+                 "feasible, %d ticks)", self.tracker.throw, choice.t_hat - search.start, choice.feasible,
+                 choice.candidates, record.choice_ticks)
+        return tuple(("candidate", c) for c in search.found) + (("chosen", choice.interception),)
 
     def _intercept(self, estimate: Estimate, t: float) -> Output | None:
         core, record = self.core, self.record
@@ -187,6 +243,7 @@ class InterceptRunner:
             core.set_target(state.pos if fence is None else np.clip(state.pos, fence.lower, fence.upper))
             return None
         record.compute_s.append(interception.compute_s)
+        record.replans.append(interception)
         shift = np.linalg.norm(zup_to_ned(interception.q_hat) - record.first_q_hat_ned)
         record.q_hat_shift_m = max(record.q_hat_shift_m, float(shift))
         self._last = interception
@@ -212,9 +269,10 @@ class InterceptRunner:
 
         first = None
         for point, when in tries():
-            try:
+            try:  # the full search for the ball's point at t̂ only, the others near the last one
                 interception = plan_interception(self.core.config.limits, state.pos, state.vel, state.acc,
-                                                 point, when - start, self.space, warm_start=last)
+                                                 point, when - start, self.space, warm_start=last,
+                                                 warm_only=False)
             except InterceptionError as exc:
                 first = first or exc
                 continue
@@ -241,33 +299,64 @@ class Choice:
     interception: Interception | None
     candidates: int
     feasible: int
-    compute_s: float
 
 
-def choose_interception_time(limits, space, settings: InterceptMissionSettings, state, start: float,
-                             times: np.ndarray, points: np.ndarray) -> Choice:
-    """Try the predicted points (``times`` on the core's axis, z-up ``points``) every
-    ``candidate_step`` from ``earliest`` on as interceptions from ``state`` at ``start``; t̂ is
-    the mean of the feasible times."""
-    began = time.perf_counter()
-    candidates = np.arange(start + settings.earliest, times[-1], settings.candidate_step)
-    feasible, found, previous = [], [], None
-    for when in candidates:  # each warm started from its neighbour: a similar problem
-        q = _point_at(times, points, when)
-        try:
-            previous = plan_interception(limits, state.pos, state.vel, state.acc, q, when - start, space,
-                                         settings.choice_search, warm_start=previous)
-        except InterceptionError:
-            previous = None
-            continue
-        feasible.append(when)
-        found.append(previous)
-    if not feasible:
-        return Choice(math.nan, None, None, len(candidates), 0, time.perf_counter() - began)
-    t_hat = float(np.mean(feasible))
-    nearest = found[int(np.argmin(np.abs(np.subtract(feasible, t_hat))))]
-    return Choice(t_hat, _point_at(times, points, t_hat), nearest, len(candidates), len(feasible),
-                  time.perf_counter() - began)
+class CandidateSearch:
+    """Sec. 6.2's choice of t̂, a few candidates at a time: the predicted points (``times`` on the
+    core's axis, z-up ``points``) every ``candidate_step`` from ``earliest`` on, each tried as an
+    interception from ``state`` at ``start``, warm started from its neighbour (a similar
+    problem), until the first infeasible one after a feasible one: the feasible times are one
+    range, as the thesis finds them ("a range of possible interception times is found, the mean
+    of which is chosen"); t̂ is its mean."""
+
+    def __init__(self, limits, space, settings: InterceptMissionSettings, state, start: float,
+                 times: np.ndarray, points: np.ndarray):
+        self.limits, self.space, self.settings, self.state, self.start = limits, space, settings, state, start
+        self.times = np.arange(start + settings.earliest, times[-1], settings.candidate_step)
+        self.points = np.array([_point_at(times, points, when) for when in self.times]).reshape(-1, 3)
+        self._prediction = times, points
+        self._next = 0
+        self._previous: Interception | None = None
+        self.feasible_times: list[float] = []
+        self.found: list[Interception] = []
+        self.compute_s = 0.0
+
+    @property
+    def done(self) -> bool:
+        return self._next >= len(self.times)
+
+    def advance(self, budget_s: float) -> float:
+        """Try candidates until ``budget_s`` is spent (at least one); the seconds spent."""
+        began = time.perf_counter()
+        while not self.done:
+            when, q = self.times[self._next], self.points[self._next]
+            self._next += 1
+            s = self.state
+            try:
+                self._previous = plan_interception(self.limits, s.pos, s.vel, s.acc, q, when - self.start,
+                                                   self.space, self.settings.choice_search,
+                                                   warm_start=self._previous)
+            except InterceptionError:
+                self._previous = None
+                if self.feasible_times:  # the end of the range: the later ones are not tried
+                    self._next = len(self.times)
+            else:
+                self.feasible_times.append(float(when))
+                self.found.append(self._previous)
+            if time.perf_counter() - began >= budget_s:
+                break
+        spent = time.perf_counter() - began
+        self.compute_s += spent
+        return spent
+
+    def choice(self) -> Choice:
+        """t̂, once every candidate is tried."""
+        feasible = self.feasible_times
+        if not feasible:
+            return Choice(math.nan, None, None, len(self.times), 0)
+        t_hat = float(np.mean(feasible))
+        nearest = self.found[int(np.argmin(np.abs(np.subtract(feasible, t_hat))))]
+        return Choice(t_hat, _point_at(*self._prediction, t_hat), nearest, len(self.times), len(feasible))
 
 
 def _point_at(times: np.ndarray, points: np.ndarray, when: float) -> np.ndarray:

@@ -84,6 +84,62 @@ def plot_flight(track_ned: np.ndarray, plans, path: str) -> None:
     plt.close(fig)
 
 
+def plot_interception(record, path: str, title: str = "", replans_shown: int = 8) -> None:
+    """One throw's interception (an :class:`service.interception.InterceptRecord`), as Paper III
+    Figs. 3 and 4, side view (north vs altitude) above, top view below. Left: the candidates
+    weighed when the ball was first tracked (the vehicle's start, the ball's predicted points,
+    each feasible candidate's path to its point, the chosen one bold). Right: a selection of the
+    interceptions replanned as the estimate converged, each tick's predicted point, the path flown
+    and the ball's sightings."""
+    fig, axes = plt.subplots(2, 2, figsize=(12, 9), sharex="col")
+
+    def views(column, points_ned, *args, **kwargs):
+        p = np.asarray(points_ned, dtype=float).reshape(-1, 3)
+        axes[0, column].plot(p[:, 0], -p[:, 2], *args, **kwargs)
+        kwargs.pop("label", None)
+        axes[1, column].plot(p[:, 0], p[:, 1], *args, **kwargs)
+
+    def path_to_meeting(interception, samples: int = 50):
+        return zup_to_ned(interception.plan.sample(np.linspace(0.0, interception.t_hat, samples))[0])
+
+    ball = np.asarray(record.ball_ned, dtype=float).reshape(-1, 3)
+    for column in (0, 1):
+        if len(ball):
+            views(column, ball, c="0.6", lw=0.8, label="ball, sighted")
+        if record.start_ned is not None:
+            views(column, record.start_ned, "x", c="tab:red", ms=10, mew=2, label="vehicle at the choice")
+    if record.predicted_ned:
+        views(0, record.predicted_ned, ".", c="tab:blue", ms=5, label="ball, predicted (candidate times)")
+    for k, candidate in enumerate(record.feasible):
+        views(0, path_to_meeting(candidate), ":", c="k", lw=0.8, label="feasible candidates" if k == 0 else None)
+    if record.chosen is not None:
+        views(0, path_to_meeting(record.chosen), c="k", lw=2, label="chosen (t̂: the feasible times' mean)")
+    replans = record.replans
+    if replans:
+        shown = replans[:: max(1, len(replans) // replans_shown)]
+        for k, interception in enumerate(shown):
+            views(1, path_to_meeting(interception), ":", c="k", lw=0.8,
+                  label=f"replanned ({len(shown)} of {len(replans)})" if k == 0 else None)
+        views(1, [zup_to_ned(i.q_hat) for i in replans], ".", c="tab:blue", ms=4,
+              label=f"predicted point, moved {record.q_hat_shift_m * 100:.0f} cm")
+    if record.flown_ned:
+        views(1, record.flown_ned, c="tab:red", lw=1.5, label="flown (estimates)")
+    axes[0, 0].set_title(f"Fig. 3: {record.feasible_candidates} of {record.candidates} candidate times feasible")
+    axes[0, 1].set_title("Fig. 4: replanning as the estimate converges")
+    for column in (0, 1):
+        axes[0, column].set_ylabel("altitude [m]")
+        axes[1, column].set_ylabel("east [m]")
+        axes[1, column].set_xlabel("north [m]")
+        for row in (0, 1):
+            axes[row, column].set_aspect("equal", adjustable="datalim")
+            axes[row, column].grid(True, alpha=0.3)
+        axes[0, column].legend(fontsize=8, loc="best")
+    fig.suptitle(title or "interception (Paper III Figs. 3 and 4)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def plot_learning(results, mission, ilc, path: str) -> None:
     """RMS error per lap on a log scale (Paper IV Figs. 6-7) and a top view of the first and the
     last measured lap with the reference and the learnt set point (Fig. 4)."""

@@ -51,16 +51,21 @@ def csv_row(now: float, wall: float, est: Estimate | None, out: Output | None, t
             str(out.failsafe) if out is not None and out.failsafe else None)
 
 
-def plan_message(plan, t: float, samples: int = 40) -> monitor.PlanMessage:
-    """The ``plan`` message: per-axis switching times (planning frame) and an NED polyline."""
+def plan_message(plan, t: float, samples: int = 40, intercept: tuple | None = None) -> monitor.PlanMessage:
+    """The ``plan`` message: per-axis switching times (planning frame) and an NED polyline;
+    for an interception, ``intercept`` = (role, :class:`~service.planning.intercept.Interception`)."""
     times = np.linspace(0.0, plan.duration, samples)
     pos = plan.sample(times)[0]
+    meets = None
+    if intercept is not None:
+        role, interception = intercept
+        meets = {"role": role, "t_hat_s": interception.t_hat, "q_hat_ned": zup_to_ned(interception.q_hat).tolist()}
     return monitor.PlanMessage(
         t, plan.duration, zup_to_ned(plan.target).tolist(), math.degrees(plan.frame_yaw),
         plan.compute_s * 1000,
         [{"duration_s": ax.tf, "switch_times": [float(x) for x in ax.switch_times()], "jerk": lim.jerk}
          for ax, lim in zip(plan.axes, plan.axis_limits)],
-        {"t": times.round(4).tolist(), "ned": zup_to_ned(pos).round(4).tolist()})
+        {"t": times.round(4).tolist(), "ned": zup_to_ned(pos).round(4).tolist()}, meets)
 
 
 def state_message(now: float, est: Estimate | None, out: Output, thrust_at_full: float) -> monitor.State:

@@ -23,6 +23,10 @@ def add_parser(sub) -> None:
                    help="--fast-time: TOML file, the SITL's [vehicle], [plant] and [ball] (the launcher) tables")
     p.add_argument("--timeout", type=positive("--timeout"), default=30.0,
                    help="over MAVLink: [s] to wait for each throw")
+    p.add_argument("--plot", default=None, metavar="F.png",
+                   help="one throw's candidates, replans and flight (Paper III Figs. 3 and 4)")
+    p.add_argument("--plot-throw", type=positive_int("--plot-throw"), default=None, metavar="N",
+                   help="--plot: the throw shown (default: the first one intercepted)")
     p.add_argument("--json", action="store_true", help="last stdout line: JSON summary")
 
 
@@ -31,15 +35,18 @@ def run(args) -> int:
     config = service_config(args)
     setup_logging(args.verbose)
     say = (lambda text: print(text, file=sys.stderr)) if args.json else print
+    records: dict = {}  #: throw -> InterceptRecord
     if args.fast_time:
-        results = _fast_time(args, config, start, say)
+        results = _fast_time(args, config, start, say, records)
     else:
         # Rate setpoints, as Papers II and III fly: an attitude setpoint lags by the autopilot's
         # attitude loop, which the interception cannot afford (bench/throws.py: 2 of 6 met with it).
         results = run_service(replace(config, setpoint="rates"),
-                              lambda service: _over_mavlink(service, args, start, say), args.realtime)
+                              lambda service: _over_mavlink(service, args, start, say, records), args.realtime)
         if results is None:
             return 130
+    if args.plot:
+        _plot(args, results, records, say)
     feasible = [r for r in results if r["feasible"]]
     hits = [r for r in feasible if r["miss_m"] < 0.05]
     summary = {"throws": results, "feasible": len(feasible), "hits_within_5cm": len(hits),
@@ -51,11 +58,23 @@ def run(args) -> int:
     return 0
 
 
-def _fast_time(args, config, start, say) -> list[dict]:
+def _plot(args, results: list[dict], records: dict, say) -> None:
+    from service.plots import plot_interception
+
+    shown = args.plot_throw or next((r["throw"] for r in results if r["phase"] != "infeasible"), None)
+    if shown not in records:
+        raise CliError(f"--plot: no throw {shown} flown to plot" if shown else "--plot: no throw was intercepted")
+    result = next(r for r in results if r["throw"] == shown)
+    miss = f"miss {result['miss_m'] * 100:.1f} cm" if math.isfinite(result["miss_m"]) else "not intercepted"
+    plot_interception(records[shown], args.plot, f"throw {shown}: {result['phase']}, {miss}")
+    say(f"plot: {args.plot} (throw {shown})")
+
+
+def _fast_time(args, config, start, say, records: dict) -> list[dict]:
     from protocol.frames import ned_to_zup
     from service.config import vehicle_config
     from service.core import FlightCore
-    from service.interception import InterceptRunner, fly_throws
+    from service.interception import AT_ONCE, InterceptRunner, fly_throws
     from sitl.vehicle import SimVehicle
 
     vehicle_cfg = vehicle_config(args.sitl_config, {"seed": args.seed})
@@ -65,7 +84,9 @@ def _fast_time(args, config, start, say) -> list[dict]:
     def runner():
         core = FlightCore(config.core, config.geofence())
         core.set_target(ned_to_zup(start))
-        return InterceptRunner(core)
+        made = InterceptRunner(core, AT_ONCE)
+        records[len(records) + 1] = made.record
+        return made
 
     results = fly_throws(runner, vehicle, args.throws)
     for r in results:
@@ -74,7 +95,7 @@ def _fast_time(args, config, start, say) -> list[dict]:
     return results
 
 
-async def _over_mavlink(service, args, start, say) -> list[dict]:
+async def _over_mavlink(service, args, start, say, records: dict) -> list[dict]:
     """Take off to ``start``; for each throw, intercept it with a fresh runner, and take the
     SITL's landing report (STATUSTEXT, :data:`sitl.ball.LANDED`) as the truth: the closest
     approach; then back to ``start``."""
@@ -116,6 +137,7 @@ async def _over_mavlink(service, args, start, say) -> list[dict]:
         result = {"throw": throw, **runner.summary(), "closest_m": landed[throw]}
         result["miss_m"] = landed[throw] if result["feasible"] else math.nan
         results.append(result)
+        records[throw] = runner.record
         last = throw
         say(f"ball {throw}: {result['phase']}, closest approach {landed[throw] * 100:.1f} cm")
     return results

@@ -44,6 +44,9 @@ from .plan import Plan, sample_world
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
 SCAN = 24  #: switch times scanned over [0, t̂] for a bracket before the root is refined
 RTOL = 1e-12
+#: the warm start's searches around the last effort distribution, nearest first: (half-width in
+#: finest cells, grid points per parameter)
+WARM_RINGS = ((1, 3), (4, 5))
 
 
 class Case(IntEnum):
@@ -217,15 +220,27 @@ def _search(a_max, g, omega, jerk_divisor, zdd_grid, alpha_z_grid, alpha_x_grid,
     table, jerks = np.empty((3, 6)), np.empty(3)
     dur, jrk = np.empty(7), np.empty(7)
     best = np.inf
+    z_row = np.full(6, np.nan)  #: the vertical bounds of the last z solve: alpha_x rarely moves them
+    z_tf = np.inf  #: its time to rest, inf when it does not intercept within the limits
     for zdd_min in zdd_grid:
         J = (zdd_min + g) * omega / jerk_divisor
         jerks[:] = J
+        z_row[:] = np.nan
         for alpha_z in alpha_z_grid:
             for alpha_x in alpha_x_grid:
                 if axis_bound_table(a_max, g, alpha_x, alpha_z, zdd_min, acc, jerks, table) != 0:
                     continue
-                worst = 0.0
-                for i in (2, 0, 1):
+                if not np.array_equal(table[2], z_row):
+                    z_row[:] = table[2]
+                    case, z_tf, _ = _intercept_axis(rel[2], vel[2], acc[2], J, table[2, 0], table[2, 1],
+                                                    table[2, 2], table[2, 3], table[2, 4], table[2, 5], t_hat,
+                                                    q_hat[2], dur, jrk)
+                    if case == 0 or not _within(rel[2], vel[2], acc[2], dur, jrk, low[2], high[2]):
+                        z_tf = np.inf
+                if z_tf >= best:
+                    continue
+                worst = z_tf
+                for i in (0, 1):
                     case, tf, _ = _intercept_axis(rel[i], vel[i], acc[i], J, table[i, 0], table[i, 1], table[i, 2],
                                                   table[i, 3], table[i, 4], table[i, 5], t_hat, q_hat[i], dur, jrk)
                     if case == 0 or tf >= best or not _within(rel[i], vel[i], acc[i], dur, jrk, low[i], high[i]):
@@ -287,7 +302,7 @@ class InterceptSettings:
 def plan_interception(limits: VehicleLimits, pos, vel, acc, q_hat, t_hat: float,
                       space: SpaceLimits | None = None,
                       settings: InterceptSettings = InterceptSettings(),
-                      warm_start: Interception | None = None) -> Interception:
+                      warm_start: Interception | None = None, warm_only: bool = False) -> Interception:
     """Pass ``q_hat`` (z-up world) at ``t_hat`` seconds from now, starting from ``pos``, ``vel``,
     ``acc`` (z-up world), within ``space``; the interception with the shortest time to rest
     over the effort distributions searched (module docstring). Raises
@@ -295,8 +310,10 @@ def plan_interception(limits: VehicleLimits, pos, vel, acc, q_hat, t_hat: float,
 
     ``warm_start``, the last tick's interception of a slowly changing problem (a replanning
     loop): its frame, and a 3 x 3 x 3 grid one finest cell around its effort distribution, are
-    searched first, 27 evaluations instead of hundreds; the full search runs only when that
-    finds nothing. So the optimum is tracked from tick to tick, not searched for again."""
+    searched first, 27 evaluations instead of hundreds, then a 5 x 5 x 5 grid four cells around
+    it (:data:`WARM_RINGS`); the full search runs only when these find nothing, unless
+    ``warm_only`` (a cheap try among several: InterceptionError instead). So the optimum is
+    tracked from tick to tick, not searched for again."""
     started = time.perf_counter()
     pos, vel, acc, q_hat = (np.asarray(v, dtype=float) for v in (pos, vel, acc, q_hat))
     for name, v in (("position", pos), ("velocity", vel), ("acceleration", acc), ("q_hat", q_hat)):
@@ -325,6 +342,8 @@ def plan_interception(limits: VehicleLimits, pos, vel, acc, q_hat, t_hat: float,
     found, reasons = None, []
     if warm_start is not None:
         found = _near(limits, settings, warm_start, origin, vel, acc, q_hat, t_hat, space, low, high)
+        if found is None and warm_only:
+            raise InterceptionError(f"no effort distribution near the last one intercepts q̂ at t̂ = {t_hat:.3f} s")
         yaws = [] if found is not None else yaws
     for yaw in yaws:
         try:
@@ -391,9 +410,12 @@ def _near(limits, settings, warm, origin, vel, acc, q_hat, t_hat, space, low, hi
     centre = np.array([p.alpha_x, p.alpha_z, p.zdd_min])
     whole = _whole(limits)
     cell = (whole[:, 1] - whole[:, 0]) / settings.steps ** settings.levels  # the finest one
-    params, best = _grid_search(limits, settings, rel, v, a, t_hat, q, low, high,
-                                np.column_stack([centre - cell, centre + cell]), 3)
-    if not math.isfinite(best):
+    for reach, steps in WARM_RINGS:
+        params, best = _grid_search(limits, settings, rel, v, a, t_hat, q, low, high,
+                                    np.column_stack([centre - reach * cell, centre + reach * cell]), steps)
+        if math.isfinite(best):
+            break
+    else:
         return None
     return yaw, best, params, _axes(limits, settings, params, rel, v, a, t_hat, q), rel, v, a
 

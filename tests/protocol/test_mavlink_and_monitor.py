@@ -1,6 +1,7 @@
 """protocol.mavlink and protocol.monitor: URLs, encoding, robust decoding, tlogs, zenoh payloads."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -141,7 +142,7 @@ GOLDEN = [
     (PLAN,
      b'{"schema":1,"kind":"plan","t":12.5,"duration_s":2.5,"target_ned":[1.0,2.0,-3.0],"frame_yaw_deg":45.0,'
      b'"compute_ms":0.4,"axes":[' + b",".join([b'{"duration_s":2.5,"switch_times":[0.5,1.5],"jerk":20.0}'] * 3)
-     + b'],"polyline":{"t":[0.0,2.5],"ned":[[0.0,0.0,-3.0],[1.0,2.0,-3.0]]}}'),
+     + b'],"polyline":{"t":[0.0,2.5],"ned":[[0.0,0.0,-3.0],[1.0,2.0,-3.0]]},"intercept":null}'),
     (monitor.State(3.0, "plan", [1.0, 0.0, -2.0], None, [0.1, 0.0, 0.0], 0.49),
      b'{"schema":1,"kind":"state","t":3.0,"mode":"plan","pos_ned":[1.0,0.0,-2.0],"vel_ned":null,'
      b'"rates_frd":[0.1,0.0,0.0],"thrust":0.49}'),
@@ -164,6 +165,13 @@ def test_a_payload_missing_a_field_or_with_a_bad_value_is_refused():
         monitor.Status.from_json(b'{"schema":1,"kind":"status","vehicle_mode":"HOLD","core_mode":null}')
     with pytest.raises(monitor.PayloadError, match="sorted"):
         monitor.PlanMessage.from_json(GOLDEN[3][1].replace(b"[0.5,1.5]", b"[1.5,0.5]", 1))
+    meets = {"role": "candidate", "t_hat_s": 0.8, "q_hat_ned": [1.0, 0.0, -2.5]}
+    assert monitor.PlanMessage.from_json(replace(PLAN, intercept=meets).to_json()).intercept == meets
+    for bad, match in (({**meets, "role": "guess"}, "role among"), ({**meets, "t_hat_s": None}, "t_hat_s"),
+                       ({**meets, "q_hat_ned": [1.0, "x", 0.0]}, "q_hat_ned")):
+        with pytest.raises(monitor.PayloadError, match=match):
+            monitor.PlanMessage.from_json(replace(PLAN, intercept=bad).to_json())
+    assert monitor.PlanMessage.from_json(GOLDEN[3][1].replace(b',"intercept":null', b"")) == PLAN  # an older sender
     newer = GOLDEN[1][1][:-1] + b',"priority":3}'  # a field from a newer sender is ignored
     assert monitor.Ack.from_json(newer) == GOLDEN[1][0]
 
