@@ -30,7 +30,13 @@ def report(name: str, summary: dict) -> None:
               + " cm; predicted point's shift median / max: "
               + " / ".join(f"{v * 100:.0f}" for v in np.percentile([t["q_hat_shift_m"] for t in feasible], [50, 100])) + " cm")
         print(f"  choosing t̂: median {np.median([t['choice_ms'] for t in feasible]):.0f} ms, "
-              f"max {max(t['choice_ms'] for t in feasible):.0f} ms")
+              f"max {max(t['choice_ms'] for t in feasible):.0f} ms of compute, over median "
+              f"{np.median([t['choice_ticks'] for t in feasible]):.0f} / max {max(t['choice_ticks'] for t in feasible)} "
+              f"ticks, dearest tick median {np.median([t['choice_tick_ms'] for t in feasible]):.1f} / max "
+              f"{max(t['choice_tick_ms'] for t in feasible):.1f} ms")
+        for t in throws:
+            if t["aborted"]:
+                print(f"  throw {t['throw']} stopped: {t['aborted']}")
         if "compute_ms" in feasible[0]:
             c = [t["compute_ms"] for t in feasible]
             print(f"  replans: median of the throws' medians {np.median([x['median'] for x in c]):.2f} ms, "

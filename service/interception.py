@@ -272,7 +272,7 @@ class InterceptRunner:
             try:  # the full search for the ball's point at t̂ only, the others near the last one
                 interception = plan_interception(self.core.config.limits, state.pos, state.vel, state.acc,
                                                  point, when - start, self.space, warm_start=last,
-                                                 warm_only=False)
+                                                 warm_only=first is not None and last is not None)
             except InterceptionError as exc:
                 first = first or exc
                 continue
