@@ -18,13 +18,14 @@ $(STAMP): pyproject.toml
 KERNELS := from service.core import FlightCore; from sitl.vehicle import SimVehicle; FlightCore(); SimVehicle().step(0.002)
 
 # Two phases: everything that runs in fast time on both cores, then the real-time flights
-# (the SITL and the daemon against the wall clock), two at a time: they mostly wait on the wall
-# clock, and never share the cores with the CPU-heavy fast-time tests.
+# (the SITL and the daemon against the wall clock), three at a time: they mostly wait on the wall
+# clock (about one core's CPU between the three), and never share the cores with the CPU-heavy
+# fast-time tests.
 test: $(STAMP)
 	$(PY) -c "$(KERNELS)"
 	$(PY) -m service.planning.aot --if-missing
 	$(PY) -m pytest -n 2 -q -m "not realtime"
-	$(PY) -m pytest -n 2 -q -m realtime
+	$(PY) -m pytest -n 3 -q -m realtime
 
 demo: $(STAMP)
 	$(VENV)/bin/skylap demo

@@ -81,8 +81,10 @@ def _fast_time(args, config, start, say, records: dict) -> list[dict]:
     vehicle_cfg = replace(vehicle_cfg, ball=replace(vehicle_cfg.ball, throws=args.throws, seed=args.seed))
     vehicle = SimVehicle.hovering(vehicle_cfg, pos_ned=tuple(start))
 
+    core_config = replace(config.core, plan_deadline=None)  # no wall clock: reproducible for a seed
+
     def runner():
-        core = FlightCore(config.core, config.geofence())
+        core = FlightCore(core_config, config.geofence())
         core.set_target(ned_to_zup(start))
         made = InterceptRunner(core, AT_ONCE)
         records[len(records) + 1] = made.record

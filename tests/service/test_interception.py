@@ -2,6 +2,7 @@
 vehicle, the interception replanned every tick from the tracker's latest prediction."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -24,7 +25,7 @@ def throws(count: int, seed: int, **ball):
     runners = []
 
     def runner():
-        core = FlightCore(config.core, config.geofence())
+        core = FlightCore(replace(config.core, plan_deadline=None), config.geofence())
         core.set_target(ned_to_zup(START))
         runners.append(InterceptRunner(core, AT_ONCE))
         return runners[-1]
@@ -40,6 +41,15 @@ def test_feasible_throws_are_met_within_5_cm_as_the_prediction_moves():
     assert max(r["q_hat_shift_m"] for r in feasible) > 0.05  # the prediction moved, and was met
     # Then at rest, inside the geofence.
     assert np.linalg.norm(vehicle.plant.state.vel) < 0.2 and -vehicle.plant.state.pos[2] > 0.3
+
+
+def test_fast_time_throws_are_reproducible_for_a_seed():
+    """Without the wall clock (the choice at once, the core's budget in evaluations only), the
+    same seed flies the same throw bit for bit."""
+    first, second = throws(1, seed=5)[0], throws(1, seed=5)[0]
+    assert first[0]["feasible"]
+    for key in ("miss_m", "t_hat_after_release_s", "q_hat_shift_m", "closest_m", "feasible_candidates"):
+        assert first[0][key] == second[0][key], key
 
 
 def test_a_ball_out_of_reach_is_never_chased():
