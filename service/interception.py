@@ -6,7 +6,7 @@ then come to rest, as a :class:`service.fasttime.Controller` like the replanning
 * CHOOSING the interception time (Sec. 6.2): once the ball is tracked and flying, its flight is
   predicted up to where it falls below ``floor``; each predicted point, every ``candidate_step``
   seconds, is tried as an interception inside the geofence (:class:`CandidateSearch`: in real
-  time a few each tick within ``choice_budget`` while the core holds, as all of them take 1-4
+  time a few each tick within ``choice_budget`` while the core holds, as all of them take 2-8
   ticks' budgets; in fast time all in one tick, :data:`AT_ONCE`); the mean of the feasible
   range of times is t̂, kept from then on. No feasible time: the vehicle keeps holding
   (INFEASIBLE; it never chases).
@@ -75,7 +75,7 @@ class InterceptMissionSettings:
     #: tick keeps its deadline; None: all of them in one tick (fast time, where compute is free)
     choice_budget: float | None = 0.006
     #: [s] the candidates are planned as if from this much later: the vehicle holds while the
-    #: choice is spread over ticks (2 of them median; 0 with ``choice_budget`` None)
+    #: choice is spread over ticks (3-4 of them over UDP; 0 with ``choice_budget`` None)
     choice_lead: float = 0.03
     #: [s] after t̂ the flown path is still recorded (for the plot)
     record_after: float = 0.5
