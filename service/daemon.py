@@ -559,11 +559,14 @@ class Service:
     def _publish_periodic(self, now: float, out: Output | None, est: Estimate | None) -> None:
         if not self.monitoring.open:
             return
-        weighed = [] if out is None else [i for i in out.interceptions if i[0] != "replan"]
-        for intercept in weighed:  # once per throw, every one
-            self.monitoring.publish("plan", lambda i=intercept: plan_message(i[1].plan, now, intercept=i))
+        flown = None  #: the interception ``out.plan`` flies
+        for intercept in () if out is None else out.interceptions:
+            if intercept[0] == "replan":
+                flown = intercept
+            else:  # the candidates and the chosen one: once per throw, every one
+                self.monitoring.publish("plan", lambda i=intercept: plan_message(i[1].plan, now, intercept=i))
         if out is not None and out.plan is not None and self._schedule.due("plan", now):
-            plan, flown = out.plan, next((i for i in out.interceptions if i[0] == "replan"), None)
+            plan = out.plan
             self.monitoring.publish("plan", lambda: plan_message(plan, now, intercept=flown))
         if out is not None and self._schedule.due("state", now):
             self.monitoring.publish("state", lambda: state_message(now, est, out, self.config.thrust_at_full))

@@ -91,13 +91,11 @@ class InterceptRecord:
 
     t_hat: float = math.nan
     candidates: int = 0
-    feasible_candidates: int = 0
     first_q_hat_ned: list | None = None  #: the predicted point when t̂ was chosen
     q_hat_shift_m: float = 0.0  #: how far the predicted point moved while intercepting
     choice_s: float = math.nan  #: [s] of compute to choose t̂ (every candidate)
     choice_ticks: int = 0  #: ticks the choice was spread over
     choice_tick_s: float = 0.0  #: [s] of the choice's compute in its dearest tick
-    compute_s: list[float] = field(default_factory=list)  #: per replanned tick
     aborted: str | None = None
     # What Paper III Figs. 3 and 4 show (:func:`service.plots.plot_interception`):
     start_ned: list | None = None  #: the vehicle's projected position when choosing began
@@ -107,6 +105,15 @@ class InterceptRecord:
     replans: list[Interception] = field(default_factory=list)  #: one per intercepting tick
     flown_ned: list = field(default_factory=list)  #: the estimates, from choosing on
     ball_ned: list = field(default_factory=list)  #: the sightings accepted
+
+    @property
+    def feasible_candidates(self) -> int:
+        return len(self.feasible)
+
+    @property
+    def compute_s(self) -> list[float]:
+        """[s] of each replanned tick's interception."""
+        return [interception.compute_s for interception in self.replans]
 
 
 class InterceptRunner:
@@ -207,20 +214,19 @@ class InterceptRunner:
             return ()
         choice = search.choice()
         self._search = None
-        record.choice_s, record.feasible = search.compute_s, search.found
-        record.candidates, record.feasible_candidates = choice.candidates, choice.feasible
+        record.choice_s, record.feasible, record.candidates = search.compute_s, search.found, len(search.times)
         if choice.interception is None:
             self.phase = Phase.INFEASIBLE
             log.warning("ball %s: no feasible interception among %d candidate times: holding",
-                        self.tracker.throw, choice.candidates)
+                        self.tracker.throw, record.candidates)
             return ()
         record.t_hat, record.chosen = choice.t_hat, choice.interception
         self._last = choice.interception  # the first replan's warm start
         record.first_q_hat_ned = zup_to_ned(choice.q_hat).tolist()
         self.phase = Phase.INTERCEPTING
         log.info("ball %s: intercepting at t̂ = %.2f s after the choice began (%d of %d candidates "
-                 "feasible, %d ticks)", self.tracker.throw, choice.t_hat - search.start, choice.feasible,
-                 choice.candidates, record.choice_ticks)
+                 "feasible, %d ticks)", self.tracker.throw, choice.t_hat - search.start,
+                 record.feasible_candidates, record.candidates, record.choice_ticks)
         return tuple(("candidate", c) for c in search.found) + (("chosen", choice.interception),)
 
     def _intercept(self, estimate: Estimate, t: float) -> Output | None:
@@ -242,7 +248,6 @@ class InterceptRunner:
             fence = core.geofence
             core.set_target(state.pos if fence is None else np.clip(state.pos, fence.lower, fence.upper))
             return None
-        record.compute_s.append(interception.compute_s)
         record.replans.append(interception)
         shift = np.linalg.norm(zup_to_ned(interception.q_hat) - record.first_q_hat_ned)
         record.q_hat_shift_m = max(record.q_hat_shift_m, float(shift))
@@ -272,7 +277,7 @@ class InterceptRunner:
             try:  # the full search for the ball's point at t̂ only, the others near the last one
                 interception = plan_interception(self.core.config.limits, state.pos, state.vel, state.acc,
                                                  point, when - start, self.space, warm_start=last,
-                                                 warm_only=first is not None and last is not None)
+                                                 warm_only=first is not None)
             except InterceptionError as exc:
                 first = first or exc
                 continue
@@ -297,8 +302,6 @@ class Choice:
     t_hat: float  #: nan when no candidate is feasible
     q_hat: np.ndarray | None
     interception: Interception | None
-    candidates: int
-    feasible: int
 
 
 class CandidateSearch:
@@ -353,10 +356,10 @@ class CandidateSearch:
         """t̂, once every candidate is tried."""
         feasible = self.feasible_times
         if not feasible:
-            return Choice(math.nan, None, None, len(self.times), 0)
+            return Choice(math.nan, None, None)
         t_hat = float(np.mean(feasible))
         nearest = self.found[int(np.argmin(np.abs(np.subtract(feasible, t_hat))))]
-        return Choice(t_hat, _point_at(*self._prediction, t_hat), nearest, len(self.times), len(feasible))
+        return Choice(t_hat, _point_at(*self._prediction, t_hat), nearest)
 
 
 def _point_at(times: np.ndarray, points: np.ndarray, when: float) -> np.ndarray:
