@@ -26,7 +26,7 @@ from sitl.airframes import PROFILES, true_parameters
 from sitl.vehicle import SimVehicle, VehicleConfig
 
 TARGET_NED = (3.0, 0.0, -6.0)
-KEYS = ("delay", "natural_freq", "damping", "thrust_at_full", "motor_tau", "rotor_drag")
+KEYS = ("delay", "natural_freq", "damping", "thrust_at_full", "motor_tau", "rotor_drag", "body_drag")
 
 
 def vehicle_config(profile: str, seed: int) -> VehicleConfig:
@@ -61,8 +61,7 @@ def main() -> None:
             errors = " ".join(f"{k} {100 * (getattr(ident, k).value / true[k] - 1):+5.1f}" for k in KEYS)
             settings = derive(ident, gain)
             flights = {}
-            for name, cfg in (("identified", core_config(profile, latency=settings.latency, rate_lag=settings.rate_lag,
-                                                          thrust_lag=settings.thrust_lag, horizon=settings.horizon)),
+            for name, cfg in (("identified", core_config(profile, **settings.tables()["core"])),
                               ("default", core_config(profile))):
                 core = FlightCore(cfg)
                 figures = fly_goto(core, SimVehicle.hovering(vc, (0, 0, -5)), TARGET_NED,
@@ -72,7 +71,8 @@ def main() -> None:
                                      CoreConfig().horizon, gain)
             print(f"{profile:8s} seed {seed}: {errors} ({seconds:.1f} s)")
             print(f"    settings latency {settings.latency * 1000:.1f} ms, rate_lag {settings.rate_lag * 1000:.1f}, "
-                  f"thrust_lag {settings.thrust_lag * 1000:.1f}, horizon {settings.horizon * 1000:.0f}; "
+                  f"thrust_lag {settings.thrust_lag * 1000:.1f}, horizon {settings.horizon * 1000:.0f}, "
+                  f"drag {settings.rotor_drag:.3f} 1/s, {settings.body_drag:.3f} 1/m; "
                   f"GM identified {settings.margins.gain_db:.1f} dB, default {default_margin.gain_db:.1f} dB")
             for name, (f, horizon) in flights.items():
                 arrival = f"{f.arrival_ratio:.2f}" if math.isfinite(f.arrival) else "never"

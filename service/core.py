@@ -50,7 +50,7 @@ import numpy as np
 
 from protocol.frames import frd_to_flu, ned_to_zup, quat_to_rot, rot_ned_to_zup
 
-from .control.feedback import look_ahead_command, project, terminal_command, turn
+from .control.feedback import drag_acceleration, look_ahead_command, project, terminal_command, turn
 from .control.guard import GuardSettings, LimitCycleGuard, Verdict
 from .control.position import heading_of, heading_rate
 from .planning.decoupling import InitialStateError, VehicleLimits
@@ -128,6 +128,11 @@ class CoreConfig:
     rate_lag: float = 0.045  #: the attitude path's lag, modelled as a delay [s] (the rate loop's)
     thrust_lag: float = 0.045  #: the thrust path's lag, modelled as a delay [s] (the motors')
     horizon: float = 0.08  #: look-ahead over which a command is built [s]
+    #: the drag the projection and the plan's initial acceleration account for (``control.
+    #: feedback.drag_acceleration``; the plans themselves are drag-free): rotor drag [1/s] across
+    #: the thrust axis, body drag [1/m]. 0: the thesis' model; ``skylap identify`` measures both
+    rotor_drag: float = 0.0
+    body_drag: float = 0.0
     projection_step: float = 0.005  #: integration step of the projection [s]
     capture_radius: float = 0.15  #: terminal controller engages within this [m] ...
     capture_speed: float = 0.2  #: ... and this [m/s]
@@ -156,7 +161,8 @@ class CoreConfig:
                 raise ValueError(f"{name} must be a finite number > 0, got {value}")
         if self.max_speed is not None and not (math.isfinite(self.max_speed) and self.max_speed > 0):
             raise ValueError(f"max_speed must be a finite number > 0 or absent, got {self.max_speed}")
-        for name in ("latency", "rate_lag", "thrust_lag", "terminal_integral", "integral_limit"):
+        for name in ("latency", "rate_lag", "thrust_lag", "rotor_drag", "body_drag", "terminal_integral",
+                     "integral_limit"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value}")
@@ -234,6 +240,7 @@ class FlightCore:
         self._integral = np.zeros(3)
         self._terminal_gains = np.array([self.config.terminal_natural_freq, self.config.terminal_damping,
                                          self.config.terminal_integral, self.config.integral_limit])
+        self._drag = np.array([self.config.rotor_drag, self.config.body_drag])
         self._last_time: float | None = None
         self._last_attitude: np.ndarray | None = None
         self.guard = LimitCycleGuard(self.config.guard, self.config.horizon)
@@ -387,8 +394,8 @@ class FlightCore:
         pos, vel, R, R_arrival, thrust = project(
             np.asarray(est.pos, dtype=float), np.asarray(est.vel, dtype=float),
             np.ascontiguousarray(est.attitude, dtype=float), est.time - cfg.latency, t + cfg.rate_lag,
-            t, self._history[:self._sent], cfg.rate_lag, cfg.thrust_lag, cfg.projection_step, g)
-        acc0 = R[:, 2] * thrust - g * _E3 if self._sent else np.zeros(3)
+            t, self._history[:self._sent], cfg.rate_lag, cfg.thrust_lag, cfg.projection_step, g, self._drag)
+        acc0 = R[:, 2] * thrust - g * _E3 - drag_acceleration(vel, R[:, 2], self._drag) if self._sent else np.zeros(3)
         return InitialState(pos, vel, acc0), R, R_arrival
 
     def _advance_mission(self, measured: np.ndarray) -> None:

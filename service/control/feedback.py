@@ -31,14 +31,15 @@ def _rotation(wx: float, wy: float, wz: float, dt: float) -> np.ndarray:
 @njit(cache=True)
 def project(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: float,
             checkpoint: float, history: np.ndarray, rate_lag: float, thrust_lag: float,
-            step: float, g: float):
+            step: float, g: float, drag: np.ndarray):
     """The projection of :meth:`service.core.FlightCore._project`: ``history`` rows are (send
     time, wx, wy, wz, thrust), ascending; a command's rates act from its send time + ``rate_lag``
     and its thrust from its send time + ``thrust_lag``, each until the next command's do. Exact
-    rotation per step, the thrust direction taken at each step's midpoint. Returns the position,
+    rotation per step, the thrust direction and the drag taken at each step's midpoint. Returns the position,
     velocity and attitude at ``end``, the attitude at ``checkpoint`` (clipped into [start, end])
     and the thrust in force at ``end`` (the earliest command's while none is yet). Until both
-    paths have a command in force the vehicle is taken to be at rest."""
+    paths have a command in force the vehicle is taken to be at rest. ``drag`` is
+    :func:`drag_acceleration`'s (rotor, body) coefficients."""
     n = history.shape[0]
     kr = np.searchsorted(history[:, 0], start - rate_lag, side="right") - 1  # rates in force
     kt = np.searchsorted(history[:, 0], start - thrust_lag, side="right") - 1  # thrust in force
@@ -59,8 +60,10 @@ def project(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: 
             h = (piece_end - u) / steps
             half, full = _rotation(wx, wy, wz, h / 2), _rotation(wx, wy, wz, h)
             for _ in range(steps):
-                acc = (R @ half)[:, 2] * thrust  # at the step's midpoint
+                axis = (R @ half)[:, 2]  # at the step's midpoint
+                acc = axis * thrust
                 acc[2] -= g
+                acc = acc - drag_acceleration(vel + 0.5 * h * (acc - drag_acceleration(vel, axis, drag)), axis, drag)
                 pos = pos + vel * h + 0.5 * acc * h * h
                 vel = vel + acc * h
                 R = R @ full
@@ -75,6 +78,15 @@ def project(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: 
         kt += 1
     thrust_at_end = history[max(kt, 0), 4] if n > 0 else g
     return pos, vel, R, R_checkpoint, thrust_at_end
+
+
+@njit(cache=True)
+def drag_acceleration(vel: np.ndarray, axis: np.ndarray, drag: np.ndarray) -> np.ndarray:
+    """The drag's deceleration at ``vel`` (still air) with thrust axis ``axis``: rotor drag
+    drag[0] [1/s] across the axis plus body drag drag[1] [1/m] quadratic in the speed, as the
+    SITL's plant and :mod:`service.identify.fit` model it."""
+    across = vel - np.dot(vel, axis) * axis
+    return drag[0] * across + drag[1] * math.sqrt(np.dot(vel, vel)) * vel
 
 
 @njit(cache=True)

@@ -86,18 +86,22 @@ class Settings:
     thrust_lag: float
     horizon: float
     thrust_at_full: float
+    rotor_drag: float
+    body_drag: float
     margins: Margins
 
     def tables(self) -> dict[str, dict]:
         return {"service": {"thrust_at_full": round(float(self.thrust_at_full), 3)},
                 "core": {"latency": round(float(self.latency), 4), "rate_lag": round(float(self.rate_lag), 4),
-                         "thrust_lag": round(float(self.thrust_lag), 4), "horizon": float(self.horizon)}}
+                         "thrust_lag": round(float(self.thrust_lag), 4), "horizon": float(self.horizon),
+                         "rotor_drag": round(float(self.rotor_drag), 4), "body_drag": round(float(self.body_drag), 4)}}
 
 
 def derive(ident: Identification, attitude_gain: float = 0.0) -> Settings:
     """The law's settings for the identified vehicle: the measured delay as ``latency``, each
     path's equivalent delay as its lag, and the shortest horizon from the default up whose
-    margins hold (``MIN_GAIN_MARGIN_DB``, ``MIN_MODULUS_MARGIN``); the longest if none does."""
+    margins hold (``MIN_GAIN_MARGIN_DB``, ``MIN_MODULUS_MARGIN``); the longest if none does. The
+    measured drag is what the projection accounts for."""
     loop = ident.rate_loop
     latency, rate_lag = ident.delay.value, loop.time_constant
     for horizon in HORIZONS:
@@ -105,4 +109,4 @@ def derive(ident: Identification, attitude_gain: float = 0.0) -> Settings:
         if found.holds():
             break
     return Settings(latency, rate_lag, ident.motor_tau.value, float(horizon),
-                    ident.thrust_at_full.value, found)
+                    ident.thrust_at_full.value, ident.rotor_drag.value, ident.body_drag.value, found)

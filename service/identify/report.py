@@ -56,7 +56,8 @@ def describe(ident: Identification, settings: Settings, default_margins: Margins
         f"velocity {ident.velocity_residual_rms:.3f} m/s RMS",
         f"settings: latency {settings.latency * ms:.1f} ms, rate_lag {settings.rate_lag * ms:.1f} ms, "
         f"thrust_lag {settings.thrust_lag * ms:.1f} ms, horizon {settings.horizon * ms:.0f} ms, "
-        f"thrust_at_full {settings.thrust_at_full:.2f}",
+        f"thrust_at_full {settings.thrust_at_full:.2f}, drag {settings.rotor_drag:.3f} 1/s and "
+        f"{settings.body_drag:.3f} 1/m",
         f"attitude loop on the identified model: {settings.margins} (identified settings)",
         f"                                       {default_margins} (default settings)",
     ]

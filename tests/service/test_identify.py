@@ -59,16 +59,10 @@ def test_identified_within_15_percent_and_the_derived_settings_arrive_and_hold(p
     assert max(abs(e) for e in errors.values()) < 0.15, errors
     settings = derive(ident, GAIN)
     assert settings.margins.gain_db >= MIN_GAIN_MARGIN_DB
-    core = FlightCore(_core_config(profile, latency=settings.latency, rate_lag=settings.rate_lag,
-                                   thrust_lag=settings.thrust_lag, horizon=settings.horizon))
+    core = FlightCore(_core_config(profile, **settings.tables()["core"]))
     f = fly_goto(core, SimVehicle.hovering(vc, (0, 0, -5)), TARGET_NED, thrust_at_full=settings.thrust_at_full)
     assert f.rms_speed < 0.05 and f.rms_rates < 1.5 and f.max_error < 0.1, f
-    # Issue 17 asks for arrival within 1.25x the first plan. The micro airframe misses it on some
-    # seeds (1.21-1.31, README): its 72 ms motors cannot follow the plans' thrust, which no
-    # setting of the projection changes. Asserted where it holds.
-    assert math.isfinite(f.arrival)
-    if profile != "micro":
-        assert f.arrival_ratio <= 1.25, f
+    assert f.arrival_ratio <= 1.25, f
 
 
 def test_drag_is_found_in_still_air():
