@@ -1,6 +1,7 @@
 """Issue 17's acceptance figures: ``skylap identify`` in fast time on each SITL airframe profile,
 four seeds each; the identified parameters against the profile's true ones, then a goto from
-hover (3 m north, 1 m up) flown with the identified settings and with the defaults.
+hover (3 m north and 1 m up; 4 m up; 2 m down) flown with the identified settings and with the
+defaults.
 
     python bench/identify.py [--seeds 4] [--profiles default,micro,heavy]
 """
@@ -26,6 +27,8 @@ from sitl.airframes import PROFILES, true_parameters
 from sitl.vehicle import SimVehicle, VehicleConfig
 
 TARGET_NED = (3.0, 0.0, -6.0)
+#: from a hover 5 m up: issue 17's goto, and the vertical moves that brake at low thrust
+MOVES = {"3 m N 1 m up": TARGET_NED, "4 m up": (0.0, 0.0, -9.0), "2 m down": (0.0, 0.0, -3.0)}
 KEYS = ("delay", "natural_freq", "damping", "thrust_at_full", "motor_tau", "rotor_drag", "body_drag")
 
 
@@ -59,14 +62,18 @@ def main() -> None:
             seconds = time.perf_counter() - started
             true = true_parameters(vc)
             errors = " ".join(f"{k} {100 * (getattr(ident, k).value / true[k] - 1):+5.1f}" for k in KEYS)
+            drag = [(ident.rotor_drag.value * v + ident.body_drag.value * v * v)
+                    / (true["rotor_drag"] * v + true["body_drag"] * v * v) - 1 for v in (1.0, 2.0)]
+            errors += f" drag at 1 and 2 m/s {100 * drag[0]:+5.1f} {100 * drag[1]:+5.1f}"
             settings = derive(ident, gain)
             flights = {}
             for name, cfg in (("identified", core_config(profile, **settings.tables()["core"])),
                               ("default", core_config(profile))):
-                core = FlightCore(cfg)
-                figures = fly_goto(core, SimVehicle.hovering(vc, (0, 0, -5)), TARGET_NED,
-                                   thrust_at_full=settings.thrust_at_full if name == "identified" else None)
-                flights[name] = (figures, core.guard.horizon)
+                for move, target in MOVES.items():
+                    core = FlightCore(cfg)
+                    figures = fly_goto(core, SimVehicle.hovering(vc, (0, 0, -5)), target,
+                                       thrust_at_full=settings.thrust_at_full if name == "identified" else None)
+                    flights[name, move] = (figures, core.guard.horizon)
             default_margin = margins(ident.rate_loop, CoreConfig().latency, CoreConfig().rate_lag,
                                      CoreConfig().horizon, gain)
             print(f"{profile:8s} seed {seed}: {errors} ({seconds:.1f} s)")
@@ -74,9 +81,9 @@ def main() -> None:
                   f"thrust_lag {settings.thrust_lag * 1000:.1f}, horizon {settings.horizon * 1000:.0f}, "
                   f"drag {settings.rotor_drag:.3f} 1/s, {settings.body_drag:.3f} 1/m; "
                   f"GM identified {settings.margins.gain_db:.1f} dB, default {default_margin.gain_db:.1f} dB")
-            for name, (f, horizon) in flights.items():
+            for (name, move), (f, horizon) in flights.items():
                 arrival = f"{f.arrival_ratio:.2f}" if math.isfinite(f.arrival) else "never"
-                print(f"    {name:10s} arrival {arrival}  speed {f.rms_speed:.3f}  error {f.max_error:.3f}  "
+                print(f"    {name:10s} {move:12s} arrival {arrival}  speed {f.rms_speed:.3f}  error {f.max_error:.3f}  "
                       f"rates {f.rms_rates:.2f}  horizon at the end {horizon * 1000:.0f} ms")
 
 

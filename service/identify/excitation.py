@@ -50,8 +50,11 @@ class ExcitationSettings:
     doublet_width: float = 0.08  #: d [s]
     thrust_step: float = 2.0  #: D [m/s^2]
     thrust_width: float = 0.3  #: w [s]
-    tilt: float = 0.26  #: [rad] (15 deg)
-    tilt_hold: float = 0.5  #: [s]
+    #: [rad] (25 deg), held ``tilt_hold`` [s]: a coast from about 2.4 m/s that tells the linear
+    #: from the quadratic drag. From 15 deg and 1.6 m/s the linear drag was off by up to 22 %;
+    #: 30 deg and 0.4 s coasted 0.8 m beyond the box
+    tilt: float = 0.44
+    tilt_hold: float = 0.25
     coast: float = 0.8  #: [s]
     recover: float = 1.2  #: [s] after each experiment (twice that after a tilt)
     box: float = 2.5  #: [m] an experiment stops further than this from the start

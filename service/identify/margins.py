@@ -97,14 +97,29 @@ class Settings:
                          "rotor_drag": round(float(self.rotor_drag), 4), "body_drag": round(float(self.body_drag), 4)}}
 
 
+def shortest_horizon(latency: float, rate_lag: float) -> float:
+    """The shortest horizon that keeps 45 deg of phase margin were the projection to compensate
+    none of the delay D = latency + rate_lag: the look-ahead closes the attitude loop as an
+    integrator 1 / (h s) through e^{-sD}, whose phase margin is 90 deg - D / h rad, so h >= 4 D / pi.
+
+    The projection is a Smith predictor, exact on the margins' model, so :func:`margins` credits
+    it fully; on a vehicle the model misses, a loop faster than its delay is what breaks. On the
+    ``heavy`` profile (D = 91 ms) the 80 ms horizon has 33 dB by :func:`margins`, yet a 2 m climb
+    wobbled at 5 rad/s RMS and never arrived; 120 ms (this bound, 116 ms, rounded up) arrived at
+    0.94x the first plan, from 4 m at 0.93x."""
+    return 4 * (latency + rate_lag) / math.pi
+
+
 def derive(ident: Identification, attitude_gain: float = 0.0) -> Settings:
     """The law's settings for the identified vehicle: the measured delay as ``latency``, each
-    path's equivalent delay as its lag, and the shortest horizon from the default up whose
-    margins hold (``MIN_GAIN_MARGIN_DB``, ``MIN_MODULUS_MARGIN``); the longest if none does. The
-    measured drag is what the projection accounts for."""
+    path's equivalent delay as its lag, and the shortest horizon from the default and from
+    :func:`shortest_horizon` up whose margins hold (``MIN_GAIN_MARGIN_DB``,
+    ``MIN_MODULUS_MARGIN``); the longest if none does. The measured drag is what the projection
+    accounts for."""
     loop = ident.rate_loop
     latency, rate_lag = ident.delay.value, loop.time_constant
-    for horizon in HORIZONS:
+    floor = shortest_horizon(latency, rate_lag)
+    for horizon in HORIZONS[HORIZONS >= floor - 1e-9] if floor <= HORIZONS[-1] else HORIZONS[-1:]:
         found = margins(loop, latency, rate_lag, float(horizon), attitude_gain)
         if found.holds():
             break

@@ -16,7 +16,7 @@ from service.core import CoreConfig, FlightCore
 from service.fasttime import fly_goto
 from service.identify.excitation import ExcitationSettings, Excitation, fly_in_fast_time
 from service.identify.fit import RateLoop, identify
-from service.identify.margins import MIN_GAIN_MARGIN_DB, derive, margins
+from service.identify.margins import MIN_GAIN_MARGIN_DB, derive, margins, shortest_horizon
 from service.planning.decoupling import VehicleLimits
 from sitl.airframes import PROFILES, true_parameters
 from sitl.vehicle import SimVehicle, VehicleConfig
@@ -63,6 +63,17 @@ def test_identified_within_15_percent_and_the_derived_settings_arrive_and_hold(p
     f = fly_goto(core, SimVehicle.hovering(vc, (0, 0, -5)), TARGET_NED, thrust_at_full=settings.thrust_at_full)
     assert f.rms_speed < 0.05 and f.rms_rates < 1.5 and f.max_error < 0.1, f
     assert f.arrival_ratio <= 1.25, f
+
+
+def test_the_derived_horizon_is_no_faster_than_the_delay_allows_and_a_climb_holds():
+    """The heavy airframe's margins hold at 80 ms, yet a 2 m climb with it wobbled at 5 rad/s and
+    never arrived; the horizon keeps 45 deg of phase margin without the projection's help."""
+    vc, ident = _identify("heavy", 0)
+    settings = derive(ident, GAIN)
+    assert settings.horizon >= shortest_horizon(settings.latency, settings.rate_lag) > 0.08
+    core = FlightCore(_core_config("heavy", **settings.tables()["core"]))
+    f = fly_goto(core, SimVehicle.hovering(vc, (0, 0, -5)), (0.0, 0.0, -7.0), thrust_at_full=settings.thrust_at_full)
+    assert f.arrival_ratio <= 1.25 and f.rms_speed < 0.05 and f.rms_rates < 1.5, f
 
 
 def test_drag_is_found_in_still_air():
