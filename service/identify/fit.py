@@ -19,8 +19,10 @@ which is the core's ``latency``.
    window's own (least-squares) initial velocity, so neither noise differentiation nor drift
    enters. tau_m is the core's ``thrust_lag``, g / thrust_at_full the hover thrust.
 
-The confidence intervals come from the Jacobian at the optimum and the residuals' variance; the
-residuals are correlated in time (gusts), so they are narrower than the truth.
+The confidence intervals come from the Jacobian at the optimum and the residuals, cluster-robust
+over 0.5 s stretches: the residuals are correlated in time (gusts, the rate loop's own
+response), and the plain least-squares covariance, which takes them as independent, gave the
+linear drag 0.23 ± 0.02 /s where the truth was 0.30.
 """
 
 from __future__ import annotations
@@ -100,12 +102,21 @@ class Identification:
         return GRAVITY / self.thrust_at_full.value
 
 
-def _intervals(result, extra_dof: int = 0) -> np.ndarray:
-    """95 % half-widths from the Jacobian at the optimum (``extra_dof``: parameters eliminated
-    inside the residual, such as the windows' initial velocities)."""
+def _intervals(result, clusters: np.ndarray, extra_dof: int = 0) -> np.ndarray:
+    """95 % half-widths from the Jacobian at the optimum, with the cluster-robust (sandwich)
+    covariance: ``clusters`` labels each residual with its stretch of time (a 0.5 s window), so
+    residuals correlated within a stretch, as a gust makes them, count as one piece of evidence
+    there, not as many. ``extra_dof``: parameters eliminated inside the residual, such as the
+    windows' initial velocities."""
     J, r = result.jac, result.fun
-    dof = max(len(r) - J.shape[1] - extra_dof, 1)
-    cov = np.linalg.pinv(J.T @ J) * float(r @ r) / dof
+    bread = np.linalg.pinv(J.T @ J)
+    scores = np.zeros((int(clusters.max()) + 1, J.shape[1]))
+    np.add.at(scores, clusters, J * r[:, None])
+    groups = len(np.unique(clusters))
+    n, k = len(r), J.shape[1] + extra_dof
+    # The small-sample factor of the cluster-robust estimator (G/(G-1)) (n-1)/(n-k).
+    correction = groups / max(groups - 1, 1) * (n - 1) / max(n - k, 1)
+    cov = bread @ (scores.T @ scores) @ bread * correction
     return 1.96 * np.sqrt(np.maximum(np.diag(cov), 0.0))
 
 
@@ -159,7 +170,8 @@ def fit_rate_loop(rec: Recording) -> tuple[np.ndarray, np.ndarray, float, np.nda
             if best is None or result.cost < best.cost:
                 best = result
     rms = float(np.sqrt(np.mean(best.fun ** 2)))
-    return best.x, _intervals(best), rms, predict(best.x)
+    blocks = np.floor((measured_t[use] - measured_t[use][0]) / WINDOW).astype(int)
+    return best.x, _intervals(best, np.repeat(blocks, 2)), rms, predict(best.x)
 
 
 def fit_translation(rec: Recording, delay: float, g: float = GRAVITY):
@@ -200,7 +212,7 @@ def fit_translation(rec: Recording, delay: float, g: float = GRAVITY):
                                                  [500.0, 0.5, 5.0, 5.0, 20.0, 20.0]),
                            x_scale=[1.0, 0.01, 0.05, 0.01, 0.1, 0.1])
     rms = float(np.sqrt(np.mean(result.fun ** 2)))
-    return result.x, _intervals(result, extra_dof=3 * windows), rms, model_velocity(result.x)
+    return result.x, _intervals(result, np.repeat(window, 3), extra_dof=3 * windows), rms, model_velocity(result.x)
 
 
 def identify(rec: Recording) -> Identification:

@@ -76,6 +76,18 @@ def test_the_derived_horizon_is_no_faster_than_the_delay_allows_and_a_climb_hold
     assert f.arrival_ratio <= 1.25 and f.rms_speed < 0.05 and f.rms_rates < 1.5, f
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_drag_intervals_cover_the_truth_where_the_split_is_uncertain(seed):
+    """On micro the split between linear and quadratic drag is off by 11-12 % on these seeds; the
+    plain least-squares intervals (independent residuals) claimed 5-6 %, the cluster-robust
+    ones are about 25 % wide and cover the truth."""
+    vc, ident = _identify("micro", seed)
+    true = true_parameters(vc)
+    for key in ("rotor_drag", "body_drag", "delay", "motor_tau"):
+        found = getattr(ident, key)
+        assert abs(found.value - true[key]) <= found.ci95, (key, found, true[key])
+
+
 def test_drag_is_found_in_still_air():
     """With gusts the linear drag is off by up to about 30 % (the gusts are unmeasured wind);
     in still air the model is right to within 15 %."""
