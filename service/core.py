@@ -334,8 +334,8 @@ class FlightCore:
 
     def _guarded(self, t: float, estimate: Estimate, out: Output) -> Output:
         """The output, unless the limit-cycle guard gives up (then the failsafe's)."""
-        verdict = self.guard.update(t, float(np.linalg.norm(estimate.pos - self.target)),
-                                    float(np.linalg.norm(estimate.vel)), out.command.rates)
+        verdict = self.guard.update(t, float(np.linalg.norm(estimate.pos - self.target)), estimate.vel,
+                                    out.command.rates)
         if verdict is Verdict.SOFTENED:
             log.warning("limit cycle in the hold (RMS commanded rates %.1f rad/s): look-ahead "
                         "horizon lengthened to %.0f ms", self.guard.rms, self.guard.horizon * 1000)

@@ -7,14 +7,21 @@ loop) flown with lags of 77 ms (rate loop plus motors, the wrong recipe), measur
 flight lasts. A circling vehicle is one motor failure or gust away from a crash, and it never
 arrives. ``skylap identify`` measures the lags; the guard is for when nobody did.
 
-The guard watches the commanded body rates while the vehicle stays near its target and slow (an
-arrival passes through with more speed than a hold's cycle has). When their
-RMS over ``window`` exceeds ``rates_rms`` (the default airframe holds at about 0.2 rad/s) it
+The guard watches the commanded body rates while the vehicle stays near its target without
+getting anywhere: over the ``window`` its mean velocity is less than ``progress`` times its RMS
+speed (a cycle goes back and forth; an arrival, even a slow one with busy rates, goes one way).
+When the rates' RMS over the window exceeds ``rates_rms`` (the default airframe holds at about
+0.2 rad/s) it
 *softens* the law: it lengthens the look-ahead horizon over which the thrust axis is turned, by
 ``soften`` each time, up to ``horizon_max``. That lowers the attitude loop's gain (about
 1 / horizon), which is what the underdamped airframe needs; on the micro profile an 80 ms
 horizon cycles and 120 ms holds at 0.15 rad/s. If it still cycles at ``horizon_max`` it gives
 up, and the core commands its failsafe, so the session hands the vehicle back.
+
+An earlier guard told an arrival from a cycle by speed (below 0.6 m/s: the micro cycle peaks at
+about 0.4). Over UDP the default law on the ``heavy`` profile, planning with that airframe's
+thrust range, cycled at 0.58 m/s RMS and 4.7 rad/s RMS after a 4 m climb, mostly above that
+speed, and the guard never saw it in 35 s.
 """
 
 from __future__ import annotations
@@ -32,12 +39,12 @@ class GuardSettings:
     rates_rms: float = 2.0  #: [rad/s] RMS commanded rates over ``window`` taken for a limit cycle
     window: float = 1.0  #: [s]
     radius: float = 0.5  #: [m] the vehicle must stay this near its target for the whole window ...
-    speed: float = 0.6  #: [m/s] ... and this slow (the micro cycle peaks at about 0.4)
+    progress: float = 0.5  #: ... and its mean velocity below this times its RMS speed there
     soften: float = 1.5  #: horizon factor per detection
     horizon_max: float = 0.24  #: [s]
 
     def __post_init__(self) -> None:
-        for name in ("rates_rms", "window", "radius", "speed", "horizon_max"):
+        for name in ("rates_rms", "window", "radius", "progress", "horizon_max"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"guard {name} must be a finite number > 0, got {value}")
@@ -54,27 +61,39 @@ class LimitCycleGuard:
     def __init__(self, settings: GuardSettings, horizon: float):
         self.settings = settings
         self.horizon = horizon  #: the look-ahead horizon [s] the law is to use now
-        self._ticks: deque[tuple[float, float]] = deque()  #: (time, |rates|^2) while near
-        self._sum = 0.0  #: of the squares in ``_ticks``
+        self._ticks: deque[tuple[float, float, np.ndarray]] = deque()  #: (time, |rates|^2, velocity) while near
+        self._sum = 0.0  #: of the rates' squares in ``_ticks``
+        self._velocity = np.zeros(3)  #: sum of the velocities in ``_ticks``
+        self._speed_squares = 0.0  #: sum of their squares
         self.rms = 0.0  #: RMS commanded rates [rad/s] over the window, as of the last update
 
-    def update(self, t: float, distance: float, speed: float, rates: np.ndarray) -> Verdict | None:
-        """One tick's command ``rates`` at ``distance`` [m] from the target and ``speed``
+    def update(self, t: float, distance: float, velocity: np.ndarray, rates: np.ndarray) -> Verdict | None:
+        """One tick's command ``rates`` at ``distance`` [m] from the target and ``velocity``
         [m/s]: None while no limit cycle is seen; SOFTENED when the horizon was lengthened (a
         new window starts); GAVE_UP, on every tick of a limit cycle, once the horizon is at its
         maximum. The RMS that decided is :attr:`rms`."""
         s = self.settings
-        if distance > s.radius or speed > s.speed:
+        if distance > s.radius:
             self.restart()
             return None
+        velocity = np.asarray(velocity, dtype=float)
         square = float(np.dot(rates, rates))
-        self._ticks.append((t, square))
+        self._ticks.append((t, square, velocity))
         self._sum += square
+        self._velocity += velocity
+        self._speed_squares += float(velocity @ velocity)
         while self._ticks[0][0] < t - s.window:
-            self._sum -= self._ticks.popleft()[1]
-        self.rms = math.sqrt(max(self._sum, 0.0) / len(self._ticks))
+            _, old_square, old_velocity = self._ticks.popleft()
+            self._sum -= old_square
+            self._velocity -= old_velocity
+            self._speed_squares -= float(old_velocity @ old_velocity)
+        n = len(self._ticks)
+        self.rms = math.sqrt(max(self._sum, 0.0) / n)
         if t - self._ticks[0][0] < 0.9 * s.window or self.rms <= s.rates_rms:
             return None  # not a full window yet, or calm
+        mean_speed = float(np.linalg.norm(self._velocity)) / n
+        if mean_speed >= s.progress * math.sqrt(max(self._speed_squares, 0.0) / n):
+            return None  # getting somewhere: an arrival
         if self.horizon < s.horizon_max:
             self.horizon = min(self.horizon * s.soften, s.horizon_max)
             self.restart()
@@ -86,3 +105,5 @@ class LimitCycleGuard:
         so far were a deliberate disturbance (an identification experiment), not the hold's."""
         self._ticks.clear()
         self._sum = 0.0
+        self._velocity = np.zeros(3)
+        self._speed_squares = 0.0

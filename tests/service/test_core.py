@@ -7,6 +7,7 @@ import pytest
 
 from protocol.frames import ned_to_zup
 from service.control.position import heading_of
+from service.control.guard import GuardSettings
 from service.core import CoreConfig, CoreMode, Estimate, FailsafeReason, FlightCore, Geofence, GeofenceError
 from service.planning.decoupling import VehicleLimits
 from service.planning.generator import Generator
@@ -48,8 +49,10 @@ def test_goto_from_hover_arrives_fast_and_holds_without_a_limit_cycle(seed, rate
 
 def test_the_plain_replanning_law_never_settles():
     """The issue's observation, reproduced: the plan's inputs at t = 0+ (no projection, no
-    look-ahead, no terminal controller) never settle under this SITL's latency and lags."""
-    naive = CoreConfig(latency=0.0, rate_lag=0.0, thrust_lag=0.0, horizon=0.01, capture_radius=1e-9, capture_speed=1e-9)
+    look-ahead, no terminal controller) never settle under this SITL's latency and lags. (The
+    limit-cycle guard, which now sees this cycle too, is off: this is the law alone.)"""
+    naive = CoreConfig(latency=0.0, rate_lag=0.0, thrust_lag=0.0, horizon=0.01, capture_radius=1e-9, capture_speed=1e-9,
+                       guard=GuardSettings(rates_rms=1e9))
     _, a, err, speed, arrival = _goto(0, config=naive, duration=6.0)
     late = a["t"] > 3.0
     assert arrival == np.inf and speed[late].max() > 0.5

@@ -19,22 +19,36 @@ from sitl.vehicle import SimVehicle, VehicleConfig
 TARGET_NED = np.array([3.0, 0.0, -6.0])
 
 
-def _oscillating(guard, start, seconds, distance=0.1, amplitude=5.0, speed=0.2):
+def _oscillating(guard, start, seconds, distance=0.1, amplitude=5.0, cycle_speed=0.2, drift=0.0):
+    """5 Hz rates of ``amplitude`` with a velocity of ``cycle_speed`` back and forth plus a steady
+    ``drift`` [m/s] (an arrival's)."""
     verdicts = []
     for k in range(int(seconds * 100)):
         t = start + k * 0.01
-        verdicts.append(guard.update(t, distance, speed, np.array([amplitude * math.sin(2 * math.pi * 5 * t), 0, 0])))
+        phase = math.sin(2 * math.pi * 5 * t)
+        velocity = np.array([drift + cycle_speed * math.cos(2 * math.pi * 5 * t), 0.0, 0.0])
+        verdicts.append(guard.update(t, distance, velocity, np.array([amplitude * phase, 0, 0])))
     return [v for v in verdicts if v is not None]
 
 
-def test_the_guard_softens_then_gives_up_and_ignores_what_is_far_or_calm():
-    guard = LimitCycleGuard(GuardSettings(), horizon=0.08)
-    assert _oscillating(guard, 0.0, 3.0, distance=2.0) == []  # far from the target: manoeuvring
-    assert _oscillating(guard, 0.0, 3.0, speed=1.0) == []  # fast: arriving
-    assert _oscillating(guard, 3.0, 3.0, amplitude=0.5) == []  # near, calm: a good hold
-    verdicts = _oscillating(guard, 6.0, 4.0)
-    assert verdicts[:3] == [Verdict.SOFTENED] * 3 and guard.horizon == pytest.approx(0.24)
+def test_the_guard_softens_then_gives_up_and_ignores_what_is_far_calm_or_arriving():
+    def guard():
+        return LimitCycleGuard(GuardSettings(), horizon=0.08)
+
+    assert _oscillating(guard(), 0.0, 3.0, distance=2.0) == []  # far from the target: manoeuvring
+    assert _oscillating(guard(), 0.0, 3.0, drift=0.3) == []  # busy rates, going one way: arriving
+    assert _oscillating(guard(), 0.0, 3.0, amplitude=0.5) == []  # near, calm: a good hold
+    cycling = guard()
+    verdicts = _oscillating(cycling, 6.0, 4.0)
+    assert verdicts[:3] == [Verdict.SOFTENED] * 3 and cycling.horizon == pytest.approx(0.24)
     assert set(verdicts[3:]) == {Verdict.GAVE_UP}
+
+
+def test_a_fast_cycle_is_caught_too():
+    """The heavy profile's cycle over UDP ran at 0.58 m/s RMS; the guard that took speeds above
+    0.6 m/s for an arrival never saw it."""
+    guard = LimitCycleGuard(GuardSettings(), horizon=0.08)
+    assert _oscillating(guard, 0.0, 1.5, cycle_speed=1.2)[:1] == [Verdict.SOFTENED]
 
 
 def _fly(profile_name, seed=0, duration=10.0, **core_settings):
