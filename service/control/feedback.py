@@ -35,11 +35,11 @@ def project(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: 
     """The projection of :meth:`service.core.FlightCore._project`: ``history`` rows are (send
     time, wx, wy, wz, thrust), ascending; a command's rates act from its send time + ``rate_lag``
     and its thrust from its send time + ``thrust_lag``, each until the next command's do. Exact
-    rotation per step, the thrust direction and the drag taken at each step's midpoint. Returns the position,
-    velocity and attitude at ``end``, the attitude at ``checkpoint`` (clipped into [start, end])
-    and the thrust in force at ``end`` (the earliest command's while none is yet). Until both
-    paths have a command in force the vehicle is taken to be at rest. ``drag`` is
-    :func:`drag_acceleration`'s (rotor, body) coefficients."""
+    rotation per step, the thrust direction and the drag (:func:`drag_acceleration`, ``drag`` its
+    rotor and body coefficients) taken at each step's midpoint. Returns the position, velocity
+    and attitude at ``end``, the attitude at ``checkpoint`` (clipped into [start, end]) and the
+    thrust in force at ``end`` (the earliest command's while none is yet). Until both paths have a
+    command in force the vehicle is taken to be at rest."""
     n = history.shape[0]
     kr = np.searchsorted(history[:, 0], start - rate_lag, side="right") - 1  # rates in force
     kt = np.searchsorted(history[:, 0], start - thrust_lag, side="right") - 1  # thrust in force
@@ -63,7 +63,8 @@ def project(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: 
                 axis = (R @ half)[:, 2]  # at the step's midpoint
                 acc = axis * thrust
                 acc[2] -= g
-                acc = acc - drag_acceleration(vel + 0.5 * h * (acc - drag_acceleration(vel, axis, drag)), axis, drag)
+                midpoint_vel = vel + 0.5 * h * (acc - drag_acceleration(vel, axis, drag))
+                acc = acc - drag_acceleration(midpoint_vel, axis, drag)
                 pos = pos + vel * h + 0.5 * acc * h * h
                 vel = vel + acc * h
                 R = R @ full
