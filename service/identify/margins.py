@@ -104,9 +104,10 @@ def shortest_horizon(latency: float, rate_lag: float) -> float:
 
     The projection is a Smith predictor, exact on the margins' model, so :func:`margins` credits
     it fully; on a vehicle the model misses, a loop faster than its delay is what breaks. On the
-    ``heavy`` profile (D = 91 ms) the 80 ms horizon has 33 dB by :func:`margins`, yet a 2 m climb
-    wobbled at 5 rad/s RMS and never arrived; 120 ms (this bound, 116 ms, rounded up) arrived at
-    0.94x the first plan, from 4 m at 0.93x."""
+    ``heavy`` profile (D = 91 ms) the 80 ms horizon has 33 dB by :func:`margins`, yet a 4 m climb
+    took 2.7x its first plan and held at 0.10 m/s RMS (and before the generator's tie-break of
+    equal durations, a 2 m climb wobbled at 5 rad/s RMS and never arrived); 120 ms (this bound,
+    116 ms, rounded up) arrived at 0.93-0.94x from both."""
     return 4 * (latency + rate_lag) / math.pi
 
 

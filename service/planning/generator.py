@@ -145,7 +145,14 @@ def _lower_bounds(a_max, g, grid, jerk_per_z, rel, vel, acc):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best):
-    """Nested bisections of Sec. 6.1; ``best`` = [duration, alpha_x, alpha_z] is updated in place.
+    """Nested bisections of Sec. 6.1; ``best`` = [duration, alpha_x, alpha_z, horizontal] is
+    updated in place, horizontal being t_f,x + t_f,y of the best.
+
+    Among parameters of the same duration t_f, the one whose horizontal plans take longest wins:
+    the closest to the synchronised maneuver of Sec. 6.1. When the vertical axis alone sets t_f
+    (a climb braking on its lower bound, which alpha_z does not move), every alpha_z above some
+    value gives the same t_f, and the first one tried left the horizontal plans for millimetre
+    errors short bang-bang ones with up to 1.3 m/s^2 of acceleration bound.
 
     Returns the number of evaluated parameter sets.
     """
@@ -168,8 +175,8 @@ def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best):
             evals += 1
             tx, ty, tz = tf[0], tf[1], tf[2]
             t = max(tx, ty, tz)
-            if t < best[0]:
-                best[0], best[1], best[2] = t, ax, az
+            if t < best[0] or (t == best[0] and tx + ty > best[3]):
+                best[0], best[1], best[2], best[3] = t, ax, az, tx + ty
             if tx > ty:
                 x_lo = ax
             else:
@@ -318,7 +325,7 @@ class Generator:
                 continue
             z = float(grid[idx])
             jerks = np.full(3, jerk_per_z[idx])
-            slot = np.array([math.inf, 0.5, 0.5])
+            slot = np.array([math.inf, 0.5, 0.5, 0.0])
             evals += _optimize_alpha(lim.a_max, lim.g, z, rel, vel, acc, jerks, s.eps, slot)
             if slot[0] < best.duration:
                 best = _Candidate(best.frame_yaw, DecouplingParams(float(slot[1]), float(slot[2]), z),
@@ -339,7 +346,7 @@ class Generator:
                 break
             k = 0.5 * (k_ok + k_bad)
             jerks = np.full(3, self._base_jerk(best.params.zdd_min) * k)
-            slot = np.array([math.inf, best.params.alpha_x, best.params.alpha_z])
+            slot = np.array([math.inf, best.params.alpha_x, best.params.alpha_z, 0.0])
             if s.optimize == "none":
                 slot[0] = self._evaluate(frame, best.params, jerks)
                 evals += 1
@@ -391,7 +398,7 @@ def _batch(a_max, g, rel, vel, acc, alpha_x, alpha_z, zdd_min, jerk, optimize, e
     for i in range(rel.shape[0]):
         ax, az = alpha_x, alpha_z
         if optimize:
-            slot = np.array([np.inf, alpha_x, alpha_z])
+            slot = np.array([np.inf, alpha_x, alpha_z, 0.0])
             _optimize_alpha(a_max, g, zdd_min, rel[i], vel[i], acc[i], jerks, eps, slot)
             ax, az = slot[1], slot[2]
         code = _durations(a_max, g, ax, az, zdd_min, rel[i], vel[i], acc[i], jerks, table, dur, jrk, tf)

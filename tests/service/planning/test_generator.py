@@ -76,6 +76,23 @@ def test_optimisation_beats_fixed_parameters():
     assert full.duration < fixed.duration
 
 
+def test_when_the_vertical_axis_alone_sets_the_duration_the_horizontal_plans_are_the_gentlest():
+    """A climb braking at 2.66 m/s, 1 m below its target, millimetres off horizontally (the heavy
+    airframe's planner limits): every alpha_z above some value gives the same t_f. The first one
+    the bisections tried left x and y bang-bang plans of 0.2 s with bounds of 0.73 and 1.26 m/s^2,
+    whose tilts at the braking's low thrust made the vehicle overshoot; the search keeps the one
+    with the slowest horizontal plans, at the same t_f and no extra evaluation."""
+    generator = Generator(VehicleLimits(a_min=1.6, a_max=22.08, omega_xy_max=8.0, omega_z_max=3.0))
+    state = InitialState(np.array([0.004, -0.005, -1.01]), np.array([0.015, -0.015, 2.66]),
+                         np.array([-0.294, 0.111, -0.46]))
+    plan = generator.plan(state, np.zeros(3), deadline_s=None, max_evaluations=None)
+    tx, ty, tz = plan.durations.sum(axis=1)
+    assert tz == pytest.approx(0.758, abs=0.002) and plan.evaluations == 21
+    steady = plan.bounds[:2, 4]
+    assert max(steady) < 0.5 and min(tx, ty) > 0.25, (steady, tx, ty)
+    assert verify(plan).feasible
+
+
 def test_violated_initial_attitude_is_recovered_by_lowering_zdd_min():
     # z'' = -6 is below the default fixed zdd_min (a_min - g) / 2 = -4.4: condition (35) fails.
     state = InitialState(np.zeros(3), np.zeros(3), np.array([3.0, 0.0, -6.0]))
