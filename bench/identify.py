@@ -21,7 +21,7 @@ from service.core import CoreConfig, FlightCore
 from service.fasttime import fly_goto
 from service.identify.excitation import fly_in_fast_time
 from service.identify.fit import identify
-from service.identify.margins import derive, margins
+from service.identify.margins import Settings, derive, margins
 from service.planning.decoupling import VehicleLimits
 from sitl.airframes import PROFILES, true_parameters
 from sitl.vehicle import SimVehicle, VehicleConfig
@@ -37,9 +37,13 @@ def vehicle_config(profile: str, seed: int) -> VehicleConfig:
     return PROFILES[profile].apply(base)
 
 
-def core_config(profile: str, **settings) -> CoreConfig:
+def core_config(profile: str, derived: Settings | None = None, **settings) -> CoreConfig:
+    """The planner limits with the default margins for ``profile``; ``derived``'s tables on top."""
     a_min, a_max = PROFILES[profile].planner_thrust()
     limits = VehicleLimits(a_min=a_min, a_max=a_max, omega_xy_max=8.0, omega_z_max=3.0)
+    if derived is not None:
+        tables = derived.tables()
+        limits, settings = dataclasses.replace(limits, **tables["limits"]), {**tables["core"], **settings}
     return CoreConfig(limits=limits, plan_deadline=None, **settings)
 
 
@@ -65,9 +69,9 @@ def main() -> None:
             drag = [(ident.rotor_drag.value * v + ident.body_drag.value * v * v)
                     / (true["rotor_drag"] * v + true["body_drag"] * v * v) - 1 for v in (1.0, 2.0)]
             errors += f" drag at 1 and 2 m/s {100 * drag[0]:+5.1f} {100 * drag[1]:+5.1f}"
-            settings = derive(ident, gain)
+            settings = derive(ident, gain, core_config(profile).limits.omega_xy_max)
             flights = {}
-            for name, cfg in (("identified", core_config(profile, **settings.tables()["core"])),
+            for name, cfg in (("identified", core_config(profile, settings)),
                               ("default", core_config(profile))):
                 for move, target in MOVES.items():
                     core = FlightCore(cfg)
@@ -79,7 +83,8 @@ def main() -> None:
             print(f"{profile:8s} seed {seed}: {errors} ({seconds:.1f} s)")
             print(f"    settings latency {settings.latency * 1000:.1f} ms, rate_lag {settings.rate_lag * 1000:.1f}, "
                   f"thrust_lag {settings.thrust_lag * 1000:.1f}, horizon {settings.horizon * 1000:.0f}, "
-                  f"drag {settings.rotor_drag:.3f} 1/s, {settings.body_drag:.3f} 1/m; "
+                  f"drag {settings.rotor_drag:.3f} 1/s, {settings.body_drag:.3f} 1/m, "
+                  f"omega_xy_max {settings.omega_xy_max:.1f}; "
                   f"GM identified {settings.margins.gain_db:.1f} dB, default {default_margin.gain_db:.1f} dB")
             for (name, move), (f, horizon) in flights.items():
                 arrival = f"{f.arrival_ratio:.2f}" if math.isfinite(f.arrival) else "never"

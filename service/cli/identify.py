@@ -62,7 +62,7 @@ def run(args) -> int:
     started = time.monotonic()
     ident = identify(excitation.recording)
     gain = config.attitude_gains[0] if config.setpoint == "attitude" else 0.0
-    derived = derive(ident, gain)
+    derived = derive(ident, gain, config.core.limits.omega_xy_max)
     core = config.core
     default = margins(ident.rate_loop, core.latency, core.rate_lag, core.horizon, gain)
     for line in describe(ident, derived, default):

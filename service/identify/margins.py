@@ -34,6 +34,7 @@ from .fit import Identification, RateLoop
 FREQUENCIES = np.logspace(-1, 3.5, 20000)  #: [rad/s]
 HORIZONS = np.round(np.arange(0.08, 0.2401, 0.01), 3)  #: candidates, from the default up to the guard's maximum
 MIN_GAIN_MARGIN_DB = 6.0
+TURN_PER_DELAY = 0.4  #: [rad] (:func:`planned_rate_limit`)
 MIN_MODULUS_MARGIN = 0.5
 
 
@@ -88,13 +89,15 @@ class Settings:
     thrust_at_full: float
     rotor_drag: float
     body_drag: float
+    omega_xy_max: float  #: [rad/s] the planner's body-rate limit (``[limits]``)
     margins: Margins
 
     def tables(self) -> dict[str, dict]:
         return {"service": {"thrust_at_full": round(float(self.thrust_at_full), 3)},
                 "core": {"latency": round(float(self.latency), 4), "rate_lag": round(float(self.rate_lag), 4),
                          "thrust_lag": round(float(self.thrust_lag), 4), "horizon": float(self.horizon),
-                         "rotor_drag": round(float(self.rotor_drag), 4), "body_drag": round(float(self.body_drag), 4)}}
+                         "rotor_drag": round(float(self.rotor_drag), 4), "body_drag": round(float(self.body_drag), 4)},
+                "limits": {"omega_xy_max": round(float(self.omega_xy_max), 2)}}
 
 
 def shortest_horizon(latency: float, rate_lag: float) -> float:
@@ -111,12 +114,26 @@ def shortest_horizon(latency: float, rate_lag: float) -> float:
     return 4 * (latency + rate_lag) / math.pi
 
 
-def derive(ident: Identification, attitude_gain: float = 0.0) -> Settings:
+def planned_rate_limit(latency: float, rate_lag: float) -> float:
+    """The body rate [rad/s] to plan with: the vehicle turns through at most ``TURN_PER_DELAY``
+    at the planned rate before the loop, D = latency + rate_lag later, can act on what it did.
+
+    The plans' jerk bound is proportional to their rate limit (Paper II, Eq. (30)), and a
+    time-optimal plan brakes at that jerk to its very end. On ``heavy`` (D = 91 ms) with 8 rad/s
+    the braking tilt outlasted the stop by 50-100 ms: the vehicle reversed at 0.1 m/s and swung
+    through the target, 0.050-0.065 m/s RMS over the 3 s after the arrival; with this bound,
+    4.4 rad/s, 0.031-0.044 and an arrival at 1.05-1.06x the (longer) first plan instead of
+    1.09-1.12x. 0.4 rad is 8 rad/s over the default airframe's 50 ms, where the defaults hold."""
+    return TURN_PER_DELAY / (latency + rate_lag)
+
+
+def derive(ident: Identification, attitude_gain: float = 0.0, omega_xy_max: float = math.inf) -> Settings:
     """The law's settings for the identified vehicle: the measured delay as ``latency``, each
     path's equivalent delay as its lag, and the shortest horizon from the default and from
     :func:`shortest_horizon` up whose margins hold (``MIN_GAIN_MARGIN_DB``,
     ``MIN_MODULUS_MARGIN``); the longest if none does. The measured drag is what the projection
-    accounts for."""
+    accounts for. The planner's rate limit is the configured ``omega_xy_max``, lowered to
+    :func:`planned_rate_limit` if that is less."""
     loop = ident.rate_loop
     latency, rate_lag = ident.delay.value, loop.time_constant
     floor = shortest_horizon(latency, rate_lag)
@@ -125,4 +142,5 @@ def derive(ident: Identification, attitude_gain: float = 0.0) -> Settings:
         if found.holds():
             break
     return Settings(latency, rate_lag, ident.motor_tau.value, float(horizon),
-                    ident.thrust_at_full.value, ident.rotor_drag.value, ident.body_drag.value, found)
+                    ident.thrust_at_full.value, ident.rotor_drag.value, ident.body_drag.value,
+                    min(omega_xy_max, planned_rate_limit(latency, rate_lag)), found)

@@ -57,7 +57,7 @@ def describe(ident: Identification, settings: Settings, default_margins: Margins
         f"settings: latency {settings.latency * ms:.1f} ms, rate_lag {settings.rate_lag * ms:.1f} ms, "
         f"thrust_lag {settings.thrust_lag * ms:.1f} ms, horizon {settings.horizon * ms:.0f} ms, "
         f"thrust_at_full {settings.thrust_at_full:.2f}, drag {settings.rotor_drag:.3f} 1/s and "
-        f"{settings.body_drag:.3f} 1/m",
+        f"{settings.body_drag:.3f} 1/m, planned body rates up to {settings.omega_xy_max:.1f} rad/s",
         f"attitude loop on the identified model: {settings.margins} (identified settings)",
         f"                                       {default_margins} (default settings)",
     ]

@@ -9,14 +9,15 @@ import tomllib
 import numpy as np
 import pytest
 
+from protocol.frames import ned_to_zup
 from service.cli import main
 from service.config import service_config
 from service.control.setpoint import SetpointSettings
 from service.core import CoreConfig, FlightCore
-from service.fasttime import fly_goto
+from service.fasttime import fly, fly_goto
 from service.identify.excitation import ExcitationSettings, Excitation, fly_in_fast_time
 from service.identify.fit import RateLoop, identify
-from service.identify.margins import MIN_GAIN_MARGIN_DB, derive, margins, shortest_horizon
+from service.identify.margins import MIN_GAIN_MARGIN_DB, derive, margins, planned_rate_limit, shortest_horizon
 from service.planning.decoupling import VehicleLimits
 from sitl.airframes import PROFILES, true_parameters
 from sitl.vehicle import SimVehicle, VehicleConfig
@@ -24,6 +25,7 @@ from sitl.vehicle import SimVehicle, VehicleConfig
 TARGET_NED = (3.0, 0.0, -6.0)
 WELL_IDENTIFIED = ("delay", "natural_freq", "damping", "thrust_at_full", "motor_tau")
 GAIN = SetpointSettings().gains[0]  #: the attitude loop's gain the default setpoints fly with
+OMEGA_XY_MAX = 8.0  #: [rad/s] the planner's rate limit before the identification
 
 
 def _vehicle_config(profile, seed, **plant):
@@ -32,9 +34,13 @@ def _vehicle_config(profile, seed, **plant):
     return PROFILES[profile].apply(base)
 
 
-def _core_config(profile, **settings):
+def _core_config(profile, derived=None, **settings):
+    """The planner limits with the default margins for ``profile``; ``derived``'s tables on top."""
     a_min, a_max = PROFILES[profile].planner_thrust()
-    limits = VehicleLimits(a_min=a_min, a_max=a_max, omega_xy_max=8.0, omega_z_max=3.0)
+    limits = VehicleLimits(a_min=a_min, a_max=a_max, omega_xy_max=OMEGA_XY_MAX, omega_z_max=3.0)
+    if derived is not None:
+        tables = derived.tables()
+        limits, settings = dataclasses.replace(limits, **tables["limits"]), {**tables["core"], **settings}
     return CoreConfig(limits=limits, plan_deadline=None, **settings)
 
 
@@ -57,9 +63,9 @@ def test_identified_within_15_percent_and_the_derived_settings_arrive_and_hold(p
     vc, ident = _identify(profile, seed)
     errors = _relative_errors(ident, vc, WELL_IDENTIFIED)
     assert max(abs(e) for e in errors.values()) < 0.15, errors
-    settings = derive(ident, GAIN)
+    settings = derive(ident, GAIN, OMEGA_XY_MAX)
     assert settings.margins.gain_db >= MIN_GAIN_MARGIN_DB
-    core = FlightCore(_core_config(profile, **settings.tables()["core"]))
+    core = FlightCore(_core_config(profile, settings))
     f = fly_goto(core, SimVehicle.hovering(vc, (0, 0, -5)), TARGET_NED, thrust_at_full=settings.thrust_at_full)
     assert f.rms_speed < 0.05 and f.rms_rates < 1.5 and f.max_error < 0.1, f
     assert f.arrival_ratio <= 1.25, f
@@ -69,11 +75,29 @@ def test_the_derived_horizon_is_no_faster_than_the_delay_allows_and_a_climb_hold
     """The heavy airframe's margins hold at 80 ms, yet a 2 m climb with it wobbled at 5 rad/s and
     never arrived; the horizon keeps 45 deg of phase margin without the projection's help."""
     vc, ident = _identify("heavy", 0)
-    settings = derive(ident, GAIN)
+    settings = derive(ident, GAIN, OMEGA_XY_MAX)
     assert settings.horizon >= shortest_horizon(settings.latency, settings.rate_lag) > 0.08
-    core = FlightCore(_core_config("heavy", **settings.tables()["core"]))
+    core = FlightCore(_core_config("heavy", settings))
     f = fly_goto(core, SimVehicle.hovering(vc, (0, 0, -5)), (0.0, 0.0, -7.0), thrust_at_full=settings.thrust_at_full)
     assert f.arrival_ratio <= 1.25 and f.rms_speed < 0.05 and f.rms_rates < 1.5, f
+
+
+def test_on_heavy_the_planned_rates_follow_the_delay_and_the_hold_settles_from_the_arrival():
+    """At 8 rad/s the plans' final braking outlasted the stop on heavy (D = 91 ms): over the 3 s
+    after the arrival, 0.058 m/s RMS on this seed; planned at 0.4 rad / D, within 0.05."""
+    vc, ident = _identify("heavy", 1)
+    settings = derive(ident, GAIN, OMEGA_XY_MAX)
+    assert settings.omega_xy_max == pytest.approx(planned_rate_limit(settings.latency, settings.rate_lag))
+    assert settings.omega_xy_max < 5.0
+    target = np.array([3.0, 0.0, -5.0])
+    core = FlightCore(_core_config("heavy", settings))
+    core.set_target(ned_to_zup(target))
+    log = fly(core, SimVehicle.hovering(vc, (0, 0, -4)), 6.0, thrust_at_full=settings.thrust_at_full).arrays()
+    error = np.linalg.norm(log["pos_ned"] - target, axis=1)
+    speed = np.linalg.norm(log["vel_ned"], axis=1)
+    arrived = log["t"][np.flatnonzero((error < 0.1) & (speed < 0.1))[0]]
+    after = (log["t"] >= arrived) & (log["t"] < arrived + 3.0)
+    assert np.sqrt(np.mean(speed[after] ** 2)) < 0.05 and error[after].max() < 0.1
 
 
 @pytest.mark.parametrize("seed", [0, 1])
