@@ -34,8 +34,8 @@ from .fit import Identification, RateLoop
 FREQUENCIES = np.logspace(-1, 3.5, 20000)  #: [rad/s]
 HORIZONS = np.round(np.arange(0.08, 0.2401, 0.01), 3)  #: candidates, from the default up to the guard's maximum
 MIN_GAIN_MARGIN_DB = 6.0
-TURN_PER_DELAY = 0.4  #: [rad] (:func:`planned_rate_limit`)
 MIN_MODULUS_MARGIN = 0.5
+TURN_PER_DELAY = 0.4  #: [rad] (:func:`planned_rate_limit`)
 
 
 @dataclass(frozen=True)
@@ -122,7 +122,7 @@ def planned_rate_limit(latency: float, rate_lag: float) -> float:
     time-optimal plan brakes at that jerk to its very end. On ``heavy`` (D = 91 ms) with 8 rad/s
     the braking tilt outlasted the stop by 50-100 ms: the vehicle reversed at 0.1 m/s and swung
     through the target, 0.050-0.065 m/s RMS over the 3 s after the arrival; with this bound,
-    4.4 rad/s, 0.031-0.044 and an arrival at 1.05-1.06x the (longer) first plan instead of
+    4.4 rad/s, 0.032-0.045 and an arrival at 1.05-1.06x the (longer) first plan instead of
     1.09-1.12x. 0.4 rad is 8 rad/s over the default airframe's 50 ms, where the defaults hold."""
     return TURN_PER_DELAY / (latency + rate_lag)
 
