@@ -2,6 +2,7 @@
 finds against the profile's true ones, the flight with the settings it derives, and the margins."""
 
 import dataclasses
+import functools
 import json
 import math
 import tomllib
@@ -44,7 +45,11 @@ def _core_config(profile, derived=None, **settings):
     return CoreConfig(limits=limits, plan_deadline=None, **settings)
 
 
-def _identify(profile, seed, belief=None, **plant):
+@functools.lru_cache(maxsize=None)
+def _identify(profile, seed, belief=None, gust_std=None):
+    """The fast-time identification flight and its fit (deterministic for its arguments, so the
+    tests that look at the same flight share it within a worker)."""
+    plant = {} if gust_std is None else {"gust_std": gust_std}
     vc = _vehicle_config(profile, seed, **plant)
     flight = fly_in_fast_time(FlightCore(_core_config(profile)), SimVehicle.hovering(vc, (0, 0, -5)),
                               belief or vc.thrust_at_full)
