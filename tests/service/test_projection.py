@@ -22,6 +22,7 @@ def _reference(pos, vel, R, start, end, history, rate_lag, thrust_lag, drag, dt=
     u - rate_lag act, and the thrust of the one sent last at or before u - thrust_lag; rotor
     drag drag[0] across the thrust axis, body drag drag[1] quadratic in the speed."""
     pos, vel, R = pos.copy(), vel.copy(), R.copy()
+    step = {}  # exp(hat(w) dt) per command's rates
     for u in np.arange(start, end, dt):
         rates_from = history[history[:, 0] <= u + dt / 2 - rate_lag]
         thrust_from = history[history[:, 0] <= u + dt / 2 - thrust_lag]
@@ -31,7 +32,10 @@ def _reference(pos, vel, R, start, end, history, rate_lag, thrust_lag, drag, dt=
             acc = (b3 * thrust - np.array([0, 0, G]) - drag[0] * (vel - (vel @ b3) * b3)
                    - drag[1] * np.linalg.norm(vel) * vel)
             pos, vel = pos + vel * dt + 0.5 * acc * dt * dt, vel + acc * dt
-            R = R @ expm(_skew(w) * dt)
+            key = tuple(w)
+            if key not in step:
+                step[key] = expm(_skew(w) * dt)
+            R = R @ step[key]
     return pos, vel, R
 
 
