@@ -136,8 +136,8 @@ def derive(ident: Identification, attitude_gain: float = 0.0, omega_xy_max: floa
     :func:`planned_rate_limit` if that is less."""
     loop = ident.rate_loop
     latency, rate_lag = ident.delay.value, loop.time_constant
-    floor = shortest_horizon(latency, rate_lag)
-    for horizon in HORIZONS[HORIZONS >= floor - 1e-9] if floor <= HORIZONS[-1] else HORIZONS[-1:]:
+    floor = min(shortest_horizon(latency, rate_lag), HORIZONS[-1])
+    for horizon in HORIZONS[HORIZONS >= floor - 1e-9]:
         found = margins(loop, latency, rate_lag, float(horizon), attitude_gain)
         if found.holds():
             break

@@ -107,9 +107,10 @@ def test_on_heavy_the_planned_rates_follow_the_delay_and_the_hold_settles_from_t
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_drag_intervals_cover_the_truth_where_the_split_is_uncertain(seed):
-    """On micro the split between linear and quadratic drag is off by 11-12 % on these seeds; the
-    plain least-squares intervals (independent residuals) claimed 5-6 %, the cluster-robust
-    ones are about 25 % wide and cover the truth."""
+    """On micro the split between linear and quadratic drag is poorly determined: on seed 1 the
+    linear drag is 9.4 % off, and the plain least-squares intervals (independent residuals)
+    claimed ±4.8 % (and ±1.9 % on a body drag 3.1 % off); the cluster-robust ones are 25-35 %
+    wide and cover the truth."""
     vc, ident = _identify("micro", seed)
     true = true_parameters(vc)
     for key in ("rotor_drag", "body_drag", "delay", "motor_tau"):
