@@ -72,3 +72,38 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:  # CliError and ConfigError included
         print(f"skylap {args.command}: error: {exc}", file=sys.stderr)
         return 2
+
+
+def entry() -> None:
+    """The ``skylap`` executable: run :func:`main`, then leave without finalising the interpreter.
+
+    zenoh's Rust threads take the GIL whenever they have something for Python (a log record, a
+    callback, a call returning to a Python thread). One that tries while the interpreter
+    finalises is ended by ``pthread_exit``, whose unwinding Rust's frames catch, and the process
+    aborts (SIGABRT, "FATAL: exception not rethrown"; seen at the end of a lap flight whose laps,
+    logs and JSON were all complete). Every command has closed what it must keep (sessions,
+    sockets, logs, learnt coefficients) by the time :func:`main` returns, so what remains is to
+    flush the output streams and exit with ``os._exit``.
+    """
+    import logging
+    import os
+    import traceback
+
+    try:
+        code = main()
+    except SystemExit as exc:  # argparse's --help and usage errors
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        if exc.code is not None and not isinstance(exc.code, int):
+            print(exc.code, file=sys.stderr)
+    except KeyboardInterrupt:
+        code = 130
+    except BaseException:
+        traceback.print_exc()
+        code = 1
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more can be said
+            pass
+    os._exit(code)

@@ -212,3 +212,31 @@ def test_a_failed_ahead_of_time_build_is_said_and_the_plan_made_with_the_jit(tmp
     assert "first run: compiling the planner ahead of time" in out.stderr
     assert "the ahead-of-time build failed" in out.stderr and "planning with numba's JIT" in out.stderr
     assert json.loads(out.stdout)["feasible"] is True
+
+
+ZENOH_BUSY_AT_EXIT = """
+import sys, threading, zenoh
+from service.cli import entry
+config = zenoh.Config()
+config.insert_json5("scouting/multicast/enabled", "false")
+session = zenoh.open(config)
+publisher = session.declare_publisher("skylap/test/busy")
+def publish_forever():
+    while True:
+        publisher.put("x")
+threading.Thread(target=publish_forever, daemon=True).start()
+sys.argv = ["skylap", "plan", "--to", "1,0,0", "--json"]
+entry()
+"""
+
+
+def test_the_executable_exits_cleanly_while_zenoh_is_busy_on_another_thread():
+    """A zenoh call returning to a Python thread during the interpreter's finalisation aborts the
+    process (SIGABRT, "FATAL: exception not rethrown"): this script, ending in ``sys.exit(main())``
+    instead, aborted in 10 of 10 runs with eclipse-zenoh 1.10.2 on Python 3.11. ``entry`` skips the finalisation;
+    the plan's JSON still arrives whole."""
+    for _ in range(3):
+        r = subprocess.run([sys.executable, "-c", ZENOH_BUSY_AT_EXIT], capture_output=True, text=True,
+                           timeout=60)
+        assert r.returncode == 0, r.stderr[-2000:]
+        assert json.loads(r.stdout.strip().splitlines()[-1])["feasible"] is True
