@@ -206,8 +206,8 @@ _BANG = {1: RateArc.POSITIVE, -1: RateArc.NEGATIVE}
 
 
 def read_structure(direct: DirectSolution, vehicle: Vehicle2D) -> Switching:
-    """Rate arcs and thrust switches off the direct solution's grid, switches placed within a
-    grid interval where the input there is a blend of two bounds."""
+    """Rate arcs and thrust switches off the direct solution's grid, each switch placed within
+    its grid interval so that the interval's mean input is kept."""
     lo, hi = vehicle.thrust_bounds
     N = len(direct.rates)
     dt = direct.duration / N
@@ -218,35 +218,48 @@ def read_structure(direct: DirectSolution, vehicle: Vehicle2D) -> Switching:
         if level[k] != level[k - 1]:
             at_high = (high[k - 1] + high[k]) * dt
             switches.append(k * dt - dt + at_high if level[k - 1] else (k + 1) * dt - at_high)
-    kinds = np.where(direct.rates >= BANG_THRESHOLD, 1, np.where(direct.rates <= -BANG_THRESHOLD, -1, 0))
-    runs = []  # [kind, first interval, past-the-end interval]
-    for k, kind in enumerate(kinds):
+    return Switching(*_rate_arcs(direct.rates, dt), bool(level[0]), np.array(switches))
+
+
+def _rate_arcs(rates: np.ndarray, dt: float) -> tuple[tuple[RateArc, ...], np.ndarray]:
+    kinds = np.where(rates >= BANG_THRESHOLD, 1, np.where(rates <= -BANG_THRESHOLD, -1, 0))
+    runs = []  # [kind, rates of the run]
+    for kind, rate in zip(kinds, rates):
         if runs and runs[-1][0] == kind:
-            runs[-1][2] = k + 1
+            runs[-1][1].append(rate)
         else:
-            runs.append([int(kind), k, k + 1])
-    arcs, durations = [], []
-    i = 0
-    while i < len(runs):
-        kind, a, b = runs[i]
-        if kind == 0 and b - a <= 2 and 0 < i < len(runs) - 1 and runs[i - 1][0] == -runs[i + 1][0] != 0:
-            # a blend of two opposite bang arcs: a switch inside it, preserving the turn
-            before = runs[i - 1][0]
-            turn = float(np.sum(direct.rates[a:b])) * dt
-            span = (b - a) * dt
-            first = 0.5 * (span + before * turn)
-            durations[-1] += first
-            arcs.append(_BANG[runs[i + 1][0]])
-            durations.append(span - first + (runs[i + 1][2] - runs[i + 1][1]) * dt)
-            i += 2
+            runs.append([int(kind), [rate]])
+    items = []  # (kind, duration, rates): a bang interval blended into a singular arc split off
+    for kind, rs in runs:
+        if kind or len(rs) < 3:
+            items.append((kind, len(rs) * dt, rs))
             continue
-        if kind:
-            arcs.append(_BANG[kind])
+        lead, trail = rs[0], rs[-1]
+        split_lead = abs(lead) > 0.25 and abs(lead) > 5 * abs(rs[1])
+        split_trail = abs(trail) > 0.25 and abs(trail) > 5 * abs(rs[-2])
+        body = rs[int(split_lead):len(rs) - int(split_trail)]
+        body_duration = (len(body) + (1 - abs(lead)) * split_lead + (1 - abs(trail)) * split_trail) * dt
+        if split_lead:
+            items.append((int(np.sign(lead)), abs(lead) * dt, []))
+        items.append((0, body_duration, body))
+        if split_trail:
+            items.append((int(np.sign(trail)), abs(trail) * dt, []))
+    arcs, durations = [], []
+    for i, (kind, duration, rs) in enumerate(items):
+        if kind == 0 and len(rs) <= 2 and 0 < i < len(items) - 1 and items[i - 1][0] == -items[i + 1][0] != 0:
+            before = items[i - 1][0]  # a blend of two opposite bang arcs: the switch within it
+            first = 0.5 * (duration + before * float(np.sum(rs)) * dt)
+            durations[-1] += first
+            items[i + 1] = (items[i + 1][0], items[i + 1][1] + duration - first, items[i + 1][2])
+            continue
+        arc = _BANG[kind] if kind else RateArc.STEADY if np.max(np.abs(rs)) < STEADY_THRESHOLD \
+            else RateArc.SINGULAR
+        if arcs and arcs[-1] is arc:
+            durations[-1] += duration
         else:
-            arcs.append(RateArc.STEADY if np.max(np.abs(direct.rates[a:b])) < STEADY_THRESHOLD else RateArc.SINGULAR)
-        durations.append((b - a) * dt)
-        i += 1
-    return Switching(tuple(arcs), np.array(durations), bool(level[0]), np.array(switches))
+            arcs.append(arc)
+            durations.append(duration)
+    return tuple(arcs), np.array(durations)
 
 
 def grid_view(direct: DirectSolution, switching: Switching, vehicle: Vehicle2D,
@@ -398,6 +411,11 @@ class Certificate:
     def certified(self) -> bool:
         return not self.failures
 
+    @property
+    def total(self) -> float:
+        """The residuals in units of their tolerances, summed: which of two is closer."""
+        return sum(getattr(self, name) / tol for name, tol in self.TOLERANCE.items())
+
     def as_dict(self) -> dict:
         return {name: getattr(self, name) for name in self.TOLERANCE}
 
@@ -454,15 +472,96 @@ def certify(switching: Switching, c: np.ndarray, start: np.ndarray, end: np.ndar
     A, r = conditions(switching.arcs, prop.view)
     error = vehicle.to_si(prop.final) - vehicle.to_si(end)
     s = sample(switching, c, start, vehicle)
+    rate_law, thrust_law = _violations(s, vehicle)
     singular = np.array([a.singular for a in s.arc])
-    arc_sign = np.array([0.0 if a.singular else a.rate for a in s.arc])
-    lo, hi = vehicle.thrust_bounds
-    high = s.thrust == hi
-    rate_law = np.concatenate([np.maximum(arc_sign[~singular] * s.phi_r[~singular], 0.0),
-                               np.abs(s.phi_r[singular]), [0.0]])
-    thrust_law = np.concatenate([np.maximum(s.phi_t[high], 0.0), np.maximum(-s.phi_t[~high], 0.0), [0.0]])
     over = np.concatenate([np.abs(s.rate[singular]) - 1.0, [0.0]])
     return Certificate(float(np.hypot(error[0], error[2])), float(np.hypot(error[1], error[3])),
                        float(abs(error[4])), float(np.max(np.abs(A @ c - r))) if len(r) else 0.0,
                        float(np.max(np.abs(s.hamiltonian))), float(np.max(rate_law)),
                        float(np.max(thrust_law)), float(max(np.max(over), 0.0)))
+
+
+def _violations(s: Samples, vehicle: Vehicle2D) -> tuple[np.ndarray, np.ndarray]:
+    """At every sample, how far the inputs break Eq. (24) and Eq. (30) (0 where they obey)."""
+    singular = np.array([a.singular for a in s.arc])
+    arc_sign = np.array([0.0 if a.singular else a.rate for a in s.arc])
+    rate_law = np.where(singular, np.abs(s.phi_r), np.maximum(arc_sign * s.phi_r, 0.0))
+    high = s.thrust == vehicle.thrust_bounds[1]
+    thrust_law = np.where(high, np.maximum(s.phi_t, 0.0), np.maximum(-s.phi_t, 0.0))
+    return rate_law, thrust_law
+
+
+# -- structure repair ----------------------------------------------------------------------------
+
+SEED = 1e-3  #: the non-dimensional length of an arc or thrust pulse inserted by a repair
+
+
+def repairs(switching: Switching, c: np.ndarray, start: np.ndarray, vehicle: Vehicle2D) -> list[Switching]:
+    """Structures to try when a refined maneuver breaks a switching law: where Phi_R or Phi_T
+    has the wrong sign, the input there should be the other bound (or, for the rate, singular),
+    so a short pulse of it is inserted at each stretch of violation, for the refinement to grow
+    or collapse (Paper I Sec. 4: too many switches are harmless)."""
+    s = sample(switching, c, start, vehicle)
+    rate_law, thrust_law = _violations(s, vehicle)
+    out = []
+    peaks = _peaks(s.t, thrust_law, Certificate.TOLERANCE["thrust_law"])
+    if peaks:
+        out.append(_with_thrust_pulses(switching, peaks))
+    bang = np.array([not a.singular for a in s.arc])
+    peaks = _peaks(s.t, np.where(bang, rate_law, 0.0), Certificate.TOLERANCE["rate_law"])
+    for kind in ("opposite", RateArc.SINGULAR):
+        candidate = switching
+        for t in reversed(peaks):  # latest first, so earlier arcs keep their indices
+            candidate = _with_rate_pulse(candidate, t, kind)
+        if candidate is not switching:
+            out.append(candidate)
+    return out
+
+
+def _peaks(t: np.ndarray, violation: np.ndarray, tolerance: float) -> list[float]:
+    """The time of the largest violation in each stretch where it exceeds ``tolerance``."""
+    over = violation > tolerance
+    peaks, k = [], 0
+    while k < len(t):
+        if not over[k]:
+            k += 1
+            continue
+        end = k
+        while end < len(t) and over[end]:
+            end += 1
+        peaks.append(float(t[k + int(np.argmax(violation[k:end]))]))
+        k = end
+    return peaks
+
+
+def _with_thrust_pulses(switching: Switching, peaks: list[float]) -> Switching:
+    T = switching.duration
+    switches, high_first = list(switching.thrust_switches), switching.thrust_high_first
+    for t in peaks:
+        if t < SEED:  # the other bound first
+            high_first = not high_first
+            switches.append(SEED)
+        elif t + SEED >= T:
+            switches.append(T - SEED)
+        else:
+            switches += [t - SEED, t + SEED]
+    return replace(switching, thrust_high_first=high_first, thrust_switches=np.sort(switches))
+
+
+def _with_rate_pulse(switching: Switching, t: float, kind) -> Switching:
+    edges = switching.arc_edges
+    i = min(int(np.searchsorted(edges, t, side="right")) - 1, len(switching.arcs) - 1)
+    arc, d = switching.arcs[i], switching.durations[i]
+    if arc.singular or d <= 2 * SEED:
+        return switching
+    inserted = kind if isinstance(kind, RateArc) else \
+        RateArc.NEGATIVE if arc is RateArc.POSITIVE else RateArc.POSITIVE
+    before, after = t - edges[i] - SEED, edges[i + 1] - t - SEED
+    if before <= 0:
+        arcs, durations = (inserted, arc), [2 * SEED, d - 2 * SEED]
+    elif after <= 0:
+        arcs, durations = (arc, inserted), [d - 2 * SEED, 2 * SEED]
+    else:
+        arcs, durations = (arc, inserted, arc), [before, 2 * SEED, after]
+    return replace(switching, arcs=switching.arcs[:i] + arcs + switching.arcs[i + 1:],
+                   durations=np.concatenate([switching.durations[:i], durations, switching.durations[i + 1:]]))
