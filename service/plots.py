@@ -215,3 +215,68 @@ def plot_log(columns: dict, path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_optimal(maneuver, path: str) -> None:
+    """A minimum-time maneuver as Paper I Figs. 4 and 7: states, inputs, switching functions."""
+    s = maneuver.samples()
+    v = maneuver.vehicle
+    fig, axes = plt.subplots(4, 1, figsize=(8, 11), sharex=True)
+    axes[0].plot(s["t"], s["x"], label="x [m]")
+    axes[0].plot(s["t"], s["z"], label="z [m] (up)")
+    axes[0].plot(s["t"], s["xd"], ls="--", label="x' [m/s]")
+    axes[0].plot(s["t"], s["zd"], ls="--", label="z' [m/s]")
+    axes[0].set_ylabel("position, velocity")
+    axes[1].plot(s["t"], s["theta"], c="k")
+    axes[1].set_ylabel("pitch theta [rad]")
+    axes[2].plot(s["t"], s["rate"] / v.omega_max, label="u_R = omega / omega_max")
+    axes[2].plot(s["t"], s["thrust"] / v.g, label="u_T = F / (m g)")
+    axes[2].set_ylabel("inputs (non-dim.)")
+    axes[3].plot(s["t"], s["phi_r"], label="Phi_R (rate, Eq. (24))")
+    axes[3].plot(s["t"], s["phi_t"], label="Phi_T (thrust, Eq. (30))")
+    axes[3].axhline(0.0, c="gray", lw=0.8)
+    axes[3].set_ylabel("switching functions")
+    axes[3].set_xlabel("t [s]")
+    for arc in maneuver.arcs:
+        if arc.kind in ("singular", "steady"):
+            for ax in axes:
+                ax.axvspan(arc.start, arc.end, color="tab:orange", alpha=0.12, lw=0)
+    for ax in axes:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="best", fontsize=8)
+    verdict = "certified" if maneuver.certified else "NOT certified"
+    fig.suptitle(f"minimum time {maneuver.duration:.4f} s ({verdict}), flips {maneuver.flips}; "
+                 f"singular arcs shaded")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_optimal_sweep(maneuvers, direction: str, changes, path: str) -> None:
+    """A sweep as Paper I Figs. 2 and 5: duration and switching times against distance, the
+    structure changes marked, maneuvers not certified in red."""
+    distance = np.array([np.hypot(m.boundary.end[0], m.boundary.end[2]) for m in maneuvers])
+    fig, axes = plt.subplots(2, 1, figsize=(8, 9), sharex=True)
+    ok = np.array([m.certified for m in maneuvers])
+    T = np.array([m.duration for m in maneuvers])
+    axes[0].plot(distance[ok], T[ok], ".", c="k", label="certified")
+    if np.any(~ok):
+        axes[0].plot(distance[~ok], T[~ok], "x", c="r", label="not certified")
+    axes[0].set_ylabel("minimum time [s]")
+    for d, m in zip(distance, maneuvers):
+        edges = [a.end for a in m.arcs[:-1]]
+        axes[1].plot([d] * len(edges), edges, ".", c="tab:blue", ms=3)
+        axes[1].plot([d] * len(m.thrust_switches), m.thrust_switches, "+", c="tab:red", ms=4)
+    axes[1].plot([], [], ".", c="tab:blue", label="rate switches / singular-arc edges")
+    axes[1].plot([], [], "+", c="tab:red", label="thrust switches")
+    axes[1].set_ylabel("switching times [s]")
+    axes[1].set_xlabel(f"{direction} distance [m]")
+    for d, _, _ in changes:
+        for ax in axes:
+            ax.axvline(d, c="gray", ls=":", lw=0.8)
+    for ax in axes:
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(f"{direction} rest-to-rest minimum time (Paper I); dotted: structure changes")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -119,6 +119,13 @@ def _refined(vehicle: Vehicle2D, boundary: Boundary, flips: int, direct: DirectS
         if not tried:
             break
         certificate, switching, c = min(tried, key=lambda entry: (not entry[0].certified, entry[0].total))
+    simpler = pmp.collapse(switching)
+    if simpler.arcs != switching.arcs or len(simpler.thrust_switches) != len(switching.thrust_switches):
+        sw, cc, _ = pmp.refine(simpler, c, start, end, vehicle)
+        check = pmp.certify(sw, cc, start, end, vehicle)
+        if check.certified or not certificate.certified:
+            certificate, switching, c = (check, sw, cc) if check.total <= certificate.total or check.certified \
+                else (certificate, switching, c)
     phi0 = pmp.phi_r_start(switching.arcs, pmp.propagate(switching, c, start, vehicle).view, c)
     return Maneuver(vehicle, boundary, flips, switching.duration * vehicle.time_unit, certificate.certified,
                     certificate, switching, c, float(phi0), direct.duration * vehicle.time_unit, 0.0, ())
@@ -154,3 +161,39 @@ def solve(vehicle: Vehicle2D, boundary: Boundary, flips: int | None = None) -> M
     certified = [m for m in results if m.certified]
     best = min(certified or results, key=lambda m: m.duration)
     return Maneuver(**{**best.__dict__, "compute_s": time.perf_counter() - began, "candidates": tuple(candidates)})
+
+
+def sweep(vehicle: Vehicle2D, direction: str, to_max: float, step: float, progress=None) -> list[Maneuver]:
+    """Rest-to-rest maneuvers of ``step``, 2 ``step``, ... up to ``to_max`` metres, straight up
+    (``vertical``) or across (``horizontal``): Paper I Figs. 2 and 5."""
+    if direction not in ("vertical", "horizontal"):
+        raise ValueError(f"sweep direction must be vertical or horizontal, got {direction!r}")
+    if not (math.isfinite(step) and math.isfinite(to_max) and 0 < step <= to_max):
+        raise ValueError(f"need 0 < step <= to_max, got step {step}, to_max {to_max}")
+    distances = step * np.arange(1, int(math.floor(to_max / step + 1e-9)) + 1)
+    out = []
+    for i, d in enumerate(distances):
+        x, z = (0.0, float(d)) if direction == "vertical" else (float(d), 0.0)
+        out.append(solve(vehicle, Boundary.rest_to_rest(x, z)))
+        if progress is not None:
+            progress(i + 1, len(distances), out[-1])
+    return out
+
+
+def signature(maneuver: Maneuver) -> str:
+    """The switching structure in words: flips, rate arcs, thrust levels."""
+    levels = ["max" if maneuver.thrust_starts_high else "min"]
+    for _ in maneuver.thrust_switches:
+        levels.append("min" if levels[-1] == "max" else "max")
+    return f"flips {maneuver.flips:+d}; rate {'/'.join(a.kind for a in maneuver.arcs)}; thrust {'/'.join(levels)}"
+
+
+def structure_changes(maneuvers: list[Maneuver]) -> list[tuple[float, str, str]]:
+    """Where a sweep's structure changes: (first distance of the new structure [m], before, after)."""
+    out = []
+    for previous, current in zip(maneuvers[:-1], maneuvers[1:]):
+        before, after = signature(previous), signature(current)
+        if before != after:
+            end = np.asarray(current.boundary.end)
+            out.append((float(math.hypot(end[0], end[2])), before, after))
+    return out

@@ -235,8 +235,8 @@ def _rate_arcs(rates: np.ndarray, dt: float) -> tuple[tuple[RateArc, ...], np.nd
             items.append((kind, len(rs) * dt, rs))
             continue
         lead, trail = rs[0], rs[-1]
-        split_lead = abs(lead) > 0.25 and abs(lead) > 5 * abs(rs[1])
-        split_trail = abs(trail) > 0.25 and abs(trail) > 5 * abs(rs[-2])
+        split_lead = abs(lead) > 0.25 and abs(lead) > 3 * abs(rs[1])
+        split_trail = abs(trail) > 0.25 and abs(trail) > 3 * abs(rs[-2])
         body = rs[int(split_lead):len(rs) - int(split_trail)]
         body_duration = (len(body) + (1 - abs(lead)) * split_lead + (1 - abs(trail)) * split_trail) * dt
         if split_lead:
@@ -565,3 +565,34 @@ def _with_rate_pulse(switching: Switching, t: float, kind) -> Switching:
         arcs, durations = (arc, inserted, arc), [before, 2 * SEED, after]
     return replace(switching, arcs=switching.arcs[:i] + arcs + switching.arcs[i + 1:],
                    durations=np.concatenate([switching.durations[:i], durations, switching.durations[i + 1:]]))
+
+
+COLLAPSED = 1e-7  #: a non-dimensional arc or thrust pulse shorter than this has collapsed
+
+
+def collapse(switching: Switching) -> Switching:
+    """The structure without collapsed arcs and thrust pulses (Paper I App. A.2: switches at
+    t = 0 or T, and pairs of switches at the same time, are dispensable)."""
+    arcs, durations = [], []
+    for arc, d in zip(switching.arcs, switching.durations):
+        if d < COLLAPSED and len(switching.arcs) > 1:
+            continue
+        if arcs and arcs[-1] is arc:
+            durations[-1] += d
+        else:
+            arcs.append(arc)
+            durations.append(d)
+    if not arcs:
+        arcs, durations = [switching.arcs[0]], [switching.duration]
+    T = float(np.sum(durations))
+    high_first, switches = switching.thrust_high_first, []
+    for t in switching.thrust_switches:
+        if t < COLLAPSED:
+            high_first = not high_first
+        elif t > T - COLLAPSED:
+            continue
+        elif switches and t - switches[-1] < COLLAPSED:
+            switches.pop()
+        else:
+            switches.append(float(t))
+    return Switching(tuple(arcs), np.array(durations), high_first, np.array(switches))
