@@ -119,13 +119,15 @@ def _refined(vehicle: Vehicle2D, boundary: Boundary, flips: int, direct: DirectS
         if not tried:
             break
         certificate, switching, c = min(tried, key=lambda entry: (not entry[0].certified, entry[0].total))
-    simpler = pmp.collapse(switching)
-    if simpler.arcs != switching.arcs or len(simpler.thrust_switches) != len(switching.thrust_switches):
-        sw, cc, _ = pmp.refine(simpler, c, start, end, vehicle)
-        check = pmp.certify(sw, cc, start, end, vehicle)
-        if check.certified or not certificate.certified:
-            certificate, switching, c = (check, sw, cc) if check.total <= certificate.total or check.certified \
-                else (certificate, switching, c)
+    simplified = certificate.certified
+    while simplified:
+        simplified = False
+        for candidate in pmp.simplifications(switching):
+            sw, cc, _ = pmp.refine(candidate, c, start, end, vehicle)
+            check = pmp.certify(sw, cc, start, end, vehicle)
+            if check.certified:
+                certificate, switching, c, simplified = check, sw, cc, True
+                break
     phi0 = pmp.phi_r_start(switching.arcs, pmp.propagate(switching, c, start, vehicle).view, c)
     return Maneuver(vehicle, boundary, flips, switching.duration * vehicle.time_unit, certificate.certified,
                     certificate, switching, c, float(phi0), direct.duration * vehicle.time_unit, 0.0, ())

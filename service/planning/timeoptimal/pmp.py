@@ -365,7 +365,7 @@ def _unpack(z: np.ndarray, template: Switching) -> tuple[Switching, np.ndarray]:
 
 
 def refine(switching: Switching, c: np.ndarray, start: np.ndarray, end: np.ndarray,
-           vehicle: Vehicle2D, max_nfev: int = 400) -> tuple[Switching, np.ndarray, bool]:
+           vehicle: Vehicle2D, max_nfev: int = 100) -> tuple[Switching, np.ndarray, bool]:
     """Eq. (69): the durations, thrust switches and c that zero the final-state error and the
     conditions together."""
     z0 = np.concatenate([switching.durations, switching.thrust_switches, c])
@@ -567,32 +567,39 @@ def _with_rate_pulse(switching: Switching, t: float, kind) -> Switching:
                    durations=np.concatenate([switching.durations[:i], durations, switching.durations[i + 1:]]))
 
 
-COLLAPSED = 1e-7  #: a non-dimensional arc or thrust pulse shorter than this has collapsed
+SHORT = 1e-3  #: a non-dimensional arc or thrust pulse shorter than this is tried without
 
 
-def collapse(switching: Switching) -> Switching:
-    """The structure without collapsed arcs and thrust pulses (Paper I App. A.2: switches at
-    t = 0 or T, and pairs of switches at the same time, are dispensable)."""
-    arcs, durations = [], []
-    for arc, d in zip(switching.arcs, switching.durations):
-        if d < COLLAPSED and len(switching.arcs) > 1:
-            continue
-        if arcs and arcs[-1] is arc:
-            durations[-1] += d
-        else:
-            arcs.append(arc)
-            durations.append(d)
-    if not arcs:
-        arcs, durations = [switching.arcs[0]], [switching.duration]
-    T = float(np.sum(durations))
-    high_first, switches = switching.thrust_high_first, []
-    for t in switching.thrust_switches:
-        if t < COLLAPSED:
-            high_first = not high_first
-        elif t > T - COLLAPSED:
-            continue
-        elif switches and t - switches[-1] < COLLAPSED:
-            switches.pop()
-        else:
-            switches.append(float(t))
-    return Switching(tuple(arcs), np.array(durations), high_first, np.array(switches))
+def simplifications(switching: Switching) -> list[Switching]:
+    """The structure with one short arc or thrust pulse fewer, shortest first (Paper I App. A.2:
+    switches at t = 0 or T, and pairs of switches at the same time, are dispensable). Left over
+    by repairs whose pulse the refinement shrank to almost nothing."""
+    options = []
+    for i, d in enumerate(switching.durations):
+        if d < SHORT and len(switching.arcs) > 1:
+            options.append((d, _without_arc(switching, i)))
+    T, switches = switching.duration, list(switching.thrust_switches)
+    for j, t in enumerate(switches):
+        if t < SHORT:
+            options.append((t, replace(switching, thrust_high_first=not switching.thrust_high_first,
+                                       thrust_switches=np.array(switches[:j] + switches[j + 1:]))))
+        elif T - t < SHORT:
+            options.append((T - t, replace(switching, thrust_switches=np.array(switches[:j] + switches[j + 1:]))))
+        if j + 1 < len(switches) and switches[j + 1] - t < SHORT:
+            options.append((switches[j + 1] - t,
+                            replace(switching, thrust_switches=np.array(switches[:j] + switches[j + 2:]))))
+    return [option for _, option in sorted(options, key=lambda entry: entry[0])]
+
+
+def _without_arc(switching: Switching, i: int) -> Switching:
+    arcs, durations = list(switching.arcs), list(switching.durations)
+    d = durations.pop(i)
+    arcs.pop(i)
+    if 0 < i < len(arcs) and arcs[i - 1] is arcs[i]:  # the neighbours join
+        durations[i - 1] += d + durations.pop(i)
+        arcs.pop(i)
+    elif i > 0:
+        durations[i - 1] += d
+    else:
+        durations[0] += d
+    return replace(switching, arcs=tuple(arcs), durations=np.array(durations))
