@@ -280,3 +280,44 @@ def plot_optimal_sweep(maneuvers, direction: str, changes, path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_optimality(results: dict, path: str) -> None:
+    """``skylap bench optimality``: plan and flight against the minimum time per maneuver;
+    Paper I Figs. 8-10 (maximum thrust, the linear controller)."""
+    panels = [k for k in ("generator", "linear", "thrust") if any(key.startswith(k) for key in results)]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 4 * len(panels)), squeeze=False)
+    for ax, panel in zip(axes[:, 0], panels):
+        if panel == "generator":
+            rows = results["generator"]
+            names = [r["name"] for r in rows]
+            y = np.arange(len(rows))
+            for k, mode in enumerate(("tight", "paper", "verified")):
+                ax.barh(y + 0.2 * (k - 1.5), [r["generator"][mode] / r["minimum"] for r in rows], height=0.2,
+                        label=f"plan, {mode}")
+            flights = [r["flight"] / r["minimum_planner_box"] for r in rows]
+            if np.any(np.isfinite(flights)):
+                ax.barh(y + 0.3, flights, height=0.2, label="flight (vs. planner-box minimum)")
+            ax.axvline(1.0, c="k", lw=0.8)
+            ax.set_yticks(y, names, fontsize=8)
+            ax.set_xlabel("duration / minimum time")
+            ax.legend(fontsize=8, loc="lower right")
+        elif panel == "linear":
+            for direction in ("horizontal", "vertical"):
+                curve = results.get(f"linear_{direction}")
+                if curve:
+                    d, t, m = np.array(curve).T
+                    ax.semilogx(d, 100 * t / m, "o-", label=direction)
+            ax.set_xlabel("distance [m]")
+            ax.set_ylabel("linear controller / minimum [%]")
+            ax.set_title("Paper I Figs. 9-10: the cascaded linear controller (Table 2)")
+            ax.legend(fontsize=8)
+        else:
+            a, t, ok = np.array(results["thrust"], dtype=float).T
+            ax.plot(a, t, "o-")
+            ax.set_xlabel("maximum thrust [m/s^2]")
+            ax.set_ylabel("minimum time, 5 m across [s]")
+            ax.set_title("Paper I Fig. 8")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -10,7 +10,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from . import demo, goto, hub, identify, intercept, lap, log, monitor, optimal, plan, serve, sitl
+from . import bench, demo, goto, hub, identify, intercept, lap, log, monitor, optimal, plan, serve, sitl
 from .common import join_negative_values
 
 
@@ -18,7 +18,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="skylap", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action=_Version, nargs=0, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", required=True)
-    for module in (plan, optimal, sitl, serve, identify, log, hub):
+    for module in (plan, optimal, sitl, serve, identify, log, hub, bench):
         module.add_parser(sub)
     fly = sub.add_parser("fly", help="fly a mission and report")
     flights = fly.add_subparsers(dest="flight", required=True)
@@ -65,7 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if waypoints:
         args.waypoints = list(args.waypoints) + waypoints
     command = {"fly": {"goto": goto, "lap": lap, "intercept": intercept}.get(getattr(args, "flight", None))}.get(args.command) \
-        or {"plan": plan, "optimal": optimal, "sitl": sitl, "serve": serve, "monitor": monitor, "demo": demo,
+        or {"plan": plan, "optimal": optimal, "bench": bench, "sitl": sitl, "serve": serve, "monitor": monitor, "demo": demo,
             "identify": identify, "log": log, "hub": hub}[args.command]
     try:
         return command.run(args)

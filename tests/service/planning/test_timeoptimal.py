@@ -170,3 +170,42 @@ def test_cli_json_in_ned_and_its_errors():
     assert bad.returncode == 2 and "a_min" in bad.stderr
     bad = run("--to", "1,nan,0")
     assert bad.returncode == 2 and "--to" in bad.stderr
+
+
+@pytest.mark.parametrize("across, up", [(0.0, 2.0), (0.0, -0.5), (5.0, 0.0), (5.0, 5.0), (2.0, 1.0)])
+def test_no_plan_and_no_linear_controller_beats_the_certified_minimum(across, up):
+    """The minimum time is a lower bound: the generator's plans in every jerk mode, with the
+    same limits, and Paper I's linear controller take at least as long."""
+    from service.optimality import MODES, TABLE_1, generator_duration
+    from service.planning.timeoptimal.linear import settle_time
+
+    minimum = maneuver(across, up)
+    assert minimum.certified
+    for mode in MODES:
+        assert generator_duration(TABLE_1, mode, across, up) >= minimum.duration * (1 - 1e-6)
+    assert settle_time(VEHICLE, across, up) > minimum.duration
+
+
+def test_the_linear_controller_costs_most_on_short_moves_as_in_paper_i():
+    """Sec. 6.2 (Figs. 9, 10): roughly constant settle time for small distances, so the ratio
+    to the minimum time is largest there (the thesis: up to 880 % across, 1100 % up)."""
+    from service.planning.timeoptimal.linear import settle_time
+
+    short, long = settle_time(VEHICLE, 0.1, 0.0) / maneuver(0.1, 0.0).duration, \
+        settle_time(VEHICLE, 5.0, 0.0) / maneuver(5.0, 0.0).duration
+    assert short > 6.0 and 1.5 < long < 3.0
+
+
+def test_more_thrust_shortens_the_5_m_move_with_diminishing_returns():
+    """Sec. 6.1 (Fig. 8)."""
+    from service.optimality import thrust_benchmark
+
+    (a1, t1, ok1), (a2, t2, ok2), (a3, t3, ok3) = thrust_benchmark((12.0, 20.0, 28.0))
+    assert ok1 and ok2 and ok3
+    assert t1 > t2 > t3 and (t1 - t2) > 2 * (t2 - t3)
+
+
+def test_bench_refuses_unknown_parts():
+    r = subprocess.run([sys.executable, "-m", "service.cli", "bench", "optimality", "--parts", "generator,speed"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "speed" in r.stderr
