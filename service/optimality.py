@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from protocol.frames import ned_to_zup
 from service.planning.decoupling import JerkBound, VehicleLimits
 from service.planning.generator import Generator, InitialState, PlannerSettings
 from service.planning.timeoptimal import Boundary, Vehicle2D, solve

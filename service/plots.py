@@ -321,3 +321,26 @@ def plot_optimality(results: dict, path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_spatial(result, path: str) -> None:
+    """A 3-D minimum-time maneuver (the direct method's grid): position, velocity, thrust, turn rate."""
+    t = result.t
+    mid = 0.5 * (t[1:] + t[:-1])
+    fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+    for k, name in enumerate("NED"):
+        axes[0].plot(t, zup_to_ned(result.position)[:, k], label=name)
+        axes[1].plot(t, zup_to_ned(result.velocity)[:, k], label=name)
+    axes[0].set_ylabel("position [m]")
+    axes[1].set_ylabel("velocity [m/s]")
+    axes[2].step(mid, result.thrust, where="mid")
+    axes[2].set_ylabel("thrust [m/s^2]")
+    axes[3].step(mid, np.linalg.norm(result.turn_rate, axis=1), where="mid")
+    axes[3].set_ylabel("|(p, q)| [rad/s]")
+    axes[3].set_xlabel("t [s]")
+    for ax in axes[:2]:
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(f"3-D minimum time {result.duration:.4f} s (direct method; generator {result.generator_duration:.4f} s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

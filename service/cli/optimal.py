@@ -88,11 +88,18 @@ def _run_one(args, vehicle) -> int:
 
     if args.to is None:
         raise CliError("--to is required (or: skylap optimal sweep vertical|horizontal --to-max M)")
-    start, end, heading = in_plane(parse_vector(args.start, "--from"), parse_vector(args.to, "--to"),
-                                   parse_vector(args.vel, "--vel"), parse_vector(args.vel_to, "--vel-to"),
-                                   args.pitch, args.pitch_to)
-    maneuver = to.solve(vehicle, to.Boundary(start, end), flips=args.flips)
+    vectors = [parse_vector(getattr(args, name), option) for name, option in
+               (("start", "--from"), ("to", "--to"), ("vel", "--vel"), ("vel_to", "--vel-to"))]
     say = (lambda text: print(text, file=sys.stderr)) if args.json else print
+    try:
+        start, end, heading = in_plane(*vectors, args.pitch, args.pitch_to)
+    except CliError:
+        if np.any(vectors[3]) or args.pitch or args.pitch_to or args.flips is not None:
+            raise CliError("the maneuver does not lie in one vertical plane: the 3-D solver takes a start "
+                           "position and velocity to rest at --to, without --vel-to, --pitch, --pitch-to "
+                           "or --flips") from None
+        return _run_spatial(args, vehicle, vectors, say)
+    maneuver = to.solve(vehicle, to.Boundary(start, end), flips=args.flips)
     for line in describe(maneuver, heading):
         say(line)
     if args.plot:
@@ -106,6 +113,36 @@ def _run_one(args, vehicle) -> int:
             out["samples"] = {k: v.tolist() for k, v in maneuver.samples(args.samples).items()}
         print(json.dumps(out))
     return 0 if maneuver.certified else 1
+
+
+def _run_spatial(args, vehicle, vectors, say) -> int:
+    """A move out of every vertical plane: the 3-D direct method (``timeoptimal.spatial``)."""
+    from protocol.frames import ned_to_zup, zup_to_ned
+    from service.planning.timeoptimal.spatial import solve_spatial
+
+    start, end, vel = vectors[0], vectors[1], vectors[2]
+    result = solve_spatial(vehicle, ned_to_zup(start), ned_to_zup(end), ned_to_zup(vel))
+    say(f"minimum time {result.duration:.4f} s by the 3-D direct method (not certified: not refined; "
+        f"{'converged' if result.converged else 'NOT converged: ' + result.status}); optimality residuals: "
+        f"H spread {result.hamiltonian_spread:.2g}, thrust law broken on {100 * result.thrust_law:.0f} % of "
+        f"the judged intervals, rate law 1 - cos {result.rate_law:.2g}")
+    say(f"the Paper II generator's plan of the same move: {result.generator_duration:.4f} s "
+        f"({result.generator_duration / result.duration:.2f}x); compute {result.compute_s:.2f} s")
+    if args.plot:
+        from service.plots import plot_spatial
+
+        plot_spatial(result, args.plot)
+        say(f"plot: {args.plot}")
+    if args.json:
+        out = result.summary()
+        if args.samples:
+            t = np.arange(0.0, result.duration + 1e-12, args.samples)
+            def at(series):
+                return zup_to_ned(np.array([np.interp(t, result.t, series[:, k]) for k in range(3)]).T).tolist()
+
+            out["samples"] = {"t": t.tolist(), "pos_ned": at(result.position), "vel_ned": at(result.velocity)}
+        print(json.dumps(out))
+    return 0 if result.converged else 1
 
 
 def describe(maneuver, heading: float | None = None) -> list[str]:

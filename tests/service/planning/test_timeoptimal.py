@@ -209,3 +209,29 @@ def test_bench_refuses_unknown_parts():
     r = subprocess.run([sys.executable, "-m", "service.cli", "bench", "optimality", "--parts", "generator,speed"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "speed" in r.stderr
+
+
+@pytest.mark.parametrize("across, up", [(10.0, 0.0), (5.0, 5.0), (2.0, 1.0)])
+def test_the_3d_direct_method_agrees_with_the_certified_2d_minimum_in_a_plane(across, up):
+    """Paper II's 3-D model holds a vertical plane's maneuver in 2-D's minimum time (to 0.1 %,
+    the direct method's 80-interval grid), turned to any heading."""
+    from service.planning.timeoptimal.spatial import solve_spatial
+
+    heading = math.radians(35.0)
+    target = np.array([across * math.cos(heading), across * math.sin(heading), up])
+    result = solve_spatial(VEHICLE, np.zeros(3), target)
+    assert result.converged
+    assert result.duration == pytest.approx(maneuver(across, up).duration, rel=1e-3)
+    assert result.thrust_law == 0.0 and result.rate_law < 1e-3 and result.hamiltonian_spread < 0.1
+    assert np.allclose(result.position[-1], target, atol=1e-6)
+
+
+def test_the_3d_direct_method_out_of_any_plane_and_its_checks():
+    """Moving east at 3 m/s, to rest 3 m north and 2 m up: no vertical plane holds it. The
+    minimum principle's residuals are small on the answer and large when its thrust is wrong."""
+    from service.planning.timeoptimal.spatial import solve_spatial
+
+    result = solve_spatial(VEHICLE, np.zeros(3), np.array([3.0, 0.0, 2.0]), velocity0=np.array([0.0, -3.0, 0.0]))
+    assert result.converged and result.duration < result.generator_duration
+    assert result.thrust_law == 0.0 and result.rate_law < 1e-3 and result.hamiltonian_spread < 0.1
+    assert np.allclose(result.velocity[-1], 0.0, atol=1e-6) and np.allclose(result.thrust_axis[-1], [0, 0, 1], atol=1e-6)
