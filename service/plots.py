@@ -301,7 +301,7 @@ def plot_optimality(results: dict, path: str) -> None:
             ax.axvline(1.0, c="k", lw=0.8)
             ax.set_yticks(y, names, fontsize=8)
             ax.set_xlabel("duration / minimum time")
-            ax.legend(fontsize=8, loc="lower right")
+            ax.legend(fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=4)
         elif panel == "linear":
             for direction in ("horizontal", "vertical"):
                 curve = results.get(f"linear_{direction}")
