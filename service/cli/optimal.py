@@ -36,7 +36,7 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="last stdout line: one JSON object")
     sweeps = p.add_subparsers(dest="sweep", required=False, metavar="sweep")
     s = sweeps.add_parser("sweep", help="rest-to-rest maneuvers over a range of distances (Paper I Figs. 2 and 5)")
-    s.add_argument("direction", choices=("vertical", "horizontal"))
+    s.add_argument("direction", choices=("vertical", "horizontal"), help="straight up, or across")
     s.add_argument("--to-max", type=positive("--to-max"), required=True, help="largest distance [m]")
     s.add_argument("--step", type=positive("--step"), default=0.1, help="distance step [m]")
     s.add_argument("--plot", dest="sweep_plot", type=output_file, default=None,

@@ -164,7 +164,10 @@ def test_cli_json_in_ned_and_its_errors():
     assert out["rate_arcs"][0]["start"] == 0.0 and out["rate_arcs"][-1]["end"] == pytest.approx(out["duration"])
     east = json.loads(run("--to", "0,3,-2", "--json").stdout.strip().splitlines()[-1])
     assert east["heading_deg"] == pytest.approx(90.0) and east["duration"] == pytest.approx(out["duration"], rel=1e-6)
-    bad = run("--to", "3,4,0", "--vel", "1,0,0")
+    spatial = run("--to", "3,4,0", "--vel", "1,0,0", "--json")
+    assert spatial.returncode == 0, spatial.stderr
+    assert json.loads(spatial.stdout.strip().splitlines()[-1])["method"] == "3-D direct (not refined)"
+    bad = run("--to", "3,4,0", "--vel", "1,0,0", "--vel-to", "0,1,0")
     assert bad.returncode == 2 and "one vertical plane" in bad.stderr
     bad = run("--to", "1,0,0", "--a-min", "30")
     assert bad.returncode == 2 and "a_min" in bad.stderr
