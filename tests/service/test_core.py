@@ -23,7 +23,10 @@ def _vehicle(seed):
 
 
 def _goto(seed, rate_hz=100.0, config=None, duration=8.0):
-    core = FlightCore(config or CoreConfig())
+    """The default law in fast time, its planning budget in evaluations only (the default 1 ms
+    wall-clock deadline cut some ticks' searches on a loaded machine: 1.26x the first plan in a
+    loaded CI run, 1.16x quiet and with this budget)."""
+    core = FlightCore(config or CoreConfig(plan_deadline=None))
     core.set_target(ned_to_zup(TARGET_NED))
     first = []
     log = fly(core, _vehicle(seed), duration, rate_hz,
