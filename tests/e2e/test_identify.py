@@ -29,9 +29,12 @@ def test_identify_over_udp_finds_the_micro_airframe(micro_sitl, tmp_path, skylap
     assert max(abs(e) for e in errors.values()) < 0.15, errors
     config = service_config(str(out), {})
     assert config.core.thrust_lag == pytest.approx(found["motor_tau"]["value"], rel=1e-3)
-    # From the hover the identification ended in, a goto flown with what it found.
+    # From the hover the identification ended in, a goto flown with what it found, held for 5 s
+    # as issue 17's own holds were. The hold starts at the arrival (0.1 m, 0.1 m/s), while the
+    # vehicle still swings: beside a busy process its first second had 0.047-0.084 m/s RMS, the
+    # next two 0.027-0.028 (three runs' logs), so a 3 s hold read 0.036-0.053.
     goto = skylap("fly", "goto", "3,0,-5", "--connect", micro_sitl.connect, "--config", str(out),
-                  "--json", "--hold", "3", "--no-land", *logs, timeout=90)
+                  "--json", "--hold", "5", "--no-land", *logs, timeout=90)
     assert goto.returncode == 0, goto.stderr[-3000:]
     flight = json.loads(goto.stdout.strip().splitlines()[-1])
     assert flight["hold"]["rms_speed_mps"] < 0.05 and flight["hold"]["rms_rates_radps"] < 1.5, flight
