@@ -79,6 +79,19 @@ def test_the_structure_changes_where_paper_i_reports_them(below, above, change):
         assert kinds(a).count("singular") == 2 and kinds(b).count("singular") == 1
 
 
+@pytest.mark.parametrize("start, end", [  # drawn at random (seed 1) from velocities up to 4 m/s, pitch 0.6 rad
+    ((0.0, -2.93, 0.0, -0.58, -0.36), (-2.85, 1.0, -1.76, -0.06, 0.38)),
+    ((0.0, 0.99, 0.0, 1.66, 0.14), (5.01, -1.84, 0.23, -0.16, -0.35)),
+    ((0.0, 0.69, 0.0, 2.04, 0.27), (-1.62, -0.21, -1.06, -1.56, -0.24)),
+])
+def test_arbitrary_states_with_velocity_and_pitch_are_certified(start, end):
+    m = to.solve(VEHICLE, to.Boundary(start, end))
+    assert m.certified, (m.certificate.failures, m.certificate.as_dict())
+    s = m.samples()
+    final = np.array([s[k][-1] for k in ("x", "xd", "z", "zd", "theta")])
+    assert np.allclose(final, m.boundary.end, atol=1e-6)
+
+
 def test_a_general_displacement_with_initial_velocity_is_certified():
     m = to.solve(VEHICLE, to.Boundary((0.0, 3.0, 0.0, 0.0, 0.0), (2.0, 0.0, -1.0, 0.0, 0.0)))
     assert m.certified, m.certificate.failures
