@@ -52,6 +52,28 @@ def duration_guess(vehicle: Vehicle2D, start: np.ndarray, end: np.ndarray) -> fl
     return 2.0 * math.sqrt(distance / (hi - 1.0)) + abs(end[4] - start[4]) + 0.5
 
 
+def require_casadi() -> None:
+    try:
+        import casadi  # noqa: F401
+    except ImportError as exc:
+        raise SolverUnavailable("the time-optimal solver needs CasADi: pip install 'skylap[optimal]'") from exc
+
+
+def shooting(f, x, u, h, intervals: int):
+    """``RK4_STEPS`` RK4 steps of ``x' = f(x, u)`` over ``RK4_STEPS h``, mapped over ``intervals``
+    shooting intervals: a CasADi Function of (states, inputs, step sizes), one column each."""
+    import casadi as ca
+
+    step = x
+    for _ in range(RK4_STEPS):
+        k1 = f(step, u)
+        k2 = f(step + h / 2 * k1, u)
+        k3 = f(step + h / 2 * k2, u)
+        k4 = f(step + h * k3, u)
+        step = step + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("shoot", [x, u, h], [step]).map(intervals)
+
+
 @lru_cache(maxsize=4)
 def _solver(intervals: int):
     """The NLP, built once per grid: a mapped RK4 step per interval, states, inputs and T the
@@ -63,14 +85,7 @@ def _solver(intervals: int):
     def f(x, u):  # Eq. (11)
         return ca.vertcat(x[1], u[1] * ca.sin(x[4]), x[3], u[1] * ca.cos(x[4]) - 1.0, u[0])
 
-    step = x
-    for _ in range(RK4_STEPS):
-        k1 = f(step, u)
-        k2 = f(step + h / 2 * k1, u)
-        k3 = f(step + h / 2 * k2, u)
-        k4 = f(step + h * k3, u)
-        step = step + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    shoot = ca.Function("shoot", [x, u, h], [step]).map(intervals)
+    shoot = shooting(f, x, u, h, intervals)
     X, U, T = ca.MX.sym("X", 5, intervals + 1), ca.MX.sym("U", 2, intervals), ca.MX.sym("T")
     start, end = ca.MX.sym("start", 5), ca.MX.sym("end", 5)
     h_all = ca.repmat(T / (intervals * RK4_STEPS), 1, intervals)
@@ -85,10 +100,7 @@ def _solver(intervals: int):
 def solve_direct(vehicle: Vehicle2D, start: np.ndarray, end: np.ndarray,
                  intervals: int = INTERVALS) -> DirectSolution:
     """Minimise T over piecewise-constant inputs between two non-dimensional states."""
-    try:
-        import casadi  # noqa: F401
-    except ImportError as exc:
-        raise SolverUnavailable("the time-optimal solver needs CasADi: pip install 'skylap[optimal]'") from exc
+    require_casadi()
     began = time.perf_counter()
     lo, hi = vehicle.thrust_bounds
     solver = _solver(intervals)

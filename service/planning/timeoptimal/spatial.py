@@ -23,7 +23,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .direct import RK4_STEPS, SolverUnavailable
+from .direct import RK4_STEPS, require_casadi, shooting
 from .model import Vehicle2D
 
 INTERVALS = 80
@@ -67,14 +67,7 @@ def _solver(intervals: int):
         b, w = x[6:9], u[1:4]
         return ca.vertcat(x[3:6], u[0] * b - ca.DM([0, 0, 1]), ca.cross(w, b))
 
-    step = x
-    for _ in range(RK4_STEPS):
-        k1 = f(step, u)
-        k2 = f(step + h / 2 * k1, u)
-        k3 = f(step + h / 2 * k2, u)
-        k4 = f(step + h * k3, u)
-        step = step + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    shoot = ca.Function("shoot", [x, u, h], [step]).map(intervals)
+    shoot = shooting(f, x, u, h, intervals)
     rhs = ca.Function("rhs", [x, u], [f(x, u)])
     X, U, T = ca.MX.sym("X", 9, intervals + 1), ca.MX.sym("U", 4, intervals), ca.MX.sym("T")
     start, end = ca.MX.sym("start", 9), ca.MX.sym("end", 9)
@@ -98,10 +91,7 @@ def solve_spatial(vehicle: Vehicle2D, position0, position1, velocity0=(0.0, 0.0,
     The direct method starts from the Paper II generator's plan of the same move, sampled on
     the grid: a feasible trajectory, so no user guess is needed.
     """
-    try:
-        import casadi  # noqa: F401
-    except ImportError as exc:
-        raise SolverUnavailable("the time-optimal solver needs CasADi: pip install 'skylap[optimal]'") from exc
+    require_casadi()
     from ..decoupling import VehicleLimits
     from ..generator import Generator, InitialState
 
