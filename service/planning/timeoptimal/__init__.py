@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -105,29 +105,26 @@ def _refined(vehicle: Vehicle2D, boundary: Boundary, flips: int, direct: DirectS
     """Steps 2-4 on one direct solution, with rounds of structure repair until certified."""
     start = vehicle.to_nondim(boundary.start)
     end = vehicle.to_nondim(boundary.end)
+
+    def attempt(structure: pmp.Switching, c: np.ndarray) -> tuple[pmp.Certificate, pmp.Switching, np.ndarray]:
+        switching, costates = pmp.refine(structure, c, start, end, vehicle)
+        return pmp.certify(switching, costates, start, end, vehicle), switching, costates
+
     switching = pmp.read_structure(direct, vehicle)
     c, _ = pmp.extract_costates(switching.arcs, pmp.grid_view(direct, switching, vehicle))
-    switching, c, _ = pmp.refine(switching, c, start, end, vehicle)
-    certificate = pmp.certify(switching, c, start, end, vehicle)
+    certificate, switching, c = attempt(switching, c)
     for _ in range(REPAIRS):
-        if certificate.certified:
-            break
-        tried = []
-        for candidate in pmp.repairs(switching, c, start, vehicle):
-            sw, cc, _ = pmp.refine(candidate, c, start, end, vehicle)
-            tried.append((pmp.certify(sw, cc, start, end, vehicle), sw, cc))
+        tried = [] if certificate.certified else [attempt(s, c) for s in pmp.repairs(switching, c, start, vehicle)]
         if not tried:
             break
         certificate, switching, c = min(tried, key=lambda entry: (not entry[0].certified, entry[0].total))
     simplified = certificate.certified
     while simplified:
-        simplified = False
-        for candidate in pmp.simplifications(switching):
-            sw, cc, _ = pmp.refine(candidate, c, start, end, vehicle)
-            check = pmp.certify(sw, cc, start, end, vehicle)
-            if check.certified:
-                certificate, switching, c, simplified = check, sw, cc, True
-                break
+        simpler = (attempt(s, c) for s in pmp.simplifications(switching))
+        found = next((entry for entry in simpler if entry[0].certified), None)
+        simplified = found is not None
+        if simplified:
+            certificate, switching, c = found
     phi0 = pmp.phi_r_start(switching.arcs, pmp.propagate(switching, c, start, vehicle).view, c)
     return Maneuver(vehicle, boundary, flips, switching.duration * vehicle.time_unit, certificate.certified,
                     certificate, switching, c, float(phi0), direct.duration * vehicle.time_unit, 0.0, ())
@@ -162,7 +159,7 @@ def solve(vehicle: Vehicle2D, boundary: Boundary, flips: int | None = None) -> M
         candidates.append((n, results[-1].duration, results[-1].certified))
     certified = [m for m in results if m.certified]
     best = min(certified or results, key=lambda m: m.duration)
-    return Maneuver(**{**best.__dict__, "compute_s": time.perf_counter() - began, "candidates": tuple(candidates)})
+    return replace(best, compute_s=time.perf_counter() - began, candidates=tuple(candidates))
 
 
 def sweep(vehicle: Vehicle2D, direction: str, to_max: float, step: float, progress=None) -> list[Maneuver]:

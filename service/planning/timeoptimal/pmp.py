@@ -365,7 +365,7 @@ def _unpack(z: np.ndarray, template: Switching) -> tuple[Switching, np.ndarray]:
 
 
 def refine(switching: Switching, c: np.ndarray, start: np.ndarray, end: np.ndarray,
-           vehicle: Vehicle2D, max_nfev: int = 100) -> tuple[Switching, np.ndarray, bool]:
+           vehicle: Vehicle2D, max_nfev: int = 100) -> tuple[Switching, np.ndarray]:
     """Eq. (69): the durations, thrust switches and c that zero the final-state error and the
     conditions together."""
     z0 = np.concatenate([switching.durations, switching.thrust_switches, c])
@@ -381,8 +381,7 @@ def refine(switching: Switching, c: np.ndarray, start: np.ndarray, end: np.ndarr
     lower = np.concatenate([np.zeros(P + M), np.full(4, -np.inf)])
     result = least_squares(residual, z0, bounds=(lower, np.full(P + M + 4, np.inf)), xtol=1e-15,
                            ftol=1e-15, gtol=1e-15, max_nfev=max_nfev, x_scale="jac")
-    sw, cz = _unpack(result.x, switching)
-    return sw, cz, bool(result.success)
+    return _unpack(result.x, switching)
 
 
 @dataclass(frozen=True)

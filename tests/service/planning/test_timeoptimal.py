@@ -133,7 +133,7 @@ def test_a_maneuver_that_breaks_the_switching_laws_is_caught_although_it_arrives
                          np.array([0.25, 0.5, 0.25]) * read.duration, read.thrust_high_first,
                          read.thrust_switches)
     c, _ = pmp.extract_costates(bang.arcs, pmp.grid_view(direct, bang, VEHICLE))
-    switching, c, _ = pmp.refine(bang, c, start, end, VEHICLE)
+    switching, c = pmp.refine(bang, c, start, end, VEHICLE)
     certificate = pmp.certify(switching, c, start, end, VEHICLE)
     assert not certificate.certified
     assert set(certificate.failures) & {"rate_law", "thrust_law", "conditions", "hamiltonian"}
