@@ -29,7 +29,7 @@ def add_parser(sub) -> None:
                    help="initial pitch [deg], positive tilting the thrust along the plane's heading")
     p.add_argument("--pitch-to", type=finite, default=0.0, help="final pitch [deg], before flips")
     p.add_argument("--flips", type=int, default=None,
-                   help="full turns added to the final pitch (default: try 0, +1 and -1, keep the fastest)")
+                   help="full turns added to the final pitch; without it 0, +1 and -1 are tried and the fastest kept")
     p.add_argument("--samples", type=positive("--samples"), default=None, help="also output samples every DT seconds")
     p.add_argument("--plot", type=output_file, default=None,
                    help="PNG of states, inputs and switching functions (Paper I Figs. 4 and 7)")
