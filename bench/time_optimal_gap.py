@@ -1,8 +1,8 @@
 """Issue 11's first step: where the generator's time goes, per kind of maneuver, against the
 certified minimum time (Paper I, ``service.planning.timeoptimal``), on 40 hover-to-hover moves.
 
-For each move: the minimum time (flips allowed, and without), the generator's plan in `tight`
-and `verified`, and `tight` with the rate limit raised to 10,000 rad/s (the same thrust box, the
+For each move: the minimum time (flips allowed, and without), the generator's plan in `tight`,
+`verified` and `split`, and `tight` with the rate limit raised to 10,000 rad/s (the same thrust box, the
 jerk bound effectively gone). Their ratios split the gap into the jerk bound's part and the rest
 (the per-axis decoupling, and braking without a flip).
 
@@ -35,7 +35,7 @@ UNLIMITED_JERK = VehicleLimits(a_min=TABLE_1.a_min, a_max=TABLE_1.a_max, omega_x
 def main() -> None:
     vehicle = Vehicle2D(TABLE_1.a_min, TABLE_1.a_max, TABLE_1.omega_xy_max)
     began = time.perf_counter()
-    print("kind                  n   tight/min med worst   verified/min med worst   "
+    print("kind                  n   tight/min med worst   verified/min med worst   split/min med worst   "
           "tight/(unlimited jerk) med worst   (unlimited jerk)/min med worst   min(no flip)/min worst")
     every = []
     for kind, moves in KINDS.items():
@@ -46,16 +46,17 @@ def main() -> None:
             assert minimum.certified and no_flip.certified, (across, up)
             tight = generator_duration(TABLE_1, JerkBound.TIGHT, across, up)
             verified = generator_duration(TABLE_1, JerkBound.VERIFIED, across, up)
+            split = generator_duration(TABLE_1, JerkBound.SPLIT, across, up)
             free = generator_duration(UNLIMITED_JERK, JerkBound.TIGHT, across, up)
-            rows.append((tight / minimum.duration, verified / minimum.duration, tight / free,
-                         free / minimum.duration, no_flip.duration / minimum.duration))
+            rows.append((tight / minimum.duration, verified / minimum.duration, split / minimum.duration,
+                         tight / free, free / minimum.duration, no_flip.duration / minimum.duration))
         r = np.array(rows)
         every.append(r)
-        cells = "   ".join(f"{np.median(r[:, k]):.2f} {np.max(r[:, k]):.2f}" for k in range(4))
-        print(f"{kind:20s} {len(r):2d}   {cells}   {np.max(r[:, 4]):.2f}")
+        cells = "   ".join(f"{np.median(r[:, k]):.2f} {np.max(r[:, k]):.2f}" for k in range(5))
+        print(f"{kind:20s} {len(r):2d}   {cells}   {np.max(r[:, 5]):.2f}")
     r = np.vstack(every)
-    cells = "   ".join(f"{np.median(r[:, k]):.2f} {np.max(r[:, k]):.2f}" for k in range(4))
-    print(f"{'all':20s} {len(r):2d}   {cells}   {np.max(r[:, 4]):.2f}")
+    cells = "   ".join(f"{np.median(r[:, k]):.2f} {np.max(r[:, k]):.2f}" for k in range(5))
+    print(f"{'all':20s} {len(r):2d}   {cells}   {np.max(r[:, 5]):.2f}")
     print(f"({time.perf_counter() - began:.0f} s)")
 
 

@@ -18,6 +18,21 @@ hence every plan is body-rate feasible if
 twice the paper's Eq. (30), J = (zdd_min + g) omega_xy_max / sqrt(12)   ("paper").
 Each of |wx|, |wy| is at most sqrt(wx^2 + wy^2), which holds whatever wz is.
 
+Split jerk bound ("split", issue 11). The same rate is ||f x f_dot|| / ||f||^2. Write f_dot =
+j_h + j_z e_z (horizontal and vertical parts); then ||f x f_dot|| <= ||f|| ||j_h|| + |j_z| ||f_h||,
+f_h being f's horizontal part, so the rate is at most ||j_h|| / ||f|| + |j_z| ||f_h|| / ||f||^2.
+With s = ||f_h|| and f_z = z'' + g >= zdd_min + g, ||f_h|| / ||f||^2 = s / (s^2 + f_z^2) <= 1 / (2 f_z)
+whatever s is: a vertical jerk turns the thrust at most half as fast as a horizontal one. With
+|j_x|, |j_y| <= J_h and |j_z| <= J_z every plan is body-rate feasible if
+
+    sqrt(2) J_h + J_z / 2 <= (zdd_min + g) omega_xy_max,
+
+which allows a vertical jerk up to 2 (zdd_min + g) omega_xy_max, 3.5 times the tight bound, where
+the horizontal axes need little (a change of thrust magnitude needs no rotation). The budget is
+shared as J_z = 2 beta B, J_h = (1 - beta) B / sqrt(2), B = (zdd_min + g) omega_xy_max, for the
+shares beta of :data:`SPLIT_SHARES`; the generator keeps the fastest plan over them and the
+equal tight bounds (either bound alone proves feasibility).
+
 Initial acceleration (Eqs. (35)-(39)). The per-axis acceleration bounds start at the initial
 acceleration and ramp to their steady values. This module uses the *constant-time* ramp of the
 paper's Appendix A for every axis: all bounds move linearly, together, from b0 = (|x0''|, |y0''|,
@@ -63,6 +78,7 @@ class JerkBound(str, Enum):
     PAPER = "paper"  #: Paper II, Eq. (30): (zdd_min + g) omega / sqrt(12)
     TIGHT = "tight"  #: projection bound: (zdd_min + g) omega / sqrt(3)
     VERIFIED = "verified"  #: tight, then raised while the rigorous verifier proves the plan feasible
+    SPLIT = "split"  #: tight, or a horizontal/vertical split of the rate budget (module docstring)
 
 
 @dataclass(frozen=True)
@@ -100,6 +116,22 @@ def jerk_limit(limits: VehicleLimits, zdd_min: float, mode: JerkBound | str) -> 
     """Per-axis jerk bound for ``zdd_min`` (see the module docstring for the proof)."""
     divisor = math.sqrt(12.0) if JerkBound(mode) is JerkBound.PAPER else math.sqrt(3.0)
     return (zdd_min + limits.g) * limits.omega_xy_max / divisor
+
+
+SPLIT_SHARES = (0.15, 0.5, 0.85)  #: the vertical axis' shares beta of the split jerk bound
+
+
+def jerk_allocations(limits: VehicleLimits, zdd_min: float, mode: JerkBound | str) -> list[np.ndarray]:
+    """The per-axis jerk bounds (x, y, z) the search tries for ``zdd_min``: the equal bound of
+    :func:`jerk_limit`, and for ``split`` also each share of the split bound."""
+    mode = JerkBound(mode)
+    out = [np.full(3, jerk_limit(limits, zdd_min, mode))]
+    if mode is JerkBound.SPLIT:
+        budget = (zdd_min + limits.g) * limits.omega_xy_max
+        for beta in SPLIT_SHARES:
+            horizontal = (1.0 - beta) * budget / math.sqrt(2.0)
+            out.append(np.array([horizontal, horizontal, 2.0 * beta * budget]))
+    return out
 
 
 @dataclass(frozen=True)

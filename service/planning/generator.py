@@ -32,7 +32,7 @@ import numpy as np
 from .jit import njit
 
 from .axis import _solve_one
-from .decoupling import (DecouplingParams, JerkBound, VehicleLimits, axis_bound_table,
+from .decoupling import (DecouplingParams, JerkBound, VehicleLimits, axis_bound_table, jerk_allocations,
                          check_initial_state, decouple, jerk_limit)
 from .plan import Plan
 
@@ -315,21 +315,24 @@ class Generator:
         z0 = float(acc[2])
         grid = self._zdd_min_grid(z0) if s.optimize == "full" else np.array([best.params.zdd_min])
         jerk_per_z = self._base_jerk(grid)  # linear in zdd_min: the whole grid at once
-        bounds = _lower_bounds(lim.a_max, lim.g, grid, jerk_per_z, rel, vel, acc)
+        if s.jerk_bound is JerkBound.SPLIT:  # the equal bound's lower bounds do not hold for a split
+            bounds = np.full(grid.size, -1.0)
+        else:
+            bounds = _lower_bounds(lim.a_max, lim.g, grid, jerk_per_z, rel, vel, acc)
         order = np.argsort(np.where(bounds < 0, -np.inf, bounds), kind="stable")
         evals = best.evaluations
         for idx in order.tolist():
-            if budget.spent(evals):
-                break
             if 0 <= bounds[idx] >= best.duration:
                 continue
             z = float(grid[idx])
-            jerks = np.full(3, jerk_per_z[idx])
-            slot = np.array([math.inf, 0.5, 0.5, 0.0])
-            evals += _optimize_alpha(lim.a_max, lim.g, z, rel, vel, acc, jerks, s.eps, slot)
-            if slot[0] < best.duration:
-                best = _Candidate(best.frame_yaw, DecouplingParams(float(slot[1]), float(slot[2]), z),
-                                  jerks, float(slot[0]), evals)
+            for jerks in jerk_allocations(lim, z, s.jerk_bound):
+                if budget.spent(evals):
+                    return replace(best, evaluations=evals)
+                slot = np.array([math.inf, 0.5, 0.5, 0.0])
+                evals += _optimize_alpha(lim.a_max, lim.g, z, rel, vel, acc, jerks, s.eps, slot)
+                if slot[0] < best.duration:
+                    best = _Candidate(best.frame_yaw, DecouplingParams(float(slot[1]), float(slot[2]), z),
+                                      jerks, float(slot[0]), evals)
         return replace(best, evaluations=evals)
 
     def _raise_jerk(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":

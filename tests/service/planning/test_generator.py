@@ -139,7 +139,7 @@ def has_vertical_margin(state, limits=VehicleLimits()):
 
 
 @settings(max_examples=400, deadline=None)
-@given(state=initial_states(), mode=st.sampled_from(["tight", "paper"]),
+@given(state=initial_states(), mode=st.sampled_from(["tight", "paper", "split"]),
        optimize=st.sampled_from(["full", "alpha", "none"]))
 def test_every_plan_from_random_states_is_feasible_and_ends_at_rest(state, mode, optimize):
     assume(has_vertical_margin(state))
@@ -162,3 +162,30 @@ def test_batch_matches_single_plans():
         assert batch.durations[i] == pytest.approx(single.duration, rel=1e-12)
     optimized = plan_batch(gen, pos, vel, acc, target, optimize_alpha=True)
     assert np.all(optimized.durations <= batch.durations * (1 + 1e-12))
+
+
+@settings(max_examples=300, deadline=None)
+@given(f_h=st.tuples(st.floats(-20, 20), st.floats(-20, 20)), f_z=st.floats(0.5, 20),
+       share=st.floats(0.0, 1.0), signs=st.tuples(*[st.floats(-1, 1)] * 3))
+def test_the_split_jerk_bound_keeps_the_body_rate_within_its_limit(f_h, f_z, share, signs):
+    """decoupling's proof: |j_x|, |j_y| <= J_h and |j_z| <= J_z with sqrt(2) J_h + J_z / 2 <=
+    f_z omega keep ||f x j|| / ||f||^2 <= omega, whatever the horizontal thrust."""
+    omega = 10.0
+    budget = f_z * omega
+    J_h, J_z = (1 - share) * budget / math.sqrt(2), 2 * share * budget
+    f = np.array([f_h[0], f_h[1], f_z])
+    j = np.array([signs[0] * J_h, signs[1] * J_h, signs[2] * J_z])
+    assert np.linalg.norm(np.cross(f, j)) / (f @ f) <= omega * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("target", [(0.0, 0.0, 2.0), (0.0, 0.0, -5.0), (5.0, 0.0, 5.0), (10.0, 0.0, 0.0)])
+def test_the_split_jerk_bound_is_never_slower_than_tight_and_still_feasible(target):
+    """Issue 11: on vertical moves the split bound frees the thrust's magnitude (2 m up: 1.39 s
+    tight, 1.16 s split); the verifier, which knows nothing of how the plan was made, passes it."""
+    tight = plan(target, jerk_bound="tight")
+    split = plan(target, jerk_bound="split")
+    verdict = verify(split)
+    assert verdict.feasible, verdict.reasons
+    assert split.duration <= tight.duration * (1 + 1e-9)
+    if target[0] == 0.0:
+        assert split.duration < 0.9 * tight.duration
