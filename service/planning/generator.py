@@ -314,25 +314,28 @@ class Generator:
         rel, vel, acc = frame
         z0 = float(acc[2])
         grid = self._zdd_min_grid(z0) if s.optimize == "full" else np.array([best.params.zdd_min])
-        jerk_per_z = self._base_jerk(grid)  # linear in zdd_min: the whole grid at once
-        if s.jerk_bound is JerkBound.SPLIT:  # the equal bound's lower bounds do not hold for a split
-            bounds = np.full(grid.size, -1.0)
+        # (zdd_min, jerks, lower bound), the most promising first; a point whose bound could not
+        # be computed (-1) before all
+        if s.jerk_bound is JerkBound.SPLIT:  # every share at every zdd_min, each with its own bound
+            candidates = sorted(((float(z), jerks, _lower_bound(lim.a_max, lim.g, z, rel, vel, acc, jerks))
+                                 for z in grid.tolist() for jerks in jerk_allocations(lim, z, s.jerk_bound)),
+                                key=lambda c: -math.inf if c[2] < 0 else c[2])
         else:
+            jerk_per_z = self._base_jerk(grid)  # linear in zdd_min: the whole grid at once
             bounds = _lower_bounds(lim.a_max, lim.g, grid, jerk_per_z, rel, vel, acc)
-        order = np.argsort(np.where(bounds < 0, -np.inf, bounds), kind="stable")
+            order = np.argsort(np.where(bounds < 0, -np.inf, bounds), kind="stable")
+            candidates = ((float(grid[i]), np.full(3, jerk_per_z[i]), bounds[i]) for i in order.tolist())
         evals = best.evaluations
-        for idx in order.tolist():
-            if 0 <= bounds[idx] >= best.duration:
+        for z, jerks, bound in candidates:
+            if budget.spent(evals):
+                break
+            if 0 <= bound >= best.duration:
                 continue
-            z = float(grid[idx])
-            for jerks in jerk_allocations(lim, z, s.jerk_bound):
-                if budget.spent(evals):
-                    return replace(best, evaluations=evals)
-                slot = np.array([math.inf, 0.5, 0.5, 0.0])
-                evals += _optimize_alpha(lim.a_max, lim.g, z, rel, vel, acc, jerks, s.eps, slot)
-                if slot[0] < best.duration:
-                    best = _Candidate(best.frame_yaw, DecouplingParams(float(slot[1]), float(slot[2]), z),
-                                      jerks, float(slot[0]), evals)
+            slot = np.array([math.inf, 0.5, 0.5, 0.0])
+            evals += _optimize_alpha(lim.a_max, lim.g, z, rel, vel, acc, jerks, s.eps, slot)
+            if slot[0] < best.duration:
+                best = _Candidate(best.frame_yaw, DecouplingParams(float(slot[1]), float(slot[2]), z),
+                                  jerks, float(slot[0]), evals)
         return replace(best, evaluations=evals)
 
     def _raise_jerk(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
