@@ -17,8 +17,10 @@ Issue 12's steps 2-4, after the direct method (:mod:`.direct`):
    switch (Eq. (53));
 4. :func:`refine` solves the boundary value problem of Eq. (31) as one nonlinear least-squares
    problem in the arc durations, the thrust switches and c (Eq. (69)'s P_res + C_res, solved by
-   Gauss-Newton instead of a simplex), and :func:`certify` checks the answer against Eqs. (15),
-   (24) and (30) on a dense grid.
+   scipy's trust-region least squares instead of a simplex), and :func:`certify` checks the
+   answer against Eqs. (15), (24) and (30) on a dense grid. Where a switching law is broken,
+   :func:`repairs` proposes structures with a pulse of the other input there, and
+   :func:`simplifications` the structure without an arc or pulse that shrank to nothing.
 
 Integration is exact up to quadrature: on each piece between switches the pitch is known in
 closed form (a ramp on a bang arc, Eq. (22) on a singular one), so velocities and positions are
