@@ -21,17 +21,20 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
+from service.core import CoreConfig  # noqa: E402
 from service.daemon import Service, ServiceConfig  # noqa: E402
 from service.fly import FlySettings, fly_waypoints  # noqa: E402
 from service.harness import running_sitl  # noqa: E402
+from service.planning.generator import PlannerSettings  # noqa: E402
 from service.realtime import request_realtime  # noqa: E402
 
 TARGETS = {"period_jitter_p99_ms": 2.0, "compute_p50_ms": 0.25, "compute_p99_ms": 1.5,
            "missed_pct": 0.5, "arrival_ratio": 1.15}
 
 
-async def flight(connect: str, rate_hz: float, hold: float) -> dict:
-    service = Service(ServiceConfig(connect=connect, rate_hz=rate_hz, zenoh=False, log_dir=None))
+async def flight(connect: str, rate_hz: float, hold: float, jerk_bound: str = "tight") -> dict:
+    core = CoreConfig(planner=PlannerSettings(jerk_bound=jerk_bound))
+    service = Service(ServiceConfig(connect=connect, rate_hz=rate_hz, zenoh=False, log_dir=None, core=core))
     await service.start()
     try:
         await service.wait_vehicle(timeout=30)
@@ -55,6 +58,8 @@ def main() -> None:
     parser.add_argument("--load", type=int, default=0, help="busy processes beside the flight")
     parser.add_argument("--realtime", action="store_true")
     parser.add_argument("--runs", type=int, default=1)
+    parser.add_argument("--jerk-bound", default="tight", choices=("tight", "paper", "verified", "split"),
+                        help="the planner's jerk bound (issue 11's split, for its real-time cost)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     if args.realtime:
@@ -64,10 +69,10 @@ def main() -> None:
     results = []
     try:
         for run in range(args.runs):
-            print(f"run {run + 1}/{args.runs}: {args.rate:.0f} Hz, load {args.load}: take-off, "
+            print(f"run {run + 1}/{args.runs}: {args.rate:.0f} Hz, load {args.load}, {args.jerk_bound}: take-off, "
                   f"10 m north + 3 m up, {args.hold:.0f} s hold", file=sys.stderr)
             with running_sitl() as sitl:
-                results.append(asyncio.run(flight(sitl.connect, args.rate, args.hold)))
+                results.append(asyncio.run(flight(sitl.connect, args.rate, args.hold, args.jerk_bound)))
     finally:
         for proc in busy:
             proc.kill()
