@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 
-from .common import output_file
+from .common import CliError, output_file
 
 PARTS = ("generator", "linear", "thrust")
 LINEAR_DISTANCES = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0)
@@ -35,7 +35,6 @@ def run(args) -> int:
     parts = [p.strip() for p in args.parts.split(",") if p.strip()]
     unknown = sorted(set(parts) - set(PARTS))
     if unknown:
-        from .common import CliError
         raise CliError(f"--parts: unknown {', '.join(unknown)}; choose from {', '.join(PARTS)}")
     logging.disable(logging.WARNING)  # the flights' own warnings (failsafes would show in the table)
     say = (lambda text: print(text, file=sys.stderr, flush=True)) if args.json else \

@@ -11,7 +11,6 @@ the bang-bang and singular arcs on the grid; :mod:`.pmp` reads its structure and
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -29,15 +28,13 @@ class SolverUnavailable(RuntimeError):
 
 @dataclass(frozen=True)
 class DirectSolution:
-    """IPOPT's answer in non-dimensional units: T, states at the nodes, inputs per interval."""
+    """IPOPT's answer in non-dimensional units: T, states at the nodes, inputs per interval
+    (converged or not: the certificate, not IPOPT's status, says whether it is optimal)."""
 
     duration: float
     states: np.ndarray  #: (N + 1, 5)
     rates: np.ndarray  #: (N,) u_R per interval
     thrusts: np.ndarray  #: (N,) u_T per interval
-    converged: bool
-    status: str
-    compute_s: float
 
     @property
     def times(self) -> np.ndarray:
@@ -47,7 +44,7 @@ class DirectSolution:
 def duration_guess(vehicle: Vehicle2D, start: np.ndarray, end: np.ndarray) -> float:
     """A non-dimensional duration to start from: a bang-bang move of the larger displacement at
     the thrust left beyond gravity, plus the time to turn through the pitch change."""
-    lo, hi = vehicle.thrust_bounds
+    hi = vehicle.thrust_bounds[1]
     distance = math.hypot(end[0] - start[0], end[2] - start[2])
     return 2.0 * math.sqrt(distance / (hi - 1.0)) + abs(end[4] - start[4]) + 0.5
 
@@ -101,7 +98,6 @@ def solve_direct(vehicle: Vehicle2D, start: np.ndarray, end: np.ndarray,
                  intervals: int = INTERVALS) -> DirectSolution:
     """Minimise T over piecewise-constant inputs between two non-dimensional states."""
     require_casadi()
-    began = time.perf_counter()
     lo, hi = vehicle.thrust_bounds
     solver = _solver(intervals)
     n_states = 5 * (intervals + 1)
@@ -113,9 +109,7 @@ def solve_direct(vehicle: Vehicle2D, start: np.ndarray, end: np.ndarray,
     lower[n_states + 1:-1:2], upper[n_states + 1:-1:2] = lo, hi  # u_T
     lower[-1] = 1e-3
     result = solver(x0=guess, lbx=lower, ubx=upper, lbg=0.0, ubg=0.0, p=np.concatenate([start, end]))
-    stats = solver.stats()
     w = np.asarray(result["x"]).ravel()
     inputs = w[n_states:-1].reshape(intervals, 2)
     return DirectSolution(float(w[-1]), w[:n_states].reshape(intervals + 1, 5), inputs[:, 0].copy(),
-                          inputs[:, 1].copy(), bool(stats["success"]), str(stats["return_status"]),
-                          time.perf_counter() - began)
+                          inputs[:, 1].copy())

@@ -13,9 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-STATE_NAMES = ("x", "xd", "z", "zd", "theta")
-
-
 @dataclass(frozen=True)
 class Vehicle2D:
     """Paper I's parameters: mass-normalised thrust bounds [m/s^2], pitch-rate bound [rad/s].
@@ -80,9 +77,9 @@ class Boundary:
                 raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
 
     @classmethod
-    def rest_to_rest(cls, x: float, z: float, flips: int = 0) -> "Boundary":
-        """From rest at the origin to rest at (x, z), turning ``flips`` full turns (Eq. (34))."""
-        return cls((0.0, 0.0, 0.0, 0.0, 0.0), (x, 0.0, z, 0.0, 2 * math.pi * flips))
+    def rest_to_rest(cls, x: float, z: float) -> "Boundary":
+        """From rest at the origin to rest at (x, z), level at both ends (Eqs. (33)-(35))."""
+        return cls((0.0, 0.0, 0.0, 0.0, 0.0), (x, 0.0, z, 0.0, 0.0))
 
     def with_flips(self, flips: int) -> "Boundary":
         """The same end points, with ``flips`` more full turns of pitch at the end."""
@@ -100,8 +97,3 @@ def vertical_rest_to_rest_time(vehicle: Vehicle2D, z: float) -> float:
     a_up, a_down = vehicle.a_max - vehicle.g, vehicle.g - vehicle.a_min
     return math.sqrt(2 * abs(z) * (a_up + a_down) / (a_up * a_down))
 
-
-def dynamics(state: np.ndarray, rate: float, thrust: float) -> np.ndarray:
-    """Eq. (11): the non-dimensional state's derivative under u = (u_R, u_T)."""
-    x, xd, z, zd, theta = state
-    return np.array([xd, thrust * math.sin(theta), zd, thrust * math.cos(theta) - 1.0, rate])

@@ -95,6 +95,7 @@ class Piece:
     end: float
     arc: RateArc
     thrust: float
+    arc_index: int  #: which of the switching's rate arcs
 
 
 def pieces(switching: Switching, thrust_bounds: tuple[float, float]) -> list[Piece]:
@@ -107,8 +108,8 @@ def pieces(switching: Switching, thrust_bounds: tuple[float, float]) -> list[Pie
         if b - a <= 0.0:
             continue
         mid = 0.5 * (a + b)
-        arc = switching.arcs[min(int(np.searchsorted(edges, mid, side="right")) - 1, len(switching.arcs) - 1)]
-        out.append(Piece(float(a), float(b), arc, hi if switching.thrust_high(mid) else lo))
+        index = min(int(np.searchsorted(edges, mid, side="right")) - 1, len(switching.arcs) - 1)
+        out.append(Piece(float(a), float(b), switching.arcs[index], hi if switching.thrust_high(mid) else lo, index))
     return out
 
 
@@ -334,10 +335,8 @@ def propagate(switching: Switching, c: np.ndarray, start: np.ndarray, vehicle: V
     starts, integrals = [], np.zeros((len(switching.arcs), 4))
     for piece in ps:
         starts.append(state)
-        arc = min(int(np.searchsorted(edges, 0.5 * (piece.start + piece.end), side="right")) - 1,
-                  len(switching.arcs) - 1)
         state, integral = _advance(piece, piece.start, piece.end, state, state[4], c)
-        integrals[arc] += integral
+        integrals[piece.arc_index] += integral
 
     def state_at(t: float) -> np.ndarray:
         for piece, s0 in zip(ps, starts):
@@ -439,7 +438,11 @@ def sample(switching: Switching, c: np.ndarray, start: np.ndarray, vehicle: Vehi
            per_piece: int = 40, dt: float | None = None) -> Samples:
     """The maneuver at ``per_piece`` points in every piece (or every ``dt``, at least 2 per piece),
     with Phi_R integrated from Eq. (49)'s value at t = 0."""
-    prop = propagate(switching, c, start, vehicle)
+    return _sample(switching, c, propagate(switching, c, start, vehicle), per_piece, dt)
+
+
+def _sample(switching: Switching, c: np.ndarray, prop: Propagation, per_piece: int = 40,
+            dt: float | None = None) -> Samples:
     phi = phi_r_start(switching.arcs, prop.view, c)
     t_all, s_all, r_all, u_all, f_all, arcs = [], [], [], [], [], []
     for piece, state0 in zip(prop.pieces, prop.piece_starts):
@@ -472,7 +475,7 @@ def certify(switching: Switching, c: np.ndarray, start: np.ndarray, end: np.ndar
     prop = propagate(switching, c, start, vehicle)
     A, r = conditions(switching.arcs, prop.view)
     error = vehicle.to_si(prop.final) - vehicle.to_si(end)
-    s = sample(switching, c, start, vehicle)
+    s = _sample(switching, c, prop)
     rate_law, thrust_law = _violations(s, vehicle)
     singular = np.array([a.singular for a in s.arc])
     over = np.concatenate([np.abs(s.rate[singular]) - 1.0, [0.0]])
