@@ -13,6 +13,7 @@ import dataclasses
 import tomllib
 
 from sitl.ball import BallConfig
+from sitl.pendulum import PendulumConfig
 from sitl.plant import PlantConfig
 from sitl.vehicle import VehicleConfig
 
@@ -78,7 +79,9 @@ def service_config(path: str | None, overrides: dict) -> ServiceConfig:
 
 def vehicle_config(path: str | None, overrides: dict) -> VehicleConfig:
     """The SITL's configuration: the file's tables, then ``overrides`` of ``[vehicle]`` keys."""
-    tables = load_toml(path, ("vehicle", "plant", "ball"))
+    tables = load_toml(path, ("vehicle", "plant", "ball", "pendulum"))
     plant = build(PlantConfig, "plant", tables["plant"])
     ball = build(BallConfig, "ball", tables["ball"])
-    return build(VehicleConfig, "vehicle", {**tables["vehicle"], **overrides}, plant=plant, ball=ball)
+    pendulum = build(PendulumConfig, "pendulum", tables["pendulum"])
+    return build(VehicleConfig, "vehicle", {**tables["vehicle"], **overrides}, plant=plant, ball=ball,
+                 pendulum=pendulum)

@@ -56,12 +56,14 @@ def fly(controller: Controller, vehicle: SimVehicle, duration: float, rate_hz: f
         on_tick: Callable[[float, Output], bool] | None = None,
         setpoint: SetpointSettings = SetpointSettings(),
         thrust_at_full: float | None = None,
-        on_sighting: Callable[[float, float, int, np.ndarray], None] | None = None) -> TickLog:
+        on_sighting: Callable[[float, float, int, np.ndarray], None] | None = None,
+        on_pendulum: Callable[[float, float, np.ndarray], None] | None = None) -> TickLog:
     """Run ``duration`` seconds of simulated flight, sending commands as ``setpoint`` says and
     thrust normalised by ``thrust_at_full`` (the service's belief; None: the vehicle's true
     value); ``on_tick(t, output)`` returning True stops. ``on_sighting(received, taken, throw,
     pos_ned)`` receives the ball's sightings when the vehicle sends them (``estimate_latency``
-    after they are taken), as the daemon would."""
+    after they are taken), as the daemon would; ``on_pendulum(received, taken, offset_ned)``
+    the pendulum's."""
     log = log if log is not None else TickLog()
     cfg = vehicle.config
     thrust_at_full = thrust_at_full or cfg.thrust_at_full
@@ -75,6 +77,9 @@ def fly(controller: Controller, vehicle: SimVehicle, duration: float, rate_hz: f
         if on_sighting is not None:
             for sighting in vehicle.due_sightings():
                 on_sighting(now, *sighting)
+        if on_pendulum is not None:
+            for sighting in vehicle.due_pendulum():
+                on_pendulum(now, *sighting)
         if k % estimate_every == 0:
             est = vehicle.estimate()
             estimate = Estimate.from_ned(now, est.pos, est.vel, est.quat, est.rates)

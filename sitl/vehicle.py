@@ -27,6 +27,7 @@ from .ball import Ball, BallConfig
 from .commander import Behaviour, Commander, Event
 from .holdcontrol import HoldGains, climb_command, hold_command
 from .link import Link, LinkEffects, Setpoint
+from .pendulum import Pendulum, PendulumConfig
 from .plant import Plant, PlantConfig, PlantState
 from .ratecontrol import attitude_loop
 
@@ -81,6 +82,8 @@ class VehicleConfig:
     signing_link_id: int = 0
     plant: PlantConfig = field(default_factory=PlantConfig)
     ball: BallConfig = field(default_factory=BallConfig)  #: thrown balls ([ball]; none by default)
+    #: an inverted pendulum on the vehicle ([pendulum]; none by default)
+    pendulum: PendulumConfig = field(default_factory=PendulumConfig)
 
     def __post_init__(self) -> None:
         self.signing_setup()  # a bad policy or link id is an error before anything runs
@@ -136,8 +139,11 @@ class SimVehicle:
         self.guid_options = self.config.guid_options
         self.link = Link(self.config.link_effects(), self.config.seed)
         self.ball = Ball(self.config.ball)
-        self.reports: list[str] = []  #: STATUSTEXTs to send (the ball's landings), oldest first
+        self.pendulum = Pendulum(self.config.pendulum) if self.config.pendulum.present else None
+        #: STATUSTEXTs to send (the ball's landings, the pendulum's release and fall), oldest first
+        self.reports: list[str] = []
         self._sightings: deque = deque(maxlen=1024)  #: (time taken, throw, position), until due
+        self._pendulum_sightings: deque = deque(maxlen=1024)  #: (time taken, offset NED), until due
         self.hold_gains = HoldGains()
         self._attitude_gains = np.array(self.config.attitude_gains, dtype=float)
         self.stats: dict[str, int] = {}
@@ -408,15 +414,34 @@ class SimVehicle:
         if landed is not None:
             self.reports.append(landed.report())
             log.info(landed.report())
+        if self.pendulum is not None:
+            self._step_pendulum(now, dt)
+
+    def _step_pendulum(self, now: float, dt: float) -> None:
+        s = self.plant.state
+        event = self.pendulum.step(now, dt, self.pendulum.base_velocity(s.vel, self.plant.rotation, s.rates))
+        if event is not None:
+            self.reports.append(event)
+            (log.warning if self.pendulum.fallen else log.info)(event)
+        seen = self.pendulum.measurement(now + dt)
+        if seen is not None:
+            self._pendulum_sightings.append((now + dt, seen))
+
+    def _due(self, queue: deque) -> list:
+        """A tracker's sightings due now: ``estimate_latency`` after they were taken, as old as
+        the estimates when they arrive, as from a motion-capture pipeline."""
+        due, now = [], self.sim_time
+        while queue and queue[0][0] <= now - self.config.estimate_latency + 1e-9:
+            due.append(queue.popleft())
+        return due
 
     def due_sightings(self) -> list[tuple[float, int, np.ndarray]]:
-        """The ball's sightings (time taken, throw, NED position) due now: ``estimate_latency``
-        after they were taken, as old as the estimates when they arrive, as from a motion-capture
-        pipeline."""
-        due, now = [], self.sim_time
-        while self._sightings and self._sightings[0][0] <= now - self.config.estimate_latency + 1e-9:
-            due.append(self._sightings.popleft())
-        return due
+        """The ball's sightings (time taken, throw, NED position) due now."""
+        return self._due(self._sightings)
+
+    def due_pendulum(self) -> list[tuple[float, np.ndarray]]:
+        """The pendulum's sightings (time taken, centre of mass from its base NED) due now."""
+        return self._due(self._pendulum_sightings)
 
     def estimate(self) -> PlantState:
         """The delayed, noisy state the vehicle reports."""
