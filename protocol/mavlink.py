@@ -158,6 +158,11 @@ class Codec:
         return self._pack(self.mav.debug_vect_encode(f"{BALL_NAME}{throw}".encode(), int(time_s * 1e6),
                                                      *(float(v) for v in pos_ned)))
 
+    def pendulum_offset(self, time_s: float, offset_ned) -> bytes:
+        """A tracked pendulum's centre of mass from its base (see :func:`pendulum_of`)."""
+        return self._pack(self.mav.debug_vect_encode(PENDULUM_NAME.encode(), int(time_s * 1e6),
+                                                     *(float(v) for v in offset_ned)))
+
     def param_value(self, name: str, value: float, param_type: int, count: int, index: int) -> bytes:
         return self._pack(self.mav.param_value_encode(name.encode(), float(value), param_type, count, index))
 
@@ -255,16 +260,41 @@ class BallSighting:
 
 def ball_of(msg) -> BallSighting | None:
     """The sighting a DEBUG_VECT carries (None for any other message, or a malformed one)."""
-    if msg.get_type() != "DEBUG_VECT":
-        return None
-    name = msg.name if isinstance(msg.name, str) else msg.name.decode(errors="replace")
-    name = name.rstrip("\x00")
-    if not name.startswith(BALL_NAME) or not name[len(BALL_NAME):].isdigit():
+    name = _debug_vect_name(msg)
+    if name is None or not name.startswith(BALL_NAME) or not name[len(BALL_NAME):].isdigit():
         return None
     pos = np.array([msg.x, msg.y, msg.z], dtype=float)
     if not np.all(np.isfinite(pos)):
         return None
     return BallSighting(msg.time_usec / 1e6, int(name[len(BALL_NAME):]), pos)
+
+
+PENDULUM_NAME = "pendulum"  #: DEBUG_VECT.name of a pendulum sighting
+
+
+@dataclass(frozen=True)
+class PendulumSighting:
+    """A motion-capture sighting of the pendulum on the vehicle (issue 14): DEBUG_VECT named
+    ``pendulum``, time_usec on the vehicle's clock, x, y, z its centre of mass from its base,
+    local NED [m]. On the autopilot's link for the ball's reason: it steers the vehicle."""
+
+    time: float  #: [s] the vehicle's clock
+    offset: np.ndarray
+
+
+def _debug_vect_name(msg) -> str | None:
+    if msg.get_type() != "DEBUG_VECT":
+        return None
+    name = msg.name if isinstance(msg.name, str) else msg.name.decode(errors="replace")
+    return name.rstrip("\x00")
+
+
+def pendulum_of(msg) -> PendulumSighting | None:
+    """The sighting a DEBUG_VECT carries (None for any other message, or a non-finite one)."""
+    if _debug_vect_name(msg) != PENDULUM_NAME:
+        return None
+    offset = np.array([msg.x, msg.y, msg.z], dtype=float)
+    return PendulumSighting(msg.time_usec / 1e6, offset) if np.all(np.isfinite(offset)) else None
 
 
 def param_name(msg) -> str:

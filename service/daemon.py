@@ -25,7 +25,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from protocol import monitor
 from protocol.frames import flu_to_frd, ned_to_zup
 from protocol.autopilots import GUID_OPTIONS_THRUST, Autopilot, autopilot_of, heartbeat_mode
-from protocol.mavlink import Codec, Endpoint, ball_of, param_name
+from protocol.mavlink import Codec, Endpoint, ball_of, param_name, pendulum_of
 from protocol.signing import Policy, SigningSetup
 
 from .control.position import heading_of
@@ -33,7 +33,7 @@ from .control.setpoint import SetpointKind, SetpointSettings
 from .core import CoreConfig, CoreMode, Estimate, FlightCore, Geofence, GeofenceError, Output
 from .counters import Counters
 from .estimates import ESTIMATE_MESSAGES, EstimateAssembler
-from .fasttime import Controller, SightingConsumer
+from .fasttime import Controller, PendulumConsumer, SightingConsumer
 from .flightlog import FlightLog, LogLimits
 from .link import MavlinkLink, is_autopilot_heartbeat
 from .loop import LoopStats, fixed_rate
@@ -207,7 +207,7 @@ class Service:
         self.link.handlers = {"HEARTBEAT": self._on_heartbeat,
                               "EXTENDED_SYS_STATE": self._on_extended_sys_state,
                               "PARAM_VALUE": self._on_param_value,
-                              "DEBUG_VECT": self._on_ball,
+                              "DEBUG_VECT": self._on_sighting,
                               **{kind: self._on_estimate for kind in ESTIMATE_MESSAGES}}
         self.estimates = EstimateAssembler()
         self.session = OffboardSession(cfg.offboard())
@@ -383,13 +383,18 @@ class Service:
         else:
             log.info("%s = %.3f agrees with thrust_at_full %.2f m/s^2", name, hover, self.config.thrust_at_full)
 
-    def _on_ball(self, msg, now: float) -> None:
-        """A ball sighting from the autopilot's link, to a controller that takes them."""
-        sighting = ball_of(msg)
-        if sighting is None:
-            self.counters.count("debug_vect_ignored", "not a ball sighting")
-        elif isinstance(self.controller, SightingConsumer):
-            self.controller.sighting(now, sighting.time, sighting.throw, sighting.pos)
+    def _on_sighting(self, msg, now: float) -> None:
+        """A ball's or the pendulum's sighting from the autopilot's link, to a controller that
+        takes them."""
+        ball, pendulum = ball_of(msg), pendulum_of(msg)
+        if ball is not None:
+            if isinstance(self.controller, SightingConsumer):
+                self.controller.sighting(now, ball.time, ball.throw, ball.pos)
+        elif pendulum is not None:
+            if isinstance(self.controller, PendulumConsumer):
+                self.controller.pendulum(now, pendulum.time, pendulum.offset)
+        else:
+            self.counters.count("debug_vect_ignored", "not a ball or pendulum sighting")
 
     def _on_estimate(self, msg, now: float) -> None:
         rejected = self.estimates.update(msg, now)

@@ -34,6 +34,13 @@ class SightingConsumer(Protocol):
     def sighting(self, received: float, vehicle_time: float, throw: int, pos_ned: np.ndarray) -> None: ...
 
 
+@runtime_checkable
+class PendulumConsumer(Protocol):
+    """A controller that takes the pendulum's sightings (:class:`service.pendulum.PendulumRunner`)."""
+
+    def pendulum(self, received: float, vehicle_time: float, offset_ned: np.ndarray) -> None: ...
+
+
 @dataclass
 class TickLog:
     """Per-tick samples: time, true NED position/velocity, command (FLU rates, m/s^2), mode."""

@@ -66,8 +66,8 @@ class SitlProcess:
 @contextmanager
 def running_sitl(vehicle: dict | None = None, plant: dict | None = None,
                  start_timeout: float = 30.0, airframe: str | None = None,
-                 ball: dict | None = None) -> Iterator[SitlProcess]:
-    """``skylap sitl`` on free loopback ports with ``[vehicle]``/``[plant]``/``[ball]`` overrides
+                 ball: dict | None = None, pendulum: dict | None = None) -> Iterator[SitlProcess]:
+    """``skylap sitl`` on free loopback ports with ``[vehicle]``/``[plant]``/``[ball]``/``[pendulum]`` overrides
     and optionally an ``--airframe`` profile."""
     ports = loopback_ports()
     with tempfile.TemporaryDirectory(prefix="skylap-sitl-") as tmp:
@@ -75,7 +75,7 @@ def running_sitl(vehicle: dict | None = None, plant: dict | None = None,
         with open(config, "w") as fh:
             fh.write("[vehicle]\n" + "".join(f"{k} = {toml_value(v)}\n"
                                              for k, v in {**ports, **(vehicle or {})}.items()))
-            for name, table in (("plant", plant), ("ball", ball)):
+            for name, table in (("plant", plant), ("ball", ball), ("pendulum", pendulum)):
                 if table:
                     fh.write(f"[{name}]\n" + "".join(f"{k} = {toml_value(v)}\n" for k, v in table.items()))
         gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['gcs_remote_port']}",

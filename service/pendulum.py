@@ -35,6 +35,8 @@ from .core import CoreMode, Estimate, FlightCore, Output, RateThrustCommand
 
 log = logging.getLogger("skylap.pendulum")
 
+SIGHTING_TOLERANCE = 0.1  #: a sighting's length may differ from the pendulum's by this fraction
+
 
 class Phase(StrEnum):
     WAITING = "waiting"
@@ -97,10 +99,11 @@ class PendulumRecord:
 
     t: list[float] = field(default_factory=list)
     phase: list[str] = field(default_factory=list)
-    error: list[np.ndarray] = field(default_factory=list)  #: (u~, v~, w~) estimated [m]
-    pendulum: list[np.ndarray] = field(default_factory=list)  #: (p~, q~) estimated [m]
+    error: list[np.ndarray] = field(default_factory=list)  #: (u~, v~, w~) measured [m]
+    pendulum: list[np.ndarray] = field(default_factory=list)  #: (p~, q~) measured [m]
     inputs: list[np.ndarray] = field(default_factory=list)  #: (a, mu', nu', alpha') sent
     learnt: list[np.ndarray] = field(default_factory=list)  #: the learnt part of the inputs
+    angle: list[float] = field(default_factory=list)  #: C's angle at the measurement [rad]
     engaged_at: float = math.nan
     circling_at: float = math.nan
     fell_at: float = math.nan
@@ -109,7 +112,7 @@ class PendulumRecord:
     def arrays(self) -> dict[str, np.ndarray]:
         return {"t": np.array(self.t), "phase": np.array(self.phase), "error": np.array(self.error).reshape(-1, 3),
                 "pendulum": np.array(self.pendulum).reshape(-1, 2), "inputs": np.array(self.inputs).reshape(-1, 4),
-                "learnt": np.array(self.learnt).reshape(-1, 4)}
+                "learnt": np.array(self.learnt).reshape(-1, 4), "angle": np.array(self.angle)}
 
 
 class PendulumRunner:
@@ -122,9 +125,10 @@ class PendulumRunner:
         self.record = PendulumRecord()
         self._sighting: tuple[float, np.ndarray] | None = None  #: (received, offset x, y z-up), latest
         self._sighting_used = -math.inf
+        self.rejected_sightings = 0
         self._still_since: float | None = None
         self._estimate_used = -math.inf
-        self._centre = np.zeros(3)
+        self.centre = np.zeros(3)  #: of the circle (the hold point), z-up
         self._yaw = 0.0
         s = self.settings
         #: every equilibrium's controller, made now: a design takes milliseconds, a tick has few
@@ -132,7 +136,7 @@ class PendulumRunner:
         self._design = 0  #: the index of the one in use
         self._observer = Observer(self.designs[0], 1.0 / s.rate_hz, s.delay_steps, s.observer)
         self._integral = np.zeros(3)
-        self._frame_start = 0.0  #: C's angle is Omega (t - this)
+        self.frame_start = 0.0  #: C's angle is Omega (t - this)
         self._limits = core.config.limits
 
     # -- inputs ---------------------------------------------------------------------------------
@@ -141,8 +145,13 @@ class PendulumRunner:
         """A sighting of the pendulum's centre of mass relative to its base (NED), received at
         ``received`` (controller clock), taken at ``taken`` (the vehicle's clock)."""
         offset = np.asarray(offset_ned, dtype=float)
-        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
-            log.warning("pendulum sighting ignored: not 3 finite numbers")
+        if offset.shape != (3,) or not np.all(np.isfinite(offset)) \
+                or abs(np.linalg.norm(offset) - self.settings.length) > SIGHTING_TOLERANCE * self.settings.length:
+            self.rejected_sightings += 1
+            if self.rejected_sightings in (1, 10, 100, 1000):
+                log.warning("pendulum sighting ignored (%d so far): not 3 finite numbers %.2f m long "
+                            "(the pendulum's length +-%.0f %%)", self.rejected_sightings, self.settings.length,
+                            100 * SIGHTING_TOLERANCE)
             return
         self._sighting = (received, ned_to_zup(offset)[:2])
 
@@ -174,7 +183,7 @@ class PendulumRunner:
 
     def _engage(self, estimate: Estimate, t: float) -> None:
         s = self.settings
-        self._centre = self.core.target.copy() if self.core.target is not None else estimate.pos.copy()
+        self.centre = self.core.target.copy() if self.core.target is not None else estimate.pos.copy()
         self._yaw = math.atan2(estimate.attitude[1, 0], estimate.attitude[0, 0])
         self._observer.reset(self._deviation(self._measure(estimate, self._sighting[1], t)))
         self.phase, self.record.engaged_at = Phase.BALANCING, t
@@ -183,8 +192,8 @@ class PendulumRunner:
     def _measure(self, estimate: Estimate, offset: np.ndarray, t: float) -> np.ndarray:
         taken = estimate.time - self.settings.estimate_age
         nominal = self.nominal
-        return measured_state(estimate.pos, estimate.vel, estimate.attitude, offset, self._centre,
-                              nominal.rate * (taken - self._frame_start), nominal.rate, nominal.base_offset)
+        return measured_state(estimate.pos, estimate.vel, estimate.attitude, offset, self.centre,
+                              nominal.rate * (taken - self.frame_start), nominal.rate, nominal.base_offset)
 
     def _deviation(self, x: np.ndarray) -> np.ndarray:
         d = x - self.nominal.state(self._yaw)
@@ -202,7 +211,8 @@ class PendulumRunner:
         nominal, gain = self.nominal, self.designs[self._design].gain
         x = self._measure(estimate, offset, t)
         deviation = self._deviation(x)
-        observer.update(deviation[VEHICLE_MEASURED] if estimate.time > self._estimate_used else None,
+        new_estimate = estimate.time > self._estimate_used
+        observer.update(deviation[VEHICLE_MEASURED] if new_estimate else None,
                         deviation[PENDULUM_MEASURED] if received > self._sighting_used else None)
         self._estimate_used, self._sighting_used = estimate.time, received
         predicted = observer.predicted()
@@ -211,19 +221,22 @@ class PendulumRunner:
                                                 f"from the nominal motion")
         if s.integral:
             self._integral += predicted[[U, V, W]] / s.rate_hz
-        learnt = np.zeros(INPUTS) if self.learning is None else self.learning.input(self, t)
+        circling = self.learning is not None and self._design == len(self.designs) - 1
+        acting_angle = nominal.rate * (estimate.time - s.estimate_age + s.delay_steps / s.rate_hz - self.frame_start)
+        learnt = self.learning.input(acting_angle / nominal.rate) if circling else np.zeros(INPUTS)
         sent = -gain @ np.r_[predicted, self._integral] + learnt
         inputs = nominal.inputs() + sent
         inputs[THRUST] = float(np.clip(inputs[THRUST], self._limits.a_min, self._limits.a_max))
         sent[THRUST] = inputs[THRUST] - nominal.thrust0
         acting = nominal.state(self._yaw) + predicted
-        angle = nominal.rate * (estimate.time - s.estimate_age + s.delay_steps / s.rate_hz - self._frame_start)
-        rates = body_rates(inputs, attitude(acting[YAW], acting[MU], acting[NU], angle), angle, nominal.rate)
+        rates = body_rates(inputs, attitude(acting[YAW], acting[MU], acting[NU], acting_angle), acting_angle,
+                           nominal.rate)
         observer.advance(sent)
         cmd = RateThrustCommand(rates, float(inputs[THRUST]))
-        self._note(t, predicted, inputs, learnt)
-        if self.learning is not None:
-            self.learning.observe(self, t, predicted)
+        angle = nominal.rate * (estimate.time - s.estimate_age - self.frame_start)
+        self._note(t, deviation, inputs, learnt, angle)
+        if circling and new_estimate:
+            self.learning.observe(angle / (2 * math.pi), angle / nominal.rate, deviation[[U, V, W]])
         return self.core._record(t, Output(cmd, CoreMode.TRACK, attitude=estimate.attitude))
 
     def _follow_spiral(self, t: float) -> None:
@@ -239,12 +252,12 @@ class PendulumRunner:
             return
         old, new = self.nominal, self.designs[wanted].nominal
         if self._design == 0:
-            self._frame_start = t
+            self.frame_start = t
             self.phase, self.record.circling_at = Phase.CIRCLING, t
             log.info("circling: R %.2f m, Omega %.3f rad/s (lap %.3f s), reached in %.1f s", s.radius,
                      self.designs[-1].nominal.rate, self.designs[-1].nominal.period, s.spiral)
         else:
-            self._frame_start = t - old.rate * (t - self._frame_start) / new.rate
+            self.frame_start = t - old.rate * (t - self.frame_start) / new.rate
         self._observer.use(self.designs[wanted], self._yaw)
         self._design = wanted
 
@@ -254,11 +267,99 @@ class PendulumRunner:
         log.warning("pendulum balancing ended: %s; holding at %s", why, np.round(estimate.pos, 2).tolist())
         return self.core.step(estimate, t)
 
-    def _note(self, t: float, x: np.ndarray, inputs: np.ndarray, learnt: np.ndarray) -> None:
+    def _note(self, t: float, deviation: np.ndarray, inputs: np.ndarray, learnt: np.ndarray, angle: float) -> None:
         r = self.record
         r.t.append(t)
         r.phase.append(self.phase.value)
-        r.error.append(x[[U, V, W]].copy())
-        r.pendulum.append(x[[P, Q]].copy())
+        r.error.append(deviation[[U, V, W]].copy())
+        r.pendulum.append(deviation[[P, Q]].copy())
         r.inputs.append(inputs.copy())
         r.learnt.append(learnt.copy())
+        r.angle.append(angle)
+
+
+# -- figures ---------------------------------------------------------------------------------------
+
+
+def frame_error(runner: PendulumRunner, pos: np.ndarray, t: float) -> np.ndarray:
+    """(u~, v~, w~): a position (z-up) at time ``t`` against the nominal motion, in C."""
+    nominal = runner.nominal
+    angle = nominal.rate * (t - runner.frame_start)
+    c, s = math.cos(angle), math.sin(angle)
+    rel = np.asarray(pos, dtype=float) - runner.centre
+    return np.array([c * rel[0] + s * rel[1] - nominal.radius, -s * rel[0] + c * rel[1], rel[2]])
+
+
+def figures(t: np.ndarray, error: np.ndarray, lean: np.ndarray, length: float) -> dict:
+    """Balance figures over samples at times ``t``: position errors (n, 3) in C [m], and the
+    pendulum's deviation from its nominal lean (n, 2) [m]."""
+    norms = np.linalg.norm(error, axis=1)
+    angles = np.degrees(np.arcsin(np.clip(np.linalg.norm(lean, axis=1) / length, 0, 1)))
+    return {"window_s": float(t[-1] - t[0]) if len(t) else 0.0,
+            "pendulum_rms_deg": float(np.sqrt(np.mean(angles**2))),
+            "pendulum_max_deg": float(angles.max()),
+            "error_mean_m": error.mean(axis=0).round(5).tolist(),
+            "error_mean_norm_m": float(np.linalg.norm(error.mean(axis=0))),
+            "error_rms_m": float(np.sqrt(np.mean(norms**2))),
+            "error_max_m": float(norms.max()),
+            "height_error_max_m": float(np.abs(error[:, 2]).max())}
+
+
+def summary(runner: PendulumRunner, end: float) -> dict:
+    """What the runner saw (its estimates): the phase, when it engaged and circled, why it stopped."""
+    r = runner.record
+    nominal = runner.designs[-1].nominal
+    out = {"phase": runner.phase.value, "radius_m": nominal.radius, "rate_rad_s": nominal.rate,
+           "lap_s": nominal.period if nominal.radius > 0 else None,
+           "engaged_at_s": r.engaged_at, "circling_at_s": r.circling_at if nominal.radius > 0 else None,
+           "balanced_s": (min(end, r.fell_at) if math.isfinite(r.fell_at) else end) - r.engaged_at
+           if math.isfinite(r.engaged_at) else 0.0,
+           "fell": runner.phase is Phase.FALLEN, "fell_why": r.fell_why or None}
+    if runner.learning is not None:
+        out["learning"] = [i.as_dict() for i in runner.learning.iterations]
+    return out
+
+
+def steady_since(runner: PendulumRunner, settle: float) -> float:
+    """When the figures start: ``settle`` seconds after the balancing engaged (standstill) or
+    after the circle was reached (one lap later)."""
+    s, r = runner.settings, runner.record
+    if s.radius == 0:
+        return r.engaged_at + settle
+    return r.engaged_at + s.circle_after + s.spiral + max(settle, runner.designs[-1].nominal.period)
+
+
+def fly_fast_time(runner: PendulumRunner, vehicle, duration: float, settle: float = 2.0) -> dict:
+    """Fast time: ``duration`` seconds of the runner against the SITL ``vehicle`` (with a
+    pendulum), and the figures on the true state: the vehicle against the nominal motion, the
+    pendulum's centre of mass (from the vehicle's, as the controller's model has it) against its
+    nominal lean, from :func:`steady_since` on."""
+    from protocol.frames import quat_to_rot, rot_ned_to_zup
+
+    from .fasttime import fly
+
+    pendulum, offset = vehicle.pendulum, runner.settings.base_offset
+    samples: list[tuple[float, np.ndarray, np.ndarray]] = []
+
+    def on_tick(t: float, out: Output) -> bool:
+        if runner.phase in (Phase.BALANCING, Phase.CIRCLING):
+            state = vehicle.plant.state
+            R_zup = rot_ned_to_zup(quat_to_rot(state.quat))
+            lean_world = ned_to_zup(np.r_[pendulum.offset, 0.0])[:2] + offset * R_zup[:2, 2]
+            angle = runner.nominal.rate * (t - runner.frame_start)
+            c, s = math.cos(angle), math.sin(angle)
+            lean = np.array([c * lean_world[0] + s * lean_world[1], -s * lean_world[0] + c * lean_world[1]])
+            lean -= runner.nominal.state()[[P, Q]]
+            samples.append((t, frame_error(runner, ned_to_zup(state.pos), t), lean))
+        return False
+
+    fly(runner, vehicle, duration, on_tick=on_tick, on_pendulum=runner.pendulum)
+    result = summary(runner, vehicle.sim_time)
+    result["fell_off"] = bool(pendulum.fallen)
+    since = steady_since(runner, settle)
+    steady = [sample for sample in samples if sample[0] >= since and not math.isfinite(runner.record.fell_at)
+              or since <= sample[0] < runner.record.fell_at]
+    if steady:
+        t, error, lean = (np.array(column) for column in zip(*steady))
+        result["truth"] = figures(t, error, lean, runner.settings.length)
+    return result

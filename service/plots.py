@@ -344,3 +344,75 @@ def plot_spatial(result, path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_pendulum(record, result: dict, path: str, nominal) -> None:
+    """The flying inverted pendulum (a :class:`service.pendulum.PendulumRecord`), as Paper VI
+    Figs. 4-6: the pendulum's and the vehicle's errors over time (measured, in the rotating
+    frame C on a circle), and the path flown seen from above; with learning, Paper V Fig. 4: the
+    error's coefficients per iteration."""
+    a = record.arrays()
+    t, phase = a["t"], a["phase"]
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8.5))
+    lean = a["pendulum"]
+    ax = axes[0, 0]
+    ax.plot(t, 100 * lean[:, 0], lw=0.8, label="p~ (radial)" if nominal.radius else "r~ (north)")
+    ax.plot(t, 100 * lean[:, 1], lw=0.8, label="q~ (tangential)" if nominal.radius else "s~ (west)")
+    ax.set_ylabel("pendulum from its nominal lean [cm]")
+    ax = axes[1, 0]
+    for k, name in enumerate(("u~", "v~", "w~") if nominal.radius else ("x~", "y~", "z~")):
+        ax.plot(t, 100 * a["error"][:, k], lw=0.8, label=name)
+    ax.set_ylabel("vehicle error [cm]")
+    ax.set_xlabel("t [s]")
+    for ax in axes[:, 0]:
+        for start, name in ((record.engaged_at, "engaged"), (record.circling_at, "circle")):
+            if np.isfinite(start):
+                ax.axvline(start, c="0.5", ls=":", lw=0.8)
+                ax.annotate(name, (start, 1), xycoords=("data", "axes fraction"), fontsize=8, va="top")
+        ax.legend(loc="upper right", fontsize=8)
+        ax.grid(alpha=0.3)
+    ax = axes[0, 1]
+    circling = phase == "circling"
+    if nominal.radius and circling.any():
+        u = nominal.radius + a["error"][circling, 0]
+        v = a["error"][circling, 1]
+        angle = a["angle"][circling]
+        ax.plot(100 * (np.cos(angle) * u - np.sin(angle) * v), 100 * (np.sin(angle) * u + np.cos(angle) * v),
+                lw=0.6, label="flown (measured)")
+        ring = np.linspace(0, 2 * np.pi, 200)
+        ax.plot(100 * nominal.radius * np.cos(ring), 100 * nominal.radius * np.sin(ring), "k--", lw=1,
+                label=f"nominal, R {nominal.radius:g} m")
+        ax.set_title("Fig. 6: top view (x north, y west) [cm]")
+    else:
+        balancing = phase == "balancing"
+        ax.plot(100 * a["error"][balancing, 0], 100 * a["error"][balancing, 1], lw=0.6, label="flown (measured)")
+        ax.set_title("top view about the hold point (x north, y west) [cm]")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    ax = axes[1, 1]
+    iterations = result.get("learning") or []
+    if iterations:
+        n = [i["number"] for i in iterations]
+        for key, label in (("peak_error_m", "peak error"), ("mean_norm_m", "|C a0|"), ("cos_norm_m", "|C a1|"),
+                           ("sin_norm_m", "|C b1|"), ("peak_height_error_m", "peak height error")):
+            ax.plot(n, [100 * i[key] for i in iterations], "o-", ms=3, label=label)
+        ax.set_xlabel("iteration")
+        ax.set_ylabel("[cm]")
+        ax.set_title("Paper V Fig. 4: learning")
+        ax.legend(fontsize=8)
+    else:
+        ax.plot(t, a["inputs"][:, 0], lw=0.8, label="thrust a [m/s^2]")
+        ax.plot(t, a["inputs"][:, 1], lw=0.8, label="mu' [rad/s]")
+        ax.plot(t, a["inputs"][:, 2], lw=0.8, label="nu' [rad/s]")
+        ax.set_xlabel("t [s]")
+        ax.set_title("inputs sent")
+        ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    state = f"fell: {result['fell_why']}" if result["fell"] else f"balanced {result['balanced_s']:.0f} s"
+    fig.suptitle(f"flying inverted pendulum, L {nominal.length:g} m, "
+                 + (f"circle R {nominal.radius:g} m, lap {nominal.period:.3f} s" if nominal.radius else "standstill")
+                 + f": {state}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

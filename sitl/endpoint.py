@@ -98,11 +98,14 @@ class VehicleEndpoint:
                     vehicle.step(dt)
                     due, snapshot = vehicle.due_telemetry()
                     sightings = vehicle.due_sightings()
+                    pendulum = vehicle.due_pendulum()
                     for link in self.links:
                         for mid in due:
                             link.send(link.codec.telemetry(mid, snapshot))
                         for sighting in sightings:
                             link.send(link.codec.ball_position(*sighting))
+                        for sighting in pendulum:
+                            link.send(link.codec.pendulum_offset(*sighting))
                         for text in vehicle.reports:
                             link.send(link.codec.statustext(text))
                     vehicle.reports.clear()

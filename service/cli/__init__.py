@@ -10,7 +10,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from . import bench, demo, goto, hub, identify, intercept, lap, log, monitor, optimal, plan, serve, sitl
+from . import bench, demo, goto, hub, identify, intercept, lap, log, monitor, optimal, pendulum, plan, serve, sitl
 from .common import join_negative_values
 
 
@@ -25,6 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     goto.add_parser(flights)
     lap.add_parser(flights)
     intercept.add_parser(flights)
+    pendulum.add_parser(flights)
     monitor.add_parser(sub)
     demo.add_parser(sub)
     for subparser in _subparsers(parser):
@@ -64,7 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if waypoints:
         args.waypoints = list(args.waypoints) + waypoints
-    command = {"fly": {"goto": goto, "lap": lap, "intercept": intercept}.get(getattr(args, "flight", None))}.get(args.command) \
+    command = {"fly": {"goto": goto, "lap": lap, "intercept": intercept, "pendulum": pendulum}.get(getattr(args, "flight", None))}.get(args.command) \
         or {"plan": plan, "optimal": optimal, "bench": bench, "sitl": sitl, "serve": serve, "monitor": monitor, "demo": demo,
             "identify": identify, "log": log, "hub": hub}[args.command]
     try:
