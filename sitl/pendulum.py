@@ -29,12 +29,13 @@ from protocol.frames import GRAVITY
 
 @dataclass(frozen=True)
 class PendulumConfig:
-    """``present``: a pendulum is placed at ``place_at`` and released ``hold_for`` later."""
+    """``present``: a pendulum is placed ``place_at`` seconds after the vehicle first leaves the
+    ground (a hand puts it on the hovering vehicle) and released ``hold_for`` later."""
 
     present: bool = False
     length: float = 0.565  #: L, base to centre of mass [m] (Paper VI; Paper V's pendulum: 0.59)
     base_offset: float = 0.05  #: [m] of the base above the vehicle's centre of mass; 0: Paper VI's model
-    place_at: float = 1.0  #: [s] of simulation time
+    place_at: float = 1.0  #: [s] of simulation time after the vehicle is first airborne
     #: [s] the hand holds it upright (within ``placement_std``) before letting go
     hold_for: float = 0.6
     placement_std: float = 0.005  #: [m] spread of the offset (r, s) at which the hand lets go
@@ -93,25 +94,30 @@ class Pendulum:
         self._release_offset = config.placement_std * self._rng.standard_normal(2)
         self._base_velocity: np.ndarray | None = None
         self._next_measurement = 0.0
+        self._airborne_at: float | None = None
+        self._release_at = math.inf
 
     def base_velocity(self, vel_ned: np.ndarray, R_ned_frd: np.ndarray, rates_frd: np.ndarray) -> np.ndarray:
         """The base's velocity NED: the vehicle's plus omega x d, d the base above the centre of mass."""
         arm = np.array([0.0, 0.0, -self.config.base_offset])
         return vel_ned + R_ned_frd @ np.cross(rates_frd, arm)
 
-    def step(self, now: float, dt: float, base_velocity_ned: np.ndarray) -> str | None:
-        """Advance to ``now + dt`` given the base's velocity at its end; the report of an event
-        in this step (released, fell), if one happened."""
+    def step(self, now: float, dt: float, base_velocity_ned: np.ndarray, airborne: bool) -> str | None:
+        """Advance to ``now + dt`` given the base's velocity at its end and whether the vehicle
+        flies; the report of an event in this step (released, fell), if one happened."""
         c = self.config
         previous, self._base_velocity = self._base_velocity, base_velocity_ned
         if not self.placed:
-            self.placed = now + dt >= c.place_at
+            if airborne and self._airborne_at is None:
+                self._airborne_at = now
+            self.placed = self._airborne_at is not None and now + dt >= self._airborne_at + c.place_at
+            self._release_at = now + dt + c.hold_for
             return None
         if self.fallen:
             return None
         if not self.free:  # in the hand: upright, moving with the base
             self.offset, self.rate = self._release_offset.copy(), np.zeros(2)
-            if now + dt >= c.place_at + c.hold_for:
+            if now + dt >= self._release_at:
                 self.free = True
                 return f"pendulum released at {now + dt:.3f} s"
             return None

@@ -419,7 +419,8 @@ class SimVehicle:
 
     def _step_pendulum(self, now: float, dt: float) -> None:
         s = self.plant.state
-        event = self.pendulum.step(now, dt, self.pendulum.base_velocity(s.vel, self.plant.rotation, s.rates))
+        event = self.pendulum.step(now, dt, self.pendulum.base_velocity(s.vel, self.plant.rotation, s.rates),
+                                   not s.landed)
         if event is not None:
             self.reports.append(event)
             (log.warning if self.pendulum.fallen else log.info)(event)
