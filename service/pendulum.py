@@ -28,9 +28,8 @@ import numpy as np
 
 from protocol.frames import ned_to_zup
 
-from .control.pendulum import (INPUTS, MU, NU, P, PENDULUM_MEASURED, Q, THRUST, U, V,
-                               VEHICLE_MEASURED, W, YAW, Design, Nominal, Observer, ObserverNoise, Weights, attitude, body_rates,
-                               measured_state)
+from .control.pendulum import (INPUTS, MU, NU, P, PENDULUM_MEASURED, Q, THRUST, U, V, VEHICLE_MEASURED, W, YAW,
+                               Design, Nominal, Observer, ObserverNoise, Weights, attitude, body_rates, measured_state)
 from .core import CoreMode, Estimate, FlightCore, Output, RateThrustCommand
 
 log = logging.getLogger("skylap.pendulum")
@@ -72,8 +71,9 @@ class PendulumSettings:
 
     def __post_init__(self) -> None:
         self.nominal(self.radius)  # a clear error for a circle the pendulum cannot fly
-        values = (self.circle_after, self.spiral, self.spiral_step, self.engage_offset, self.engage_after, self.fallen_tilt_deg, self.lost_after,
-                  self.max_error, self.estimate_age, self.command_delay, self.response_lag, self.rate_hz)
+        values = (self.circle_after, self.spiral, self.spiral_step, self.engage_offset, self.engage_after,
+                  self.fallen_tilt_deg, self.lost_after, self.max_error, self.estimate_age, self.command_delay,
+                  self.response_lag, self.rate_hz)
         if not all(math.isfinite(v) for v in values) or min(values) < 0 or min(
                 self.spiral_step, self.engage_offset, self.lost_after, self.max_error, self.rate_hz) <= 0:
             raise ValueError(f"pendulum settings must be finite and >= 0 (offsets, timeouts, rate > 0): {self}")
@@ -104,6 +104,7 @@ class PendulumRecord:
     inputs: list[np.ndarray] = field(default_factory=list)  #: (a, mu', nu', alpha') sent
     learnt: list[np.ndarray] = field(default_factory=list)  #: the learnt part of the inputs
     angle: list[float] = field(default_factory=list)  #: C's angle at the measurement [rad]
+    started_at: float = math.nan  #: the first tick
     engaged_at: float = math.nan
     circling_at: float = math.nan
     fell_at: float = math.nan
@@ -163,6 +164,8 @@ class PendulumRunner:
 
     def step(self, estimate: Estimate | None, t: float) -> Output:
         cfg = self.core.config
+        if math.isnan(self.record.started_at):
+            self.record.started_at = t
         if estimate is None or not estimate.finite() or t - estimate.time > cfg.stale_after \
                 or self.phase in (Phase.WAITING, Phase.FALLEN):
             if self.phase is Phase.WAITING and estimate is not None and estimate.finite():
@@ -209,8 +212,7 @@ class PendulumRunner:
             return self._hold_here(estimate, t, f"pendulum tilted beyond {s.fallen_tilt_deg:g} deg")
         self._follow_spiral(t)
         nominal, gain = self.nominal, self.designs[self._design].gain
-        x = self._measure(estimate, offset, t)
-        deviation = self._deviation(x)
+        deviation = self._deviation(self._measure(estimate, offset, t))
         new_estimate = estimate.time > self._estimate_used
         observer.update(deviation[VEHICLE_MEASURED] if new_estimate else None,
                         deviation[PENDULUM_MEASURED] if received > self._sighting_used else None)
@@ -221,9 +223,11 @@ class PendulumRunner:
                                                 f"from the nominal motion")
         if s.integral:
             self._integral += predicted[[U, V, W]] / s.rate_hz
-        circling = self.learning is not None and self._design == len(self.designs) - 1
-        acting_angle = nominal.rate * (estimate.time - s.estimate_age + s.delay_steps / s.rate_hz - self.frame_start)
-        learnt = self.learning.input(acting_angle / nominal.rate) if circling else np.zeros(INPUTS)
+        # C's angle when the measurements were taken, and when the command sent now acts
+        angle = nominal.rate * (estimate.time - s.estimate_age - self.frame_start)
+        acting_angle = angle + nominal.rate * s.delay_steps / s.rate_hz
+        learning = self.learning is not None and self._design == len(self.designs) - 1  # on the circle itself
+        learnt = self.learning.input(acting_angle / nominal.rate) if learning else np.zeros(INPUTS)
         sent = -gain @ np.r_[predicted, self._integral] + learnt
         inputs = nominal.inputs() + sent
         inputs[THRUST] = float(np.clip(inputs[THRUST], self._limits.a_min, self._limits.a_max))
@@ -232,12 +236,15 @@ class PendulumRunner:
         rates = body_rates(inputs, attitude(acting[YAW], acting[MU], acting[NU], acting_angle), acting_angle,
                            nominal.rate)
         observer.advance(sent)
+        limits = self._limits
+        rates[:2] = np.clip(rates[:2], -limits.omega_xy_max, limits.omega_xy_max)
+        rates[2] = float(np.clip(rates[2], -limits.omega_z_max, limits.omega_z_max))
         cmd = RateThrustCommand(rates, float(inputs[THRUST]))
-        angle = nominal.rate * (estimate.time - s.estimate_age - self.frame_start)
         self._note(t, deviation, inputs, learnt, angle)
-        if circling and new_estimate:
+        if learning and new_estimate:
             self.learning.observe(angle / (2 * math.pi), angle / nominal.rate, deviation[[U, V, W]])
-        return self.core._record(t, Output(cmd, CoreMode.TRACK, attitude=estimate.attitude))
+        self.core.remember(t, cmd)  # so the core can take over at any time
+        return Output(cmd, CoreMode.TRACK, attitude=estimate.attitude)
 
     def _follow_spiral(self, t: float) -> None:
         """After ``circle_after`` of balancing, step through the designs out to the circle, C's
@@ -306,12 +313,17 @@ def figures(t: np.ndarray, error: np.ndarray, lean: np.ndarray, length: float) -
 
 
 def summary(runner: PendulumRunner, end: float) -> dict:
-    """What the runner saw (its estimates): the phase, when it engaged and circled, why it stopped."""
+    """What the runner saw (its estimates): the phase, when it engaged and circled (from its first
+    tick), why it stopped."""
     r = runner.record
     nominal = runner.designs[-1].nominal
+
+    def since_start(t: float) -> float | None:
+        return t - r.started_at if math.isfinite(t) else None
+
     out = {"phase": runner.phase.value, "radius_m": nominal.radius, "rate_rad_s": nominal.rate,
            "lap_s": nominal.period if nominal.radius > 0 else None,
-           "engaged_at_s": r.engaged_at, "circling_at_s": r.circling_at if nominal.radius > 0 else None,
+           "engaged_at_s": since_start(r.engaged_at), "circling_at_s": since_start(r.circling_at),
            "balanced_s": (min(end, r.fell_at) if math.isfinite(r.fell_at) else end) - r.engaged_at
            if math.isfinite(r.engaged_at) else 0.0,
            "fell": runner.phase is Phase.FALLEN, "fell_why": r.fell_why or None}
@@ -353,12 +365,11 @@ def fly_fast_time(runner: PendulumRunner, vehicle, duration: float, settle: floa
             samples.append((t, frame_error(runner, ned_to_zup(state.pos), t), lean))
         return False
 
-    fly(runner, vehicle, duration, on_tick=on_tick, on_pendulum=runner.pendulum)
+    fly(runner, vehicle, duration, rate_hz=runner.settings.rate_hz, on_tick=on_tick, on_pendulum=runner.pendulum)
     result = summary(runner, vehicle.sim_time)
     result["fell_off"] = bool(pendulum.fallen)
-    since = steady_since(runner, settle)
-    steady = [sample for sample in samples if sample[0] >= since and not math.isfinite(runner.record.fell_at)
-              or since <= sample[0] < runner.record.fell_at]
+    since, end = steady_since(runner, settle), runner.record.fell_at
+    steady = [sample for sample in samples if since <= sample[0] and not sample[0] >= end]
     if steady:
         t, error, lean = (np.array(column) for column in zip(*steady))
         result["truth"] = figures(t, error, lean, runner.settings.length)

@@ -365,10 +365,10 @@ def plot_pendulum(record, result: dict, path: str, nominal) -> None:
     ax.set_ylabel("vehicle error [cm]")
     ax.set_xlabel("t [s]")
     for ax in axes[:, 0]:
-        for start, name in ((record.engaged_at, "engaged"), (record.circling_at, "circle")):
+        for start, name, height in ((record.engaged_at, "engaged", 1.0), (record.circling_at, "circle", 0.94)):
             if np.isfinite(start):
                 ax.axvline(start, c="0.5", ls=":", lw=0.8)
-                ax.annotate(name, (start, 1), xycoords=("data", "axes fraction"), fontsize=8, va="top")
+                ax.annotate(f" {name}", (start, height), xycoords=("data", "axes fraction"), fontsize=8, va="top")
         ax.legend(loc="upper right", fontsize=8)
         ax.grid(alpha=0.3)
     ax = axes[0, 1]

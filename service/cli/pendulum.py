@@ -91,7 +91,7 @@ def run(args) -> int:
         say(f"plot: {args.plot}")
     if args.json:
         print(json.dumps(result))
-    return 1 if result["fell"] else 0
+    return 1 if result["fell"] or result["engaged_at_s"] is None else 0
 
 
 def _duration(settings, circle, learning) -> float:
@@ -135,6 +135,10 @@ def _report(result: dict, say) -> None:
             f"{100 * it['peak_height_error_m']:4.1f} cm, |C a0| {100 * it['mean_norm_m']:4.1f}, "
             f"|C a1| {100 * it['cos_norm_m']:4.1f}, |C b1| {100 * it['sin_norm_m']:4.1f} cm")
     figures = result.get("truth") or result.get("estimated")
+    if result["engaged_at_s"] is None:
+        say("never engaged: no pendulum stood still for 0.5 s (is the SITL's [pendulum] present, and placed "
+            "after the take-off: place_at?)")
+        return
     state = f"fell ({result['fell_why']})" if result["fell"] else "balanced"
     say(f"{state} for {result['balanced_s']:.1f} s" + ("" if not figures else (
         f"; pendulum {figures['pendulum_rms_deg']:.2f} deg RMS, vehicle error mean "
@@ -149,8 +153,9 @@ def _fast_time(args, config, settings, start, duration, runner_for):
     from sitl.vehicle import SimVehicle
 
     vehicle_cfg = vehicle_config(args.sitl_config, {"seed": args.seed})
-    vehicle_cfg = replace(vehicle_cfg, pendulum=replace(vehicle_cfg.pendulum, present=True, seed=args.seed,
-                                                        length=args.length, base_offset=args.base_offset))
+    vehicle_cfg = replace(vehicle_cfg, plant=replace(vehicle_cfg.plant, seed=args.seed),  # the gusts too
+                          pendulum=replace(vehicle_cfg.pendulum, present=True, seed=args.seed, length=args.length,
+                                           base_offset=args.base_offset))
     vehicle = SimVehicle.hovering(vehicle_cfg, pos_ned=tuple(start))
     core = FlightCore(replace(config.core, plan_deadline=None), config.geofence())  # no wall clock: reproducible
     core.set_target(ned_to_zup(start))

@@ -37,9 +37,8 @@ def nonlinear(x, v, nominal: Nominal):
     O, d, h = nominal.rate, nominal.base_offset, 1e-5
     a, dmu, dnu = v[THRUST], v[DMU], v[DNU]
     n = thrust_direction(x[MU], x[NU])
-    n_dot = (thrust_direction(x[MU] + h * dmu, x[NU] + h * dnu) - thrust_direction(x[MU] - h * dmu, x[NU] - h * dnu)) / (2 * h)
-    n_ddot = (thrust_direction(x[MU] + h * dmu, x[NU] + h * dnu) - 2 * n
-              + thrust_direction(x[MU] - h * dmu, x[NU] - h * dnu)) / h**2
+    ahead, behind = thrust_direction(x[MU] + h * dmu, x[NU] + h * dnu), thrust_direction(x[MU] - h * dmu, x[NU] - h * dnu)
+    n_dot, n_ddot = (ahead - behind) / (2 * h), (ahead - 2 * n + behind) / h**2
     inertial = a * n - np.array([0.0, 0.0, GRAVITY])
     u, du = x[U:W + 1], x[DU:DW + 1]
     rotating = inertial.copy()
