@@ -15,7 +15,7 @@ from .common import (CliError, add_service_arguments, finite, output_file, parse
 
 def add_parser(sub) -> None:
     p = sub.add_parser("pendulum", help="balance an inverted pendulum, at standstill or on a circle (Papers VI, V)")
-    p.add_argument("maneuver", choices=["balance", "circle"])
+    p.add_argument("maneuver", choices=["balance", "circle"], help="balance at standstill, or fly a circle")
     p.add_argument("--radius", type=positive("--radius"), default=0.3, help="circle: [m]")
     p.add_argument("--duration", type=positive("--duration"), default=None,
                    help="[s] of flight (default: 60 balancing, 30 circling, or what --learn needs)")
