@@ -31,7 +31,7 @@ import numpy as np
 
 from .control.position import TrackingGains, heading_of, track
 from .core import CoreConfig, CoreMode, Estimate, FlightCore, Output, RateThrustCommand
-from .learning.fourier import synthesise
+from .learning.fourier import analyse, synthesise
 from .learning.ilc import FourierILC
 from .missions.periodic import Periodic
 
@@ -96,6 +96,10 @@ class LapResult:
     phase: np.ndarray = field(repr=False, default=None)
     error: np.ndarray = field(repr=False, default=None)  #: (n, 3) z-up
     position: np.ndarray = field(repr=False, default=None)  #: (n, 3) z-up estimates
+    #: fractions of the measured samples whose command was at the tracking law's thrust cap
+    #: (within 3 %) and at its tilt-rate cap (within 1 %)
+    thrust_saturated: float = 0.0
+    rate_saturated: float = 0.0
 
 
 class LapRunner:
@@ -103,9 +107,12 @@ class LapRunner:
 
     def __init__(self, mission: Periodic, ilc: FourierILC, settings: LapSettings | None = None,
                  gains: TrackingGains | None = None, core_config: CoreConfig | None = None,
-                 on_lap: Callable[[LapResult], None] | None = None):
+                 on_lap: Callable[[LapResult], None] | None = None, constrained=None):
+        """``constrained``: a :class:`service.learning.constrained.ConstrainedLearning` making
+        each update within the input limits (None: Eq. (19) unconstrained)."""
         self.mission = mission.scaled(1.0)  # phase runs in nominal time; the speed is ilc.speed
         self.ilc = ilc
+        self.constrained = constrained
         self.settings = settings or LapSettings()
         self.gains = gains or TrackingGains()
         self.hover = FlightCore(core_config)
@@ -126,6 +133,7 @@ class LapRunner:
         self._previous: np.ndarray | None = None  #: the correction being blended out
         self._blend_start = 0.0
         self._last_estimate_time = None
+        self._command: RateThrustCommand | None = None
         self.hover.set_target(self.mission.sample([0.0])[0][0])
 
     @property
@@ -193,6 +201,7 @@ class LapRunner:
         else:
             self._bookkeeping(est, ref[0])
         command = RateThrustCommand(rates, thrust)
+        self._command = command
         self.hover.remember(t, command)  # so the hover core can take over at any time
         return Output(command, CoreMode.TRACK)
 
@@ -224,7 +233,13 @@ class LapRunner:
             return
         if self._lap_role(lap) in (LapRole.MEASURE, LapRole.UPDATE, LapRole.REPEAT) and est.time != self._last_estimate_time:
             self._last_estimate_time = est.time
-            self._samples.append((self._phase % T, est.pos - ref, est.pos.copy()))
+            self._samples.append((self._phase % T, est.pos - ref, est.pos.copy(), self._saturation()))
+
+    def _saturation(self) -> tuple[bool, bool]:
+        """Whether the last command was at the thrust cap and at the tilt-rate cap."""
+        g, cmd = self.gains, self._command
+        return (cmd is not None and cmd.thrust >= 0.97 * g.thrust_max,
+                cmd is not None and math.hypot(cmd.rates[0], cmd.rates[1]) >= 0.99 * g.rate_max)
 
     def _finish_lap(self, role: LapRole) -> None:
         """At a lap boundary: a repeatability lap or the last measured lap of an iteration
@@ -238,9 +253,11 @@ class LapRunner:
         error = np.array([x[1] for x in self._samples])
         norms = np.linalg.norm(error, axis=1)
         kind = LapKind.LEARNING if role is LapRole.UPDATE else LapKind.FROZEN
+        saturated = np.array([x[3] for x in self._samples])
         result = LapResult(kind, len([r for r in self.results if r.kind is kind]),
                            self.ilc.speed, float(np.sqrt(np.mean(norms**2))), float(norms.max()),
-                           phase, error, np.array([x[2] for x in self._samples]))
+                           phase, error, np.array([x[2] for x in self._samples]),
+                           float(saturated[:, 0].mean()), float(saturated[:, 1].mean()))
         self._samples = []
         self.results.append(result)
         try:
@@ -257,7 +274,10 @@ class LapRunner:
         phase, error = result.phase, result.error
         if role is LapRole.UPDATE:
             self._previous, self._blend_start = self.ilc.coefficients.copy(), self._last_t
-            self.ilc.update(phase, error)
+            if self.constrained is None:
+                self.ilc.update(phase, error)
+            else:
+                self._constrained_update(phase, error)
             self._iterations_at_speed += 1
             s = self.settings
             if s.speed_step > 0 and self._iterations_at_speed >= s.speed_every \
@@ -266,6 +286,19 @@ class LapRunner:
                 log.info("speed %.2f -> %.2f", self.ilc.speed, new)
                 self.ilc.change_speed(new)
                 self._iterations_at_speed = 0
+
+
+    def _constrained_update(self, phase: np.ndarray, error: np.ndarray) -> None:
+        """Eq. (19)'s step, as the constrained program chooses it (:mod:`.learning.constrained`)."""
+        ilc, lam = self.ilc, self.ilc.speed
+        grid = np.linspace(0.0, self.mission.nominal_period, self.constrained.limits.samples, endpoint=False)
+        _, _, acc, jerk = self.mission.sample(grid)
+        Y = analyse(phase, error, ilc.period, ilc.order)
+        ilc.apply(self.constrained.update(ilc, Y, acc * lam**2, jerk * lam**3, grid))
+        step = self.constrained.steps[-1]
+        log.info("constrained update: peak thrust %.2f m/s^2 and tilt rate %.2f rad/s predicted (unconstrained "
+                 "%.2f, %.2f), %d bounds active, %s", step.thrust_max, step.rate_max,
+                 step.unconstrained_thrust_max, step.unconstrained_rate_max, step.active, step.status)
 
 
 def repeatability(results: list[LapResult], period: float, grid: int = 200) -> float:

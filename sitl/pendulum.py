@@ -23,6 +23,7 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from protocol.frames import GRAVITY
 
@@ -57,6 +58,7 @@ class PendulumConfig:
             raise ValueError(f"fall_angle_deg must be in (0, 90), got {self.fall_angle_deg}")
 
 
+@njit(cache=True)
 def acceleration(offset: np.ndarray, rate: np.ndarray, base_accel_neu: np.ndarray,
                  length: float) -> np.ndarray:
     """(r'', s'') from Eqs. (10)-(14): ``offset`` (r, s) and ``rate`` (r', s') [m, m/s], the
@@ -65,11 +67,11 @@ def acceleration(offset: np.ndarray, rate: np.ndarray, base_accel_neu: np.ndarra
     With q = (r, s) and zeta'' = -(q . q'')/zeta + c, c = -|q'|^2/zeta - (q . q')^2/zeta^3, the
     Euler-Lagrange equations are (I + q q^T / zeta^2) q'' = -b''_ne + q (c + b''_up + g)/zeta,
     whose matrix has the inverse I - q q^T / L^2."""
-    zeta = math.sqrt(length * length - offset @ offset)
-    along = offset @ rate
-    c = -(rate @ rate) / zeta - along * along / zeta**3
+    zeta = math.sqrt(length * length - offset[0] ** 2 - offset[1] ** 2)
+    along = offset[0] * rate[0] + offset[1] * rate[1]
+    c = -(rate[0] ** 2 + rate[1] ** 2) / zeta - along * along / zeta**3
     rhs = -base_accel_neu[:2] + offset * (c + base_accel_neu[2] + GRAVITY) / zeta
-    return rhs - offset * (offset @ rhs) / (length * length)
+    return rhs - offset * (offset[0] * rhs[0] + offset[1] * rhs[1]) / (length * length)
 
 
 def tilt(offset: np.ndarray, length: float) -> float:
@@ -97,10 +99,10 @@ class Pendulum:
         self._airborne_at: float | None = None
         self._release_at = math.inf
 
-    def base_velocity(self, vel_ned: np.ndarray, R_ned_frd: np.ndarray, rates_frd: np.ndarray) -> np.ndarray:
-        """The base's velocity NED: the vehicle's plus omega x d, d the base above the centre of mass."""
-        arm = np.array([0.0, 0.0, -self.config.base_offset])
-        return vel_ned + R_ned_frd @ np.cross(rates_frd, arm)
+    def base_velocity(self, vel_ned: np.ndarray, quat: np.ndarray, rates_frd: np.ndarray) -> np.ndarray:
+        """The base's velocity NED: the vehicle's plus omega x d, d the base above the centre of
+        mass (attitude ``quat`` FRD -> NED)."""
+        return _base_velocity(vel_ned, quat, rates_frd, self.config.base_offset)
 
     def step(self, now: float, dt: float, base_velocity_ned: np.ndarray, airborne: bool) -> str | None:
         """Advance to ``now + dt`` given the base's velocity at its end and whether the vehicle
@@ -116,13 +118,13 @@ class Pendulum:
         if self.fallen:
             return None
         if not self.free:  # in the hand: upright, moving with the base
-            self.offset, self.rate = self._release_offset.copy(), np.zeros(2)
+            self.offset[:], self.rate[:] = self._release_offset, 0.0
             if now + dt >= self._release_at:
                 self.free = True
                 return f"pendulum released at {now + dt:.3f} s"
             return None
         accel = (base_velocity_ned - previous) / dt * np.array([1.0, 1.0, -1.0])
-        self.offset, self.rate = _rk4(self.offset, self.rate, accel, c.length, dt)
+        _rk4(self.offset, self.rate, accel, c.length, dt)
         angle = tilt(self.offset, c.length)
         if angle > math.radians(c.fall_angle_deg):
             self.fallen = True
@@ -140,11 +142,26 @@ class Pendulum:
         return np.array([r, s, -height]) + self.config.noise * self._rng.standard_normal(3)
 
 
+@njit(cache=True)
+def _base_velocity(vel, q, rates, offset):
+    """vel + R(q) (rates x (0, 0, -offset)), FRD -> NED."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    arm = np.array([-rates[1] * offset, rates[0] * offset, 0.0])  # rates x (0, 0, -offset)
+    return vel + np.array([
+        (1 - 2 * (y * y + z * z)) * arm[0] + 2 * (x * y - w * z) * arm[1],
+        2 * (x * y + w * z) * arm[0] + (1 - 2 * (x * x + z * z)) * arm[1],
+        2 * (x * z - w * y) * arm[0] + 2 * (y * z + w * x) * arm[1]])
+
+
+@njit(cache=True)
 def _rk4(offset, rate, accel, length, dt):
-    """One classical Runge-Kutta step, the base's acceleration held over it."""
-    k1 = rate, acceleration(offset, rate, accel, length)
-    k2 = rate + 0.5 * dt * k1[1], acceleration(offset + 0.5 * dt * k1[0], rate + 0.5 * dt * k1[1], accel, length)
-    k3 = rate + 0.5 * dt * k2[1], acceleration(offset + 0.5 * dt * k2[0], rate + 0.5 * dt * k2[1], accel, length)
-    k4 = rate + dt * k3[1], acceleration(offset + dt * k3[0], rate + dt * k3[1], accel, length)
-    return (offset + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
-            rate + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]))
+    """One classical Runge-Kutta step in place, the base's acceleration held over it."""
+    k1p, k1v = rate.copy(), acceleration(offset, rate, accel, length)
+    k2p = rate + 0.5 * dt * k1v
+    k2v = acceleration(offset + 0.5 * dt * k1p, k2p, accel, length)
+    k3p = rate + 0.5 * dt * k2v
+    k3v = acceleration(offset + 0.5 * dt * k2p, k3p, accel, length)
+    k4p = rate + dt * k3v
+    k4v = acceleration(offset + dt * k3p, k4p, accel, length)
+    offset += dt / 6 * (k1p + 2 * k2p + 2 * k3p + k4p)
+    rate += dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)

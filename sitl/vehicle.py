@@ -419,7 +419,7 @@ class SimVehicle:
 
     def _step_pendulum(self, now: float, dt: float) -> None:
         s = self.plant.state
-        event = self.pendulum.step(now, dt, self.pendulum.base_velocity(s.vel, self.plant.rotation, s.rates),
+        event = self.pendulum.step(now, dt, self.pendulum.base_velocity(s.vel, s.quat, s.rates),
                                    not s.landed)
         if event is not None:
             self.reports.append(event)

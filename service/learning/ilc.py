@@ -220,6 +220,12 @@ class FourierILC:
         self.iteration += 1
         return Y
 
+    def apply(self, delta: np.ndarray) -> None:
+        """An iteration's change of the coefficients chosen elsewhere (the constrained update)."""
+        self.coefficients = self.coefficients + delta
+        self.coefficients[0] = self.coefficients[0].real
+        self.iteration += 1
+
     def change_speed(self, speed: float) -> None:
         """Predict U at the new speed (Eqs. (34)-(35); zeroth order with one past speed) and
         reset the iteration counter (Paper IV Sec. 4.3)."""

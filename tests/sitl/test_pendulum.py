@@ -80,7 +80,7 @@ def test_the_base_above_the_centre_of_mass_moves_with_the_rotation():
     """omega x d: rolling at 2 rad/s about north with the base 5 cm up moves it east at 0.1 m/s
     (FRD: up is -z, so x cross -z = +y, east)."""
     pendulum = Pendulum(PendulumConfig(present=True, base_offset=0.05))
-    np.testing.assert_allclose(pendulum.base_velocity(np.zeros(3), np.eye(3), np.array([2.0, 0.0, 0.0])),
+    np.testing.assert_allclose(pendulum.base_velocity(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.array([2.0, 0.0, 0.0])),
                                [0.0, 0.1, 0.0], atol=1e-12)
 
 

@@ -1,0 +1,172 @@
+"""Constraint-aware learning (issue 16): each iteration's correction is the one that minimises
+the predicted error subject to the predicted thrust and tilt rate staying within the airframe's
+limits, after the optimisation-based ILC of Schoellig, Mueller and D'Andrea (Autonomous Robots
+33, 2012), who pose the update as a convex program.
+
+Prediction, on the same closed-loop model G the unconstrained law (Paper IV Eq. (19)) inverts:
+a change dU_k of the set point's coefficient k moves the vehicle by G(k W) dU_k, so over the lap
+the vehicle's acceleration becomes that of the reference, plus the measured error's, plus
+sum_k Re((j k W)^2 G_k dU_k e^(j k W t)), and its jerk likewise with (j k W)^3. The thrust is
+|f| with f = acceleration + g e_z, the tilt rate |f x f'| / |f|^2.
+
+The program (a QP, solved by OSQP: sparse, warm-startable, made for exactly this size):
+
+* minimise the predicted mean-square error sum_k w_k |mu_k Y_k + G_k dU_k|^2 (w_0 = 1, w_k = 1/2
+  by Parseval): without active constraints its solution is the unconstrained law's,
+  dU_k = -mu_k G_k^-1 Y_k;
+* subject to, at ``samples`` points along the lap, the thrust along the current thrust direction
+  n within [thrust_min, thrust_max] and the jerk across it along two perpendiculars within
+  +-rate_max |f| / sqrt(2) (a square inside the rate's circle), each shrunk by ``margin`` for the
+  feedback. Where the lap already flies beyond a bound, the bound is its current value: the
+  update may not push further into saturation, so dU = 0 is always feasible.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse
+
+from protocol.frames import GRAVITY
+
+from .ilc import FourierILC
+
+
+@dataclass(frozen=True)
+class InputLimits:
+    """What the learnt lap must leave the vehicle: mass-normalised thrust [m/s^2], tilt rate
+    [rad/s], and the fraction of each kept free for the feedback."""
+
+    thrust_min: float
+    thrust_max: float
+    rate_max: float
+    margin: float = 0.05
+    samples: int = 200  #: constraint points along the lap
+
+    def __post_init__(self) -> None:
+        if not (0 <= self.thrust_min < self.thrust_max and self.rate_max > 0 and 0 <= self.margin < 0.5
+                and self.samples >= 8):
+            raise ValueError(f"input limits need 0 <= thrust_min < thrust_max, rate_max > 0, margin in "
+                             f"[0, 0.5) and samples >= 8, got {self}")
+
+
+@dataclass(frozen=True)
+class ConstrainedStep:
+    """What one constrained update predicted: the lap's peak thrust and tilt rate with the
+    unconstrained law's correction and with the constrained one, and how many bounds bind."""
+
+    unconstrained_thrust_max: float
+    unconstrained_rate_max: float
+    thrust_max: float
+    rate_max: float
+    active: int
+    status: str
+
+
+def inputs_along(acc: np.ndarray, jerk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Thrust |f| [m/s^2] and tilt rate |f x f'| / |f|^2 [rad/s] of a path's accelerations and jerks
+    (n, 3) z-up."""
+    f = acc + np.array([0.0, 0.0, GRAVITY])
+    norm = np.linalg.norm(f, axis=1)
+    return norm, np.linalg.norm(np.cross(f, jerk), axis=1) / norm**2
+
+
+def _perpendiculars(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (m, 3) across each unit vector of n (m, 3)."""
+    helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    b1 = np.cross(n, helper)
+    b1 /= np.linalg.norm(b1, axis=1, keepdims=True)
+    return b1, np.cross(n, b1)
+
+
+class ConstrainedLearning:
+    """Builds and solves the update's QP for one learner (module docstring)."""
+
+    def __init__(self, limits: InputLimits):
+        import osqp  # an extra: only constrained learning needs it
+
+        self.limits = limits
+        self._osqp = osqp
+        self.steps: list[ConstrainedStep] = []
+
+    def update(self, ilc: FourierILC, Y: np.ndarray, reference_acc: np.ndarray, reference_jerk: np.ndarray,
+               phase: np.ndarray) -> np.ndarray:
+        """The correction's change dU (N + 1, 3) for the error coefficients Y, the reference's
+        acceleration and jerk at speed (n, 3) at the nominal phases ``phase`` (n,) [s] where the
+        bounds are held."""
+        N, lim = ilc.order, self.limits
+        mu = ilc.step_size() * ilc.harmonic_gain
+        omega = np.array([ilc.omega(k) for k in range(N + 1)])
+        G = np.array([ilc.model.response(w) for w in omega])  # (N + 1, 3, 3)
+        W = 2 * math.pi / ilc.period
+        rotation = np.exp(1j * np.outer(phase, np.arange(N + 1) * W))  # (n, N + 1)
+        # the measured lap: the reference plus the error's series
+        acc = reference_acc + np.real(rotation @ (Y * ((1j * omega) ** 2)[:, None]))
+        jerk = reference_jerk + np.real(rotation @ (Y * ((1j * omega) ** 3)[:, None]))
+        # variables z: Re dU_0 (3), then Re dU_k, Im dU_k (3 each) for k = 1..N
+        n_z = 3 + 6 * N
+        objective, target = [], []
+        acc_map = np.zeros((len(phase), 3, n_z))
+        jerk_map = np.zeros((len(phase), 3, n_z))
+        for k in range(N + 1):
+            cols = slice(0, 3) if k == 0 else slice(3 + 6 * (k - 1), 3 + 6 * k)
+            weight = 1.0 if k == 0 else math.sqrt(0.5)
+            rows = np.zeros((3 if k == 0 else 6, n_z))
+            if k == 0:
+                rows[:, cols] = G[0].real
+                target.append(-weight * mu[0] * Y[0].real)
+            else:
+                rows[:, cols] = np.block([[G[k].real, -G[k].imag], [G[k].imag, G[k].real]])
+                target.append(-weight * mu[k] * np.r_[Y[k].real, Y[k].imag])
+            objective.append(weight * rows)
+            for derivative, mapping in ((2, acc_map), (3, jerk_map)):
+                H = ((1j * omega[k]) ** derivative) * rotation[:, k, None, None] * G[k]  # (n, 3, 3)
+                if k == 0:
+                    mapping[:, :, cols] += H.real
+                else:
+                    mapping[:, :, cols] += np.concatenate([H.real, -H.imag], axis=2)
+        M, b = np.vstack(objective), np.concatenate(target)
+        f = acc + np.array([0.0, 0.0, GRAVITY])
+        thrust = np.linalg.norm(f, axis=1)
+        n = f / thrust[:, None]
+        b1, b2 = _perpendiculars(n)
+        rate_room = lim.rate_max * (1 - lim.margin) * thrust / math.sqrt(2)
+        rows, lower, upper = [], [], []
+        along = np.einsum("ni,nij->nj", n, acc_map)
+        current = thrust
+        rows.append(along)
+        lower.append(np.minimum(lim.thrust_min * (1 + lim.margin), current) - current)
+        upper.append(np.maximum(lim.thrust_max * (1 - lim.margin), current) - current)
+        for b in (b1, b2):
+            across = np.einsum("ni,nij->nj", b, jerk_map)
+            now = np.einsum("ni,ni->n", b, jerk)
+            rows.append(across)
+            lower.append(np.minimum(-rate_room, now) - now)
+            upper.append(np.maximum(rate_room, now) - now)
+        A = np.vstack(rows)
+        unconstrained = np.linalg.lstsq(M, b, rcond=None)[0]
+        solver = self._osqp.OSQP()
+        solver.setup(P=scipy.sparse.csc_matrix(2 * M.T @ M), q=-2 * M.T @ b, A=scipy.sparse.csc_matrix(A),
+                     l=np.concatenate(lower), u=np.concatenate(upper), verbose=False, eps_abs=1e-7,
+                     eps_rel=1e-7, max_iter=20000, polish=True)
+        solved = solver.solve()
+        status = str(solved.info.status)
+        z = solved.x if solved.x is not None and np.all(np.isfinite(solved.x)) else np.zeros(n_z)
+        if "solved" not in status:
+            z = np.zeros(n_z)  # dU = 0 is always feasible: learn nothing rather than saturate
+
+        def peaks(z_):
+            t_, r_ = inputs_along(acc + acc_map @ z_, jerk + jerk_map @ z_)
+            return float(t_.max()), float(r_.max())
+
+        value, low, high = A @ z, np.concatenate(lower), np.concatenate(upper)
+        active = int(np.sum((high - value < 1e-6) | (value - low < 1e-6)))
+        self.steps.append(ConstrainedStep(*peaks(unconstrained), *peaks(z), active, status))
+        dU = np.zeros((N + 1, 3), dtype=complex)
+        dU[0] = z[:3]
+        for k in range(1, N + 1):
+            block = z[3 + 6 * (k - 1):3 + 6 * k]
+            dU[k] = block[:3] + 1j * block[3:]
+        return dU
