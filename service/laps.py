@@ -292,9 +292,9 @@ class LapRunner:
         """Eq. (19)'s step, as the constrained program chooses it (:mod:`.learning.constrained`)."""
         ilc, lam = self.ilc, self.ilc.speed
         grid = np.linspace(0.0, self.mission.nominal_period, self.constrained.limits.samples, endpoint=False)
-        _, _, acc, jerk = self.mission.sample(grid)
+        _, vel, acc, jerk = self.mission.sample(grid)
         Y = analyse(phase, error, ilc.period, ilc.order)
-        ilc.apply(self.constrained.update(ilc, Y, acc * lam**2, jerk * lam**3, grid))
+        ilc.apply(self.constrained.update(ilc, Y, (vel * lam, acc * lam**2, jerk * lam**3), grid, self.gains))
         step = self.constrained.steps[-1]
         log.info("constrained update: peak thrust %.2f m/s^2 and tilt rate %.2f rad/s predicted (unconstrained "
                  "%.2f, %.2f), %d bounds active, %s", step.thrust_max, step.rate_max,

@@ -45,6 +45,12 @@ def add_parser(sub) -> None:
     lap.add_argument("--no-store", action="store_true", help="neither load nor save coefficients")
     lap.add_argument("--fresh", action="store_true",
                      help="start from zero; a corrupt store is moved aside, never overwritten")
+    lap.add_argument("--constrained", action="store_true",
+                     help="each update within the thrust and tilt-rate limits (a QP; issue 16)")
+    lap.add_argument("--margin", type=positive("--margin"), default=0.05,
+                     help="--constrained: fraction of each limit kept free for the feedback")
+    lap.add_argument("--drag", type=finite, default=0.3,
+                     help="--constrained: rotor drag [1/s] the thrust overcomes (skylap identify measures it)")
     lap.add_argument("--fast-time", action="store_true", help="in-process plant, no sockets")
     lap.add_argument("--seed", type=int, default=0, help="SITL seed for --fast-time")
     lap.add_argument("--plot", type=output_file, default=None, help="write RMS per lap and before/after top view")
@@ -85,7 +91,13 @@ def run(args) -> int:
         for fn in publish:
             fn(result)
 
-    runner = LapRunner(mission, ilc, settings, gains, on_lap=on_lap)
+    constrained = None
+    if args.constrained:
+        from service.learning.constrained import ConstrainedLearning, InputLimits
+
+        constrained = ConstrainedLearning(InputLimits(gains.thrust_min, gains.thrust_max, gains.rate_max,
+                                                      margin=args.margin, drag=args.drag))
+    runner = LapRunner(mission, ilc, settings, gains, on_lap=on_lap, constrained=constrained)
     period = mission.nominal_period / args.speed
     budget = 60.0 + (args.laps * (settings.settle_laps + settings.measure_laps)
                      + args.repeatability + 3) * period * 1.5
@@ -112,9 +124,12 @@ def run(args) -> int:
         run_service(config, body, args.realtime)
     rep = repeatability(runner.results, mission.nominal_period)
     summary = {"mission": args.mission, "period_s": mission.nominal_period,
-               "laps": [{"speed": r.speed, "rms_m": r.rms_m, "peak_m": r.peak_m}
+               "laps": [{"speed": r.speed, "rms_m": r.rms_m, "peak_m": r.peak_m,
+                         "thrust_saturated": r.thrust_saturated, "rate_saturated": r.rate_saturated}
                         for r in runner.results if r.kind is LapKind.LEARNING],
                "aborted": runner.aborted}
+    if constrained is not None:
+        summary["constrained_steps"] = [dataclasses.asdict(step) for step in constrained.steps]
     frozen = [r.rms_m for r in runner.results if r.kind is LapKind.FROZEN]
     if frozen:
         summary["frozen_laps_rms_m"] = frozen
@@ -162,7 +177,8 @@ def lap_progress(out, total: int):
         label = f"lap {result.iteration + 1:3d}/{total}" if result.kind is LapKind.LEARNING else "frozen lap"
         bar = "#" * max(1, min(40, int(round(8 * math.log10(max(result.rms_m * 1000, 1.0))))))
         out(f"{label}  speed {result.speed:.2f}  RMS {result.rms_m * 1000:8.1f} mm  "
-            f"peak {result.peak_m * 1000:8.1f} mm  {bar}")
+            f"peak {result.peak_m * 1000:8.1f} mm  at the thrust cap {100 * result.thrust_saturated:4.1f} %, "
+            f"rate cap {100 * result.rate_saturated:4.1f} %  {bar}")
     return show
 
 

@@ -6,8 +6,10 @@ limits, after the optimisation-based ILC of Schoellig, Mueller and D'Andrea (Aut
 Prediction, on the same closed-loop model G the unconstrained law (Paper IV Eq. (19)) inverts:
 a change dU_k of the set point's coefficient k moves the vehicle by G(k W) dU_k, so over the lap
 the vehicle's acceleration becomes that of the reference, plus the measured error's, plus
-sum_k Re((j k W)^2 G_k dU_k e^(j k W t)), and its jerk likewise with (j k W)^3. The thrust is
-|f| with f = acceleration + g e_z, the tilt rate |f x f'| / |f|^2.
+sum_k Re((j k W)^2 G_k dU_k e^(j k W t)), and its velocity and jerk likewise with j k W and
+(j k W)^3. The thrust is |f| with f = acceleration + g e_z + k_r velocity (k_r the rotor drag
+the thrust must also overcome; ``skylap identify`` measures it, 0.3 1/s in the SITL), the tilt
+rate |f x f'| / |f|^2.
 
 The program (a QP, solved by OSQP: sparse, warm-startable, made for exactly this size):
 
@@ -15,9 +17,9 @@ The program (a QP, solved by OSQP: sparse, warm-startable, made for exactly this
   by Parseval): without active constraints its solution is the unconstrained law's,
   dU_k = -mu_k G_k^-1 Y_k;
 * subject to, at ``samples`` points along the lap, the thrust along the current thrust direction
-  n within [thrust_min, thrust_max] and the jerk across it along two perpendiculars within
-  +-rate_max |f| / sqrt(2) (a square inside the rate's circle), each shrunk by ``margin`` for the
-  feedback. Where the lap already flies beyond a bound, the bound is its current value: the
+  n within [thrust_min, thrust_max] and the jerk across it along four directions 45 deg apart
+  within +-rate_max |f| cos(22.5 deg) (an octagon inside the rate's circle), each shrunk by
+  ``margin`` for the feedback. Where the lap already flies beyond a bound, the bound is its current value: the
   update may not push further into saturation, so dU = 0 is always feasible.
 """
 
@@ -43,6 +45,7 @@ class InputLimits:
     thrust_max: float
     rate_max: float
     margin: float = 0.05
+    drag: float = 0.0  #: rotor drag k_r [1/s] the thrust overcomes along the lap
     samples: int = 200  #: constraint points along the lap
 
     def __post_init__(self) -> None:
@@ -91,20 +94,43 @@ class ConstrainedLearning:
         self._osqp = osqp
         self.steps: list[ConstrainedStep] = []
 
-    def update(self, ilc: FourierILC, Y: np.ndarray, reference_acc: np.ndarray, reference_jerk: np.ndarray,
-               phase: np.ndarray) -> np.ndarray:
-        """The correction's change dU (N + 1, 3) for the error coefficients Y, the reference's
-        acceleration and jerk at speed (n, 3) at the nominal phases ``phase`` (n,) [s] where the
-        bounds are held."""
+    def update(self, ilc: FourierILC, Y: np.ndarray, reference: tuple[np.ndarray, np.ndarray, np.ndarray],
+               phase: np.ndarray, command=None) -> np.ndarray:
+        """The correction's change dU (N + 1, 3) for the error coefficients Y, given the
+        reference's velocity, acceleration and jerk at speed (each (n, 3)) at the nominal phases
+        ``phase`` (n,) [s] where the bounds are held.
+
+        ``command``: the tracking law's :class:`service.control.position.TrackingGains`. Then the
+        bounds hold the law's commanded acceleration (Paper IV Eq. (5)) rather than the path's:
+        the command is what saturates, leading the path by the attitude loop's lag."""
         N, lim = ilc.order, self.limits
         mu = ilc.step_size() * ilc.harmonic_gain
         omega = np.array([ilc.omega(k) for k in range(N + 1)])
         G = np.array([ilc.model.response(w) for w in omega])  # (N + 1, 3, 3)
         W = 2 * math.pi / ilc.period
         rotation = np.exp(1j * np.outer(phase, np.arange(N + 1) * W))  # (n, N + 1)
-        # the measured lap: the reference plus the error's series
-        acc = reference_acc + np.real(rotation @ (Y * ((1j * omega) ** 2)[:, None]))
-        jerk = reference_jerk + np.real(rotation @ (Y * ((1j * omega) ** 3)[:, None]))
+
+        def series(coefficients, derivative):
+            return np.real(rotation @ (coefficients * ((1j * omega) ** derivative)[:, None]))
+
+        ref_vel, ref_acc, ref_jerk = reference
+        if command is None:  # the path: the reference plus the error, and the drag the thrust overcomes
+            force = ref_acc + series(Y, 2) + lim.drag * (ref_vel + series(Y, 1))
+            force_rate = ref_jerk + series(Y, 3) + lim.drag * (ref_acc + series(Y, 2))
+            maps = [((1j * w) ** 2 + lim.drag * 1j * w) * G[k] for k, w in enumerate(omega)]
+        else:  # Eq. (5): (set point - position) / tau^2 - 2 zeta / tau (velocity - feed-forward)
+            stiffness = 1 / np.array([command.tau_xy, command.tau_xy, command.tau_z]) ** 2
+            damping = 2 * np.array([command.zeta_xy, command.zeta_xy, command.zeta_z]) \
+                / np.array([command.tau_xy, command.tau_xy, command.tau_z])
+            U = ilc.coefficients
+            force = stiffness * (series(U, 0) - series(Y, 0)) - damping * series(Y, 1)
+            force_rate = stiffness * (series(U, 1) - series(Y, 1)) - damping * series(Y, 2)
+            if command.feed_forward:
+                force, force_rate = force + ref_acc, force_rate + ref_jerk
+            else:
+                force, force_rate = force - damping * ref_vel, force_rate - damping * ref_acc
+            maps = [np.diag(stiffness) @ (np.eye(3) - G[k]) - 1j * w * np.diag(damping) @ G[k]
+                    for k, w in enumerate(omega)]
         # variables z: Re dU_0 (3), then Re dU_k, Im dU_k (3 each) for k = 1..N
         n_z = 3 + 6 * N
         objective, target = [], []
@@ -121,27 +147,28 @@ class ConstrainedLearning:
                 rows[:, cols] = np.block([[G[k].real, -G[k].imag], [G[k].imag, G[k].real]])
                 target.append(-weight * mu[k] * np.r_[Y[k].real, Y[k].imag])
             objective.append(weight * rows)
-            for derivative, mapping in ((2, acc_map), (3, jerk_map)):
-                H = ((1j * omega[k]) ** derivative) * rotation[:, k, None, None] * G[k]  # (n, 3, 3)
+            for derivative, mapping in ((0, acc_map), (1, jerk_map)):
+                H = ((1j * omega[k]) ** derivative) * rotation[:, k, None, None] * maps[k]  # (n, 3, 3)
                 if k == 0:
                     mapping[:, :, cols] += H.real
                 else:
                     mapping[:, :, cols] += np.concatenate([H.real, -H.imag], axis=2)
+        acc, jerk = force, force_rate
         M, b = np.vstack(objective), np.concatenate(target)
         f = acc + np.array([0.0, 0.0, GRAVITY])
         thrust = np.linalg.norm(f, axis=1)
         n = f / thrust[:, None]
         b1, b2 = _perpendiculars(n)
-        rate_room = lim.rate_max * (1 - lim.margin) * thrust / math.sqrt(2)
+        rate_room = lim.rate_max * (1 - lim.margin) * thrust * math.cos(math.pi / 8)
         rows, lower, upper = [], [], []
         along = np.einsum("ni,nij->nj", n, acc_map)
         current = thrust
         rows.append(along)
         lower.append(np.minimum(lim.thrust_min * (1 + lim.margin), current) - current)
         upper.append(np.maximum(lim.thrust_max * (1 - lim.margin), current) - current)
-        for b in (b1, b2):
-            across = np.einsum("ni,nij->nj", b, jerk_map)
-            now = np.einsum("ni,ni->n", b, jerk)
+        for direction in (b1, b2, (b1 + b2) / math.sqrt(2), (b1 - b2) / math.sqrt(2)):
+            across = np.einsum("ni,nij->nj", direction, jerk_map)
+            now = np.einsum("ni,ni->n", direction, jerk)
             rows.append(across)
             lower.append(np.minimum(-rate_room, now) - now)
             upper.append(np.maximum(rate_room, now) - now)
@@ -150,8 +177,8 @@ class ConstrainedLearning:
         solver = self._osqp.OSQP()
         solver.setup(P=scipy.sparse.csc_matrix(2 * M.T @ M), q=-2 * M.T @ b, A=scipy.sparse.csc_matrix(A),
                      l=np.concatenate(lower), u=np.concatenate(upper), verbose=False, eps_abs=1e-7,
-                     eps_rel=1e-7, max_iter=20000, polish=True)
-        solved = solver.solve()
+                     eps_rel=1e-7, max_iter=20000, polishing=True)
+        solved = solver.solve(raise_error=False)
         status = str(solved.info.status)
         z = solved.x if solved.x is not None and np.all(np.isfinite(solved.x)) else np.zeros(n_z)
         if "solved" not in status:
