@@ -15,17 +15,18 @@ $(STAMP): pyproject.toml
 
 # Compile the numba kernels once (cached in __pycache__), so the two test workers of a fresh
 # checkout do not both compile them, and skylap plan's ahead-of-time build (service/planning/aot.py).
-KERNELS := from service.core import FlightCore; from sitl.vehicle import SimVehicle; FlightCore(); SimVehicle().step(0.002)
+KERNELS := from service.core import FlightCore; from sitl.vehicle import SimVehicle; from sitl.pendulum import warm_up; FlightCore(); SimVehicle().step(0.002); warm_up()
 
 # Two phases: everything that runs in fast time on both cores, then the real-time flights
-# (the SITL and the daemon against the wall clock), three at a time: they mostly wait on the wall
-# clock (about one core's CPU between the three), and never share the cores with the CPU-heavy
-# fast-time tests.
+# (the SITL and the daemon against the wall clock), two at a time: they mostly wait on the wall
+# clock, but three at a time beside one busy process left too little CPU for their margins
+# (2026-12-19: the UDP lap and interception tests failed once so), and they never share the
+# cores with the CPU-heavy fast-time tests.
 test: $(STAMP)
 	$(PY) -c "$(KERNELS)"
 	$(PY) -m service.planning.aot --if-missing
 	$(PY) -m pytest -n 2 -q -m "not realtime"
-	$(PY) -m pytest -n 3 -q -m realtime
+	$(PY) -m pytest -n 2 -q -m realtime
 
 demo: $(STAMP)
 	$(VENV)/bin/skylap demo

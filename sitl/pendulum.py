@@ -142,6 +142,13 @@ class Pendulum:
         return np.array([r, s, -height]) + self.config.noise * self._rng.standard_normal(3)
 
 
+def warm_up() -> None:
+    """Compile (or load from the cache) the kernels now, not in a flight's first step."""
+    offset, rate = np.array([0.01, 0.0]), np.zeros(2)
+    _rk4(offset, rate, np.zeros(3), 0.5, 0.001)
+    _base_velocity(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), 0.05)
+
+
 @njit(cache=True)
 def _base_velocity(vel, q, rates, offset):
     """vel + R(q) (rates x (0, 0, -offset)), FRD -> NED."""

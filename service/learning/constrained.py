@@ -172,23 +172,15 @@ class ConstrainedLearning:
             rows.append(across)
             lower.append(np.minimum(-rate_room, now) - now)
             upper.append(np.maximum(rate_room, now) - now)
-        A = np.vstack(rows)
+        A, low, high = np.vstack(rows), np.concatenate(lower), np.concatenate(upper)
         unconstrained = np.linalg.lstsq(M, b, rcond=None)[0]
-        solver = self._osqp.OSQP()
-        solver.setup(P=scipy.sparse.csc_matrix(2 * M.T @ M), q=-2 * M.T @ b, A=scipy.sparse.csc_matrix(A),
-                     l=np.concatenate(lower), u=np.concatenate(upper), verbose=False, eps_abs=1e-7,
-                     eps_rel=1e-7, max_iter=20000, polishing=True)
-        solved = solver.solve(raise_error=False)
-        status = str(solved.info.status)
-        z = solved.x if solved.x is not None and np.all(np.isfinite(solved.x)) else np.zeros(n_z)
-        if "solved" not in status:
-            z = np.zeros(n_z)  # dU = 0 is always feasible: learn nothing rather than saturate
+        z, status = self._solve(M, b, A, low, high, unconstrained)
 
         def peaks(z_):
             t_, r_ = inputs_along(acc + acc_map @ z_, jerk + jerk_map @ z_)
             return float(t_.max()), float(r_.max())
 
-        value, low, high = A @ z, np.concatenate(lower), np.concatenate(upper)
+        value = A @ z
         active = int(np.sum((high - value < 1e-6) | (value - low < 1e-6)))
         self.steps.append(ConstrainedStep(*peaks(unconstrained), *peaks(z), active, status))
         dU = np.zeros((N + 1, 3), dtype=complex)
@@ -197,3 +189,30 @@ class ConstrainedLearning:
             block = z[3 + 6 * (k - 1):3 + 6 * k]
             dU[k] = block[:3] + 1j * block[3:]
         return dU
+
+    def _solve(self, M, b, A, low, high, start, rounds: int = 4) -> tuple[np.ndarray, str]:
+        """min |M z - b|^2 with low <= A z <= high. Most of the lap's bounds are far from binding:
+        the QP holds those the unconstrained step uses more than half the room of, then adds any
+        the solution breaks (an active set grown in a few rounds; each round is one OSQP solve,
+        far cheaper than all the bounds at once). z = 0 when it does not solve: the update learns
+        nothing rather than saturate."""
+        room = np.where(A @ start >= 0, high, -low)
+        held = np.abs(A @ start) > 0.5 * np.maximum(room, 1e-12)
+        status = "unconstrained"
+        z = start
+        for _ in range(rounds):
+            broken = (A @ z > high + 1e-6) | (A @ z < low - 1e-6)
+            if not broken.any():
+                return z, status
+            held |= broken
+            solver = self._osqp.OSQP()
+            solver.setup(P=scipy.sparse.csc_matrix(2 * M.T @ M), q=-2 * M.T @ b,
+                         A=scipy.sparse.csc_matrix(A[held]), l=low[held], u=high[held], verbose=False,
+                         eps_abs=1e-6, eps_rel=1e-6, max_iter=4000, polishing=True)
+            solved = solver.solve(raise_error=False)
+            status = str(solved.info.status)
+            if "solved" not in status or solved.x is None or not np.all(np.isfinite(solved.x)):
+                return np.zeros_like(start), status
+            z = solved.x
+        broken = (A @ z > high + 1e-6) | (A @ z < low - 1e-6)
+        return (z, status) if not broken.any() else (np.zeros_like(start), f"{status}, bounds still broken")
