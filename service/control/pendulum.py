@@ -332,6 +332,10 @@ class ObserverNoise:
     pendulum_accel: float = 0.3
     angle_rate: float = 0.5
 
+    def __post_init__(self) -> None:
+        if not all(math.isfinite(v) and v > 0 for v in vars(self).values()):
+            raise ValueError(f"observer noise levels must be finite and > 0, got {self}")
+
 
 #: The measured states: the vehicle's from its estimate, the pendulum's offsets from the tracker
 VEHICLE_MEASURED = np.array([U, V, W, DU, DV, DW, YAW, MU, NU])

@@ -12,7 +12,7 @@ import scipy.linalg
 
 from protocol.frames import GRAVITY, ned_to_zup
 from service.control.pendulum import (DMU, DNU, DP, DQ, DU, DV, DW, DYAW, MU, NU, P, Q, STATES, THRUST, U, V, W,
-                                      YAW, Design, Nominal, Observer, Weights, attitude, augmented, body_rates,
+                                      YAW, Design, Nominal, Observer, ObserverNoise, Weights, attitude, augmented, body_rates,
                                       closed_loop, design, lateral_axis, linearisation)
 from service.core import CoreConfig, FlightCore
 from service.learning.circle import CircleLearning, CircleLearningSettings
@@ -186,6 +186,8 @@ def test_bad_circles_are_clear_errors():
         PendulumSettings(radius=-0.1)
     with pytest.raises(ValueError):
         CircleLearningSettings(gamma=1.5)
+    with pytest.raises(ValueError):
+        ObserverNoise(pendulum=0.0)
 
 
 # -- flights in fast time -------------------------------------------------------------------------
