@@ -159,6 +159,14 @@ def plot_learning(results, mission, ilc, path: str) -> None:
     left.set_xlabel("iteration")
     left.set_ylabel("RMS position error [m]")
     left.grid(True, which="both", alpha=0.3)
+    if learnt and any(r.thrust_saturated or r.rate_saturated for r in learnt):
+        share = left.twinx()  # issue 16: how much of each lap the command spent at its limits
+        share.bar([r.iteration - 0.2 for r in learnt], [100 * r.thrust_saturated for r in learnt], 0.4,
+                  color="tab:orange", alpha=0.4, label="at the thrust cap")
+        share.bar([r.iteration + 0.2 for r in learnt], [100 * r.rate_saturated for r in learnt], 0.4,
+                  color="tab:green", alpha=0.4, label="at the rate cap")
+        share.set_ylabel("share of the lap at a limit [%]")
+        share.legend(loc="upper center", fontsize=8)
     left.legend()
     phase = np.linspace(0.0, mission.nominal_period, 400)
     ref = zup_to_ned(mission.sample(phase)[0])
