@@ -359,13 +359,16 @@ class FlightCore:
     # -- parts ----------------------------------------------------------------------------------
 
     def _record(self, t: float, out: Output) -> Output:
-        cmd = out.command
+        cmd = self.limited(out.command)
+        self.remember(t, cmd)
+        return replace(out, command=cmd)
+
+    def limited(self, cmd: RateThrustCommand) -> RateThrustCommand:
+        """The command within the configured body-rate and thrust limits."""
         limits = self.config.limits
         rates = np.clip(cmd.rates, -limits.omega_xy_max, limits.omega_xy_max)
         rates[2] = float(np.clip(cmd.rates[2], -limits.omega_z_max, limits.omega_z_max))
-        cmd = RateThrustCommand(rates, float(np.clip(cmd.thrust, limits.a_min, limits.a_max)))
-        self.remember(t, cmd)
-        return replace(out, command=cmd)
+        return RateThrustCommand(rates, float(np.clip(cmd.thrust, limits.a_min, limits.a_max)))
 
     def remember(self, t: float, cmd: RateThrustCommand) -> None:
         """Add a command sent at ``t`` to the history the projection integrates (also for

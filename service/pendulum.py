@@ -29,7 +29,8 @@ import numpy as np
 from protocol.frames import ned_to_zup
 
 from .control.pendulum import (INPUTS, MU, NU, P, PENDULUM_MEASURED, Q, THRUST, U, V, VEHICLE_MEASURED, W, YAW,
-                               Design, Nominal, Observer, ObserverNoise, Weights, attitude, body_rates, measured_state)
+                               Design, Nominal, Observer, ObserverNoise, Weights, attitude, body_rates, euler_zyx,
+                               measured_state, rot_z)
 from .core import CoreMode, Estimate, FlightCore, Output, RateThrustCommand
 
 log = logging.getLogger("skylap.pendulum")
@@ -138,7 +139,6 @@ class PendulumRunner:
         self._observer = Observer(self.designs[0], 1.0 / s.rate_hz, s.delay_steps, s.observer)
         self._integral = np.zeros(3)
         self.frame_start = 0.0  #: C's angle is Omega (t - this)
-        self._limits = core.config.limits
 
     # -- inputs ---------------------------------------------------------------------------------
 
@@ -187,12 +187,12 @@ class PendulumRunner:
     def _engage(self, estimate: Estimate, t: float) -> None:
         s = self.settings
         self.centre = self.core.target.copy() if self.core.target is not None else estimate.pos.copy()
-        self._yaw = math.atan2(estimate.attitude[1, 0], estimate.attitude[0, 0])
-        self._observer.reset(self._deviation(self._measure(estimate, self._sighting[1], t)))
+        self._yaw = euler_zyx(estimate.attitude)[0]  # the yaw measured_state reports
+        self._observer.reset(self._deviation(self._measure(estimate, self._sighting[1])))
         self.phase, self.record.engaged_at = Phase.BALANCING, t
         log.info("pendulum still for %.1f s: balancing engaged", s.engage_after)
 
-    def _measure(self, estimate: Estimate, offset: np.ndarray, t: float) -> np.ndarray:
+    def _measure(self, estimate: Estimate, offset: np.ndarray) -> np.ndarray:
         taken = estimate.time - self.settings.estimate_age
         nominal = self.nominal
         return measured_state(estimate.pos, estimate.vel, estimate.attitude, offset, self.centre,
@@ -212,7 +212,7 @@ class PendulumRunner:
             return self._hold_here(estimate, t, f"pendulum tilted beyond {s.fallen_tilt_deg:g} deg")
         self._follow_spiral(t)
         nominal, gain = self.nominal, self.designs[self._design].gain
-        deviation = self._deviation(self._measure(estimate, offset, t))
+        deviation = self._deviation(self._measure(estimate, offset))
         new_estimate = estimate.time > self._estimate_used
         observer.update(deviation[VEHICLE_MEASURED] if new_estimate else None,
                         deviation[PENDULUM_MEASURED] if received > self._sighting_used else None)
@@ -230,16 +230,13 @@ class PendulumRunner:
         learnt = self.learning.input(acting_angle / nominal.rate) if learning else np.zeros(INPUTS)
         sent = -gain @ np.r_[predicted, self._integral] + learnt
         inputs = nominal.inputs() + sent
-        inputs[THRUST] = float(np.clip(inputs[THRUST], self._limits.a_min, self._limits.a_max))
-        sent[THRUST] = inputs[THRUST] - nominal.thrust0
         acting = nominal.state(self._yaw) + predicted
         rates = body_rates(inputs, attitude(acting[YAW], acting[MU], acting[NU], acting_angle), acting_angle,
                            nominal.rate)
+        cmd = self.core.limited(RateThrustCommand(rates, float(inputs[THRUST])))
+        inputs[THRUST] = cmd.thrust
+        sent[THRUST] = cmd.thrust - nominal.thrust0
         observer.advance(sent)
-        limits = self._limits
-        rates[:2] = np.clip(rates[:2], -limits.omega_xy_max, limits.omega_xy_max)
-        rates[2] = float(np.clip(rates[2], -limits.omega_z_max, limits.omega_z_max))
-        cmd = RateThrustCommand(rates, float(inputs[THRUST]))
         self._note(t, deviation, inputs, learnt, angle)
         if learning and new_estimate:
             self.learning.observe(angle / (2 * math.pi), angle / nominal.rate, deviation[[U, V, W]])
@@ -291,10 +288,8 @@ class PendulumRunner:
 def frame_error(runner: PendulumRunner, pos: np.ndarray, t: float) -> np.ndarray:
     """(u~, v~, w~): a position (z-up) at time ``t`` against the nominal motion, in C."""
     nominal = runner.nominal
-    angle = nominal.rate * (t - runner.frame_start)
-    c, s = math.cos(angle), math.sin(angle)
-    rel = np.asarray(pos, dtype=float) - runner.centre
-    return np.array([c * rel[0] + s * rel[1] - nominal.radius, -s * rel[0] + c * rel[1], rel[2]])
+    return rot_z(-nominal.rate * (t - runner.frame_start)) @ (np.asarray(pos, dtype=float) - runner.centre) \
+        - np.array([nominal.radius, 0.0, 0.0])
 
 
 def figures(t: np.ndarray, error: np.ndarray, lean: np.ndarray, length: float) -> dict:
@@ -357,10 +352,8 @@ def fly_fast_time(runner: PendulumRunner, vehicle, duration: float, settle: floa
         if runner.phase in (Phase.BALANCING, Phase.CIRCLING):
             state = vehicle.plant.state
             R_zup = rot_ned_to_zup(quat_to_rot(state.quat))
-            lean_world = ned_to_zup(np.r_[pendulum.offset, 0.0])[:2] + offset * R_zup[:2, 2]
-            angle = runner.nominal.rate * (t - runner.frame_start)
-            c, s = math.cos(angle), math.sin(angle)
-            lean = np.array([c * lean_world[0] + s * lean_world[1], -s * lean_world[0] + c * lean_world[1]])
+            lean_world = ned_to_zup(np.r_[pendulum.offset, 0.0]) + offset * R_zup[:, 2]
+            lean = (rot_z(-runner.nominal.rate * (t - runner.frame_start)) @ lean_world)[:2]
             lean -= runner.nominal.state()[[P, Q]]
             samples.append((t, frame_error(runner, ned_to_zup(state.pos), t), lean))
         return False

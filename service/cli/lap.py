@@ -49,8 +49,6 @@ def add_parser(sub) -> None:
                      help="each update within the thrust and tilt-rate limits (a QP; issue 16)")
     lap.add_argument("--margin", type=positive("--margin"), default=0.05,
                      help="--constrained: fraction of each limit kept free for the feedback")
-    lap.add_argument("--drag", type=finite, default=0.3,
-                     help="--constrained: rotor drag [1/s] the thrust overcomes (skylap identify measures it)")
     lap.add_argument("--fast-time", action="store_true", help="in-process plant, no sockets")
     lap.add_argument("--seed", type=int, default=0, help="SITL seed for --fast-time")
     lap.add_argument("--plot", type=output_file, default=None, help="write RMS per lap and before/after top view")
@@ -96,7 +94,7 @@ def run(args) -> int:
         from service.learning.constrained import ConstrainedLearning, InputLimits
 
         constrained = ConstrainedLearning(InputLimits(gains.thrust_min, gains.thrust_max, gains.rate_max,
-                                                      margin=args.margin, drag=args.drag))
+                                                      margin=args.margin))
     runner = LapRunner(mission, ilc, settings, gains, on_lap=on_lap, constrained=constrained)
     period = mission.nominal_period / args.speed
     budget = 60.0 + (args.laps * (settings.settle_laps + settings.measure_laps)

@@ -45,7 +45,6 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from service.control.pendulum import Nominal
     from service.learning.circle import CircleLearning, CircleLearningSettings
     from service.pendulum import PendulumRunner, PendulumSettings
 
@@ -87,7 +86,7 @@ def run(args) -> int:
     if args.plot:
         from service.plots import plot_pendulum
 
-        plot_pendulum(record, result, args.plot, Nominal(args.length, radius, base_offset=args.base_offset))
+        plot_pendulum(record, result, args.plot, circle)
         say(f"plot: {args.plot}")
     if args.json:
         print(json.dumps(result))
@@ -195,8 +194,7 @@ async def _over_mavlink(service, start, duration, runner_for, say):
             raise CliError(f"fly pendulum: the vehicle was handed back: {service.handed_back}")
         await asyncio.sleep(0.1)
         loop_time = asyncio.get_running_loop().time()
-    service.set_controller(None)
-    service.core.set_target(service.core.target if service.core.target is not None else start)
+    service.set_controller(None)  # the core holds its target, or where the balancing gave up
     record = runner.record
     result = summary(runner, record.t[-1] if record.t else 0.0)
     result["fell_off"] = bool(fell)

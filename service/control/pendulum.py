@@ -74,7 +74,7 @@ class Nominal:
     def design_lean(self) -> float:
         return -self.radius / 2 if self.lean is None else self.lean
 
-    @property
+    @functools.cached_property
     def rate(self) -> float:
         """Omega [rad/s] from Eq. (33), Omega^2 (R + p0) + g p0 / zeta0 = 0, for the design's
         lean (0 at standstill)."""
@@ -94,7 +94,7 @@ class Nominal:
         return scipy.optimize.brentq(lambda p: O2 * (Rb + p) + GRAVITY * p / math.sqrt(L * L - p * p),
                                      -min(Rb, 0.999 * L), 0.0, xtol=1e-14)
 
-    @property
+    @functools.cached_property
     def zeta0(self) -> float:
         return math.sqrt(self.length**2 - self.p0**2)
 
@@ -102,12 +102,12 @@ class Nominal:
     def base_radius(self) -> float:
         return self.radius + self.base_offset * math.sin(self.mu0) if self.radius > 0 else 0.0
 
-    @property
+    @functools.cached_property
     def mu0(self) -> float:
         """Eq. (23): the thrust's tilt towards the centre [rad]."""
         return math.atan(-self.rate**2 * self.radius / GRAVITY)
 
-    @property
+    @functools.cached_property
     def thrust0(self) -> float:
         """Eq. (25): a0 [m/s^2]."""
         return math.hypot(GRAVITY, self.rate**2 * self.radius)
@@ -255,7 +255,8 @@ def closed_loop(nominal: Nominal, K: np.ndarray) -> tuple[np.ndarray, np.ndarray
 # -- the world and the rotating frame -------------------------------------------------------------
 
 
-def _rot_z(angle: float) -> np.ndarray:
+def rot_z(angle: float) -> np.ndarray:
+    """R_z(angle), Eq. (4): C's axes at ``angle`` in the world's (its transpose turns world vectors into C)."""
     c, s = math.cos(angle), math.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
@@ -277,7 +278,7 @@ def measured_state(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, offset: np.n
     (position, velocity, attitude FLU -> z-up) and the pendulum's offset (x, y) from its base
     ``base_offset`` above the centre of mass along the thrust axis, with C at ``angle`` = Omega t,
     turning at ``rate``, about ``centre``."""
-    Rc = _rot_z(-angle)
+    Rc = rot_z(-angle)
     rel = Rc @ (pos - centre)
     moving = Rc @ vel - rate * np.array([-rel[1], rel[0], 0.0])  # x - c = R_z(Omega t) u
     mu, nu = thrust_angles(Rc @ R[:, 2])
@@ -290,10 +291,10 @@ def measured_state(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, offset: np.n
 
 def attitude(yaw: float, mu: float, nu: float, angle: float) -> np.ndarray:
     """The attitude (FLU -> z-up) of yaw ``yaw`` whose thrust axis is (mu, nu) in C at ``angle``."""
-    n = _rot_z(angle) @ np.array([math.sin(mu) * math.cos(nu), -math.sin(nu), math.cos(mu) * math.cos(nu)])
-    beta, gamma = thrust_angles(_rot_z(-yaw) @ n)
+    n = rot_z(angle) @ np.array([math.sin(mu) * math.cos(nu), -math.sin(nu), math.cos(mu) * math.cos(nu)])
+    beta, gamma = thrust_angles(rot_z(-yaw) @ n)
     cb, sb, cg, sg = math.cos(beta), math.sin(beta), math.cos(gamma), math.sin(gamma)
-    return _rot_z(yaw) @ np.array([[cb, 0.0, sb], [0.0, 1.0, 0.0], [-sb, 0.0, cb]]) \
+    return rot_z(yaw) @ np.array([[cb, 0.0, sb], [0.0, 1.0, 0.0], [-sb, 0.0, cb]]) \
         @ np.array([[1.0, 0.0, 0.0], [0.0, cg, -sg], [0.0, sg, cg]])
 
 
@@ -307,12 +308,12 @@ def body_rates(inputs: np.ndarray, R: np.ndarray, angle: float, rate: float) -> 
     (about 1 rad/s at R = 0.3 m); the yaw torque that asks for saturates the rotors and steals
     collective thrust from the mixer. The yaw does not enter the dynamics (Eqs. (41)-(45)), so it
     is left free, as Paper V has it, and only pulled back by alpha'."""
-    mu, nu = thrust_angles(_rot_z(-angle) @ R[:, 2])
+    mu, nu = thrust_angles(rot_z(-angle) @ R[:, 2])
     sm, cm, sn, cn = math.sin(mu), math.cos(mu), math.sin(nu), math.cos(nu)
     n_c = np.array([sm * cn, -sn, cm * cn])
     dn_c = inputs[DMU] * np.array([cm * cn, 0.0, -sm * cn]) + inputs[DNU] * np.array([-sm * sn, -cn, -cm * sn]) \
         + rate * np.array([-n_c[1], n_c[0], 0.0])
-    b = R.T @ (_rot_z(angle) @ dn_c)
+    b = R.T @ (rot_z(angle) @ dn_c)
     return np.array([-b[1], b[0], inputs[DYAW]])
 
 

@@ -18,6 +18,7 @@ circle wherever it starts.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
@@ -60,7 +61,7 @@ class Iteration:
     sin_norm_m: float  #: |C b1|
 
     def as_dict(self) -> dict:
-        return dict(vars(self))
+        return dataclasses.asdict(self)
 
 
 @dataclass

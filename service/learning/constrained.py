@@ -4,12 +4,17 @@ limits, after the optimisation-based ILC of Schoellig, Mueller and D'Andrea (Aut
 33, 2012), who pose the update as a convex program.
 
 Prediction, on the same closed-loop model G the unconstrained law (Paper IV Eq. (19)) inverts:
-a change dU_k of the set point's coefficient k moves the vehicle by G(k W) dU_k, so over the lap
-the vehicle's acceleration becomes that of the reference, plus the measured error's, plus
-sum_k Re((j k W)^2 G_k dU_k e^(j k W t)), and its velocity and jerk likewise with j k W and
-(j k W)^3. The thrust is |f| with f = acceleration + g e_z + k_r velocity (k_r the rotor drag
-the thrust must also overcome; ``skylap identify`` measures it, 0.3 1/s in the SITL), the tilt
-rate |f x f'| / |f|^2.
+a change dU_k of the set point's coefficient k moves the vehicle by G(k W) dU_k. What is bounded
+is a force f along the lap (the thrust is |f + g e_z|, the tilt rate |f x f'| / |f + g e_z|^2),
+predicted from the reference, the measured error's series and dU:
+
+* the tracking law's command (``command`` given; what :class:`service.laps.LapRunner` uses):
+  Eq. (5), stiffness (u - e) - damping (velocity), so f changes by
+  (diag(1/tau^2) (I - G_k) - j k W diag(2 zeta/tau) G_k) dU_k. It is the command that saturates,
+  leading the path by the attitude loop's lag;
+* or the path itself: the reference's acceleration plus the error's, plus the rotor drag k_r
+  times the velocity, changing by ((j k W)^2 + k_r j k W) G_k dU_k. Bounding it never bound in
+  flight (README); it stays for that comparison.
 
 The program (a QP, solved by OSQP: sparse, warm-startable, made for exactly this size):
 
@@ -17,10 +22,10 @@ The program (a QP, solved by OSQP: sparse, warm-startable, made for exactly this
   by Parseval): without active constraints its solution is the unconstrained law's,
   dU_k = -mu_k G_k^-1 Y_k;
 * subject to, at ``samples`` points along the lap, the thrust along the current thrust direction
-  n within [thrust_min, thrust_max] and the jerk across it along four directions 45 deg apart
-  within +-rate_max |f| cos(22.5 deg) (an octagon inside the rate's circle), each shrunk by
-  ``margin`` for the feedback. Where the lap already flies beyond a bound, the bound is its current value: the
-  update may not push further into saturation, so dU = 0 is always feasible.
+  n within [thrust_min, thrust_max] and the force's rate across it along four directions 45 deg
+  apart within +-rate_max |f| cos(22.5 deg) (an octagon inside the rate's circle), each shrunk
+  by ``margin`` for the feedback. Where the lap already flies beyond a bound, the bound is its
+  current value: the update may not push further into saturation, so dU = 0 is always feasible.
 """
 
 from __future__ import annotations
@@ -45,7 +50,7 @@ class InputLimits:
     thrust_max: float
     rate_max: float
     margin: float = 0.05
-    drag: float = 0.0  #: rotor drag k_r [1/s] the thrust overcomes along the lap
+    drag: float = 0.0  #: rotor drag k_r [1/s] the thrust overcomes along the path (the path's bounds only)
     samples: int = 200  #: constraint points along the lap
 
     def __post_init__(self) -> None:
@@ -134,8 +139,8 @@ class ConstrainedLearning:
         # variables z: Re dU_0 (3), then Re dU_k, Im dU_k (3 each) for k = 1..N
         n_z = 3 + 6 * N
         objective, target = [], []
-        acc_map = np.zeros((len(phase), 3, n_z))
-        jerk_map = np.zeros((len(phase), 3, n_z))
+        force_map = np.zeros((len(phase), 3, n_z))  #: the force and its rate as linear in z
+        force_rate_map = np.zeros((len(phase), 3, n_z))
         for k in range(N + 1):
             cols = slice(0, 3) if k == 0 else slice(3 + 6 * (k - 1), 3 + 6 * k)
             weight = 1.0 if k == 0 else math.sqrt(0.5)
@@ -147,29 +152,25 @@ class ConstrainedLearning:
                 rows[:, cols] = np.block([[G[k].real, -G[k].imag], [G[k].imag, G[k].real]])
                 target.append(-weight * mu[k] * np.r_[Y[k].real, Y[k].imag])
             objective.append(weight * rows)
-            for derivative, mapping in ((0, acc_map), (1, jerk_map)):
+            for derivative, mapping in ((0, force_map), (1, force_rate_map)):
                 H = ((1j * omega[k]) ** derivative) * rotation[:, k, None, None] * maps[k]  # (n, 3, 3)
                 if k == 0:
                     mapping[:, :, cols] += H.real
                 else:
                     mapping[:, :, cols] += np.concatenate([H.real, -H.imag], axis=2)
-        acc, jerk = force, force_rate
         M, b = np.vstack(objective), np.concatenate(target)
-        f = acc + np.array([0.0, 0.0, GRAVITY])
+        f = force + np.array([0.0, 0.0, GRAVITY])
         thrust = np.linalg.norm(f, axis=1)
         n = f / thrust[:, None]
         b1, b2 = _perpendiculars(n)
         rate_room = lim.rate_max * (1 - lim.margin) * thrust * math.cos(math.pi / 8)
         rows, lower, upper = [], [], []
-        along = np.einsum("ni,nij->nj", n, acc_map)
-        current = thrust
-        rows.append(along)
-        lower.append(np.minimum(lim.thrust_min * (1 + lim.margin), current) - current)
-        upper.append(np.maximum(lim.thrust_max * (1 - lim.margin), current) - current)
+        rows.append(np.einsum("ni,nij->nj", n, force_map))
+        lower.append(np.minimum(lim.thrust_min * (1 + lim.margin), thrust) - thrust)
+        upper.append(np.maximum(lim.thrust_max * (1 - lim.margin), thrust) - thrust)
         for direction in (b1, b2, (b1 + b2) / math.sqrt(2), (b1 - b2) / math.sqrt(2)):
-            across = np.einsum("ni,nij->nj", direction, jerk_map)
-            now = np.einsum("ni,ni->n", direction, jerk)
-            rows.append(across)
+            now = np.einsum("ni,ni->n", direction, force_rate)
+            rows.append(np.einsum("ni,nij->nj", direction, force_rate_map))
             lower.append(np.minimum(-rate_room, now) - now)
             upper.append(np.maximum(rate_room, now) - now)
         A, low, high = np.vstack(rows), np.concatenate(lower), np.concatenate(upper)
@@ -177,7 +178,7 @@ class ConstrainedLearning:
         z, status = self._solve(M, b, A, low, high, unconstrained)
 
         def peaks(z_):
-            t_, r_ = inputs_along(acc + acc_map @ z_, jerk + jerk_map @ z_)
+            t_, r_ = inputs_along(force + force_map @ z_, force_rate + force_rate_map @ z_)
             return float(t_.max()), float(r_.max())
 
         value = A @ z
