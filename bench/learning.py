@@ -53,7 +53,7 @@ def run(job: dict) -> dict:
             "aborted": runner.aborted, "simulated_s": vehicle.sim_time, "cpu_s": cpu}
 
 
-def jobs(kind: str, seeds: int) -> list[dict]:
+def jobs(kind: str, seeds: int, measure_laps: int = 2, step: str = "schedule") -> list[dict]:
     out = []
     if kind == "sweep":
         for model in ("simple", "full"):
@@ -66,8 +66,8 @@ def jobs(kind: str, seeds: int) -> list[dict]:
                     "settings": dict(laps=25, measure_laps=1)})
     elif kind == "fixed":
         for seed in range(seeds):
-            out.append({"label": f"seed {seed}", "seed": seed, "setup": dict(),
-                        "settings": dict(laps=10, repeatability=5)})
+            out.append({"label": f"seed {seed}", "seed": seed, "setup": dict(step=step),
+                        "settings": dict(laps=10, repeatability=15, measure_laps=measure_laps)})
     elif kind == "speed":
         out.append({"label": "lambda 1.0 from zero", "setup": dict(speed=1.0, order=5),
                     "settings": dict(laps=10, measure_laps=1)})
@@ -82,10 +82,12 @@ def main() -> None:
     parser.add_argument("kind", choices=["sweep", "fixed", "speed"])
     parser.add_argument("--seeds", type=int, default=6)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--measure-laps", type=int, default=2, help="fixed: laps averaged per iteration")
+    parser.add_argument("--step", default="schedule", help="fixed: the step size (as fly lap --step)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     with Pool(args.workers) as pool:
-        results = pool.map(run, jobs(args.kind, args.seeds))
+        results = pool.map(run, jobs(args.kind, args.seeds, args.measure_laps, args.step))
     for r in results:
         if args.json:
             print(json.dumps(r))

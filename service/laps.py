@@ -29,10 +29,13 @@ from typing import Callable
 
 import numpy as np
 
-from .control.position import TrackingGains, heading_of, track
+from protocol.frames import GRAVITY
+
+from .control.position import TrackingGains, demanded_acceleration, heading_of, track
 from .core import CoreConfig, CoreMode, Estimate, FlightCore, Output, RateThrustCommand
 from .learning.fourier import analyse, synthesise
 from .learning.ilc import FourierILC
+from .learning.timing import Retiming, Warp
 from .missions.periodic import Periodic
 
 log = logging.getLogger("skylap.laps")
@@ -97,9 +100,11 @@ class LapResult:
     error: np.ndarray = field(repr=False, default=None)  #: (n, 3) z-up
     position: np.ndarray = field(repr=False, default=None)  #: (n, 3) z-up estimates
     #: fractions of the measured samples whose command was at the tracking law's thrust cap
-    #: (within 3 %) and at its tilt-rate cap (within 1 %)
+    #: (Eq. (5)'s demand beyond it, or the thrust within 3 % of it) and at its tilt-rate cap
+    #: (within 1 %)
     thrust_saturated: float = 0.0
     rate_saturated: float = 0.0
+    lap_time_s: float = float("nan")  #: mean duration of its laps
 
 
 class LapRunner:
@@ -107,12 +112,19 @@ class LapRunner:
 
     def __init__(self, mission: Periodic, ilc: FourierILC, settings: LapSettings | None = None,
                  gains: TrackingGains | None = None, core_config: CoreConfig | None = None,
-                 on_lap: Callable[[LapResult], None] | None = None, constrained=None):
+                 on_lap: Callable[[LapResult], None] | None = None, constrained=None,
+                 retiming: Retiming | None = None):
         """``constrained``: a :class:`service.learning.constrained.ConstrainedLearning` making
-        each update within the input limits (None: Eq. (19) unconstrained)."""
+        each update within the input limits (None: Eq. (19) unconstrained). ``retiming`` (with
+        ``constrained`` only): slow the reference where even the constrained update leaves the
+        command beyond the thrust limit (:mod:`.learning.timing`)."""
+        if retiming is not None and constrained is None:
+            raise ValueError("per-segment time scaling needs the constrained update")
         self.mission = mission.scaled(1.0)  # phase runs in nominal time; the speed is ilc.speed
         self.ilc = ilc
         self.constrained = constrained
+        self.retiming = retiming
+        self.warp: Warp | None = None  #: None: uniform time (Paper IV)
         self.settings = settings or LapSettings()
         self.gains = gains or TrackingGains()
         self.hover = FlightCore(core_config)
@@ -130,10 +142,13 @@ class LapRunner:
         self._first_lap_at = 0
         self._iterations_at_speed = 0
         self._samples: list = []
+        self._lap_started = 0.0
+        self._lap_times: list[float] = []
         self._previous: np.ndarray | None = None  #: the correction being blended out
         self._blend_start = 0.0
         self._last_estimate_time = None
         self._command: RateThrustCommand | None = None
+        self._demand = 0.0  #: |Eq. (5)'s acceleration + g| of the last command [m/s^2]
         self.hover.set_target(self.mission.sample([0.0])[0][0])
 
     @property
@@ -190,12 +205,17 @@ class LapRunner:
         ramp = min(1.0, (t - self._lead_start) / s.lead_in)
         smooth = ramp * ramp * (3 - 2 * ramp)
         self._speed_now = self.ilc.speed * smooth
-        self._phase += self._speed_now * dt
-        ref, vel, acc, _ = self.mission.sample([self._phase])
         lam = self._speed_now
-        rates, thrust = track(self.gains, est.pos, est.vel, est.attitude,
-                              ref[0] + self._correction(self._phase) * smooth, self.heading,
-                              vel[0] * lam, acc[0] * lam * lam)
+        self._phase += lam * dt * (1.0 if self.warp is None else float(self.warp.at(self._phase)[0]))
+        ref, vel, acc, jerk = self.mission.sample([self._phase])
+        if self.warp is None:
+            set_vel, set_acc = vel[0] * lam, acc[0] * lam * lam
+        else:
+            set_vel, set_acc, _ = (x[0] for x in self.warp.reference([self._phase], lam, vel, acc, jerk))
+        set_pos = ref[0] + self._correction(self._phase) * smooth
+        rates, thrust = track(self.gains, est.pos, est.vel, est.attitude, set_pos, self.heading, set_vel, set_acc)
+        self._demand = float(np.linalg.norm(demanded_acceleration(self.gains, est.pos, est.vel, set_pos, set_vel,
+                                                                  set_acc) + [0.0, 0.0, GRAVITY]))
         if ramp < 1.0:
             self._first_lap_at = math.ceil(self._phase / self.mission.nominal_period)
         else:
@@ -222,8 +242,11 @@ class LapRunner:
         T = self.mission.nominal_period
         lap = int(self._phase // T) - self._first_lap_at
         if lap < 0:
+            self._lap_started = self._last_t
             return
         if lap != self._lap:
+            self._lap_times.append(self._last_t - self._lap_started)
+            self._lap_started = self._last_t
             self._finish_lap(self._lap_role(self._lap))
             self._lap = lap
             if self._lap_role(lap) is LapRole.END:
@@ -236,9 +259,10 @@ class LapRunner:
             self._samples.append((self._phase % T, est.pos - ref, est.pos.copy(), self._saturation()))
 
     def _saturation(self) -> tuple[bool, bool]:
-        """Whether the last command was at the thrust cap and at the tilt-rate cap."""
+        """Whether the last command was at the thrust cap (its demand beyond the cap, or the
+        thrust near it) and at the tilt-rate cap."""
         g, cmd = self.gains, self._command
-        return (cmd is not None and cmd.thrust >= 0.97 * g.thrust_max,
+        return (cmd is not None and (self._demand > g.thrust_max or cmd.thrust >= 0.97 * g.thrust_max),
                 cmd is not None and math.hypot(cmd.rates[0], cmd.rates[1]) >= 0.99 * g.rate_max)
 
     def _finish_lap(self, role: LapRole) -> None:
@@ -246,6 +270,7 @@ class LapRunner:
         becomes a :class:`LapResult` (and, for the latter, a learning update)."""
         if role is LapRole.MEASURE:
             return  # keep collecting: the iteration's last measured lap closes it
+        laps, self._lap_times = self._lap_times, []
         if role not in (LapRole.UPDATE, LapRole.REPEAT) or not self._samples:
             self._samples = []
             return
@@ -257,7 +282,8 @@ class LapRunner:
         result = LapResult(kind, len([r for r in self.results if r.kind is kind]),
                            self.ilc.speed, float(np.sqrt(np.mean(norms**2))), float(norms.max()),
                            phase, error, np.array([x[2] for x in self._samples]),
-                           float(saturated[:, 0].mean()), float(saturated[:, 1].mean()))
+                           float(saturated[:, 0].mean()), float(saturated[:, 1].mean()),
+                           float(np.mean(laps)) if laps else float("nan"))
         self._samples = []
         self.results.append(result)
         try:
@@ -277,7 +303,7 @@ class LapRunner:
             if self.constrained is None:
                 self.ilc.update(phase, error)
             else:
-                self._constrained_update(phase, error)
+                self._constrained_update(phase, error, result.thrust_saturated)
             self._iterations_at_speed += 1
             s = self.settings
             if s.speed_step > 0 and self._iterations_at_speed >= s.speed_every \
@@ -288,25 +314,48 @@ class LapRunner:
                 self._iterations_at_speed = 0
 
 
-    def _constrained_update(self, phase: np.ndarray, error: np.ndarray) -> None:
+    def _constrained_update(self, phase: np.ndarray, error: np.ndarray, saturated: float) -> None:
         """Eq. (19)'s step, as the constrained program chooses it (:mod:`.learning.constrained`)."""
-        ilc, lam = self.ilc, self.ilc.speed
-        grid = np.linspace(0.0, self.mission.nominal_period, self.constrained.limits.samples, endpoint=False)
+        ilc, lam, limits = self.ilc, self.ilc.speed, self.constrained.limits
+        grid = np.linspace(0.0, self.mission.nominal_period, limits.samples, endpoint=False)
         _, vel, acc, jerk = self.mission.sample(grid)
+        reference = (vel * lam, acc * lam**2, jerk * lam**3) if self.warp is None \
+            else self.warp.reference(grid, lam, vel, acc, jerk)
         Y = analyse(phase, error, ilc.period, ilc.order)
-        ilc.apply(self.constrained.update(ilc, Y, (vel * lam, acc * lam**2, jerk * lam**3), grid, self.gains))
+        ilc.apply(self.constrained.update(ilc, Y, reference, grid, self.gains))
         step = self.constrained.steps[-1]
         log.info("constrained update: peak thrust %.2f m/s^2 and tilt rate %.2f rad/s predicted (unconstrained "
                  "%.2f, %.2f), %d bounds active, %s", step.thrust_max, step.rate_max,
                  step.unconstrained_thrust_max, step.unconstrained_rate_max, step.active, step.status)
+        if self.retiming is not None and saturated > self.retiming.trigger:
+            warp = self.warp or Warp(self.mission.nominal_period, limits.samples)
+            self.warp = warp.retimed(step.acceleration, limits.thrust_max * (1 - limits.margin), self.retiming)
+            log.info("retimed: slowest factor %.3f, lap %.3f s at speed %.2f", self.warp.w.min(),
+                     self.warp.lap_time(lam), lam)
 
 
-def repeatability(results: list[LapResult], period: float, grid: int = 200) -> float:
-    """Paper IV Sec. 4.3: the mean over frozen laps of each lap's RMS deviation from the mean lap,
-    on a common phase grid."""
+@dataclass(frozen=True)
+class Repeatability:
+    """Paper IV Sec. 4.3's repeatability limit over K frozen laps: the mean of each lap's RMS
+    deviation from the mean lap, with its spread and a 95 % confidence interval of the mean
+    (Student's t over the K laps; the thesis gives mean and standard deviation over 15)."""
+
+    mean: float
+    std: float
+    low: float
+    high: float
+    laps: int
+
+
+def repeatability_statistics(results: list[LapResult], period: float, grid: int = 200) -> Repeatability:
+    """The limit over the frozen laps of ``results``, on a common phase grid. Each lap's
+    deviation is from the mean of all K, so its expected square is (K - 1)/K of the lap-to-lap
+    noise's: with 5 laps the limit reads about 11 % low, with 15 about 3 %."""
+    from scipy.stats import t as student
+
     laps = [r for r in results if r.kind is LapKind.FROZEN]
     if len(laps) < 2:
-        return float("nan")
+        return Repeatability(float("nan"), float("nan"), float("nan"), float("nan"), len(laps))
     phase = np.linspace(0.0, period, grid, endpoint=False)
     tracks = []
     for r in laps:
@@ -314,8 +363,15 @@ def repeatability(results: list[LapResult], period: float, grid: int = 200) -> f
         tracks.append(np.stack([np.interp(phase, r.phase[order], r.position[order, i], period=period)
                                 for i in range(3)], axis=1))
     tracks = np.array(tracks)
-    mean = tracks.mean(axis=0)
-    return float(np.mean([np.sqrt(np.mean(np.sum((tr - mean) ** 2, axis=1))) for tr in tracks]))
+    deviation = np.sqrt(np.mean(np.sum((tracks - tracks.mean(axis=0)) ** 2, axis=2), axis=1))
+    mean, std = float(deviation.mean()), float(deviation.std(ddof=1))
+    half = float(student.ppf(0.975, len(laps) - 1)) * std / math.sqrt(len(laps))
+    return Repeatability(mean, std, mean - half, mean + half, len(laps))
+
+
+def repeatability(results: list[LapResult], period: float, grid: int = 200) -> float:
+    """The repeatability limit (:func:`repeatability_statistics`' mean)."""
+    return repeatability_statistics(results, period, grid).mean
 
 
 # -- setting up and persisting a learner ---------------------------------------------------------
@@ -333,6 +389,7 @@ class LearningSetup:
     latency: float = 0.045  #: loop latency for the full model [s]: link 30 ms + tick and estimate age
     tau_rate: float = 0.02  #: the autopilot's rate-loop lag [s] (the SITL's rate_tau)
     tau_motor: float = 0.025
+    retimed: bool = False  #: per-segment time scaling: its corrections fit only its own timing
 
 
 def build_learner(setup: LearningSetup, gains: TrackingGains, center) -> tuple[Periodic, FourierILC]:
@@ -355,14 +412,22 @@ def build_learner(setup: LearningSetup, gains: TrackingGains, center) -> tuple[P
 
 
 def learning_key(setup: LearningSetup) -> str:
-    return f"{setup.mission}|order{setup.order}|{setup.model}"
+    return f"{setup.mission}|order{setup.order}|{setup.model}" + ("|retimed" if setup.retimed else "")
 
 
-def resume(store, setup: LearningSetup, ilc: FourierILC) -> str | None:
+def resume(store, setup: LearningSetup, ilc: FourierILC, runner: LapRunner | None = None) -> str | None:
     """Load saved coefficients into ``ilc``: at the requested speed if saved, else predicted from
-    the latest saved speed (Eqs. (34)-(35)). Returns what happened, or None if nothing was saved.
-    A corrupt store, or an entry of the wrong structure, raises
-    :class:`~service.learning.store.CorruptStoreError`."""
+    the latest saved speed (Eqs. (34)-(35)). A retimed entry's warp goes to ``runner``. Returns
+    what happened, or None if nothing was saved. A corrupt store, or an entry of the wrong
+    structure, raises :class:`~service.learning.store.CorruptStoreError`."""
+    def restore(state: dict) -> None:
+        ilc.restore(state)
+        if runner is not None and state.get("warp") is not None:
+            w = np.asarray(state["warp"], dtype=float)
+            if w.ndim != 1 or len(w) < 8 or not np.all((w > 0) & (w <= 1)):
+                raise ValueError("the saved warp is not a list of factors in (0, 1]")
+            runner.warp = Warp(ilc.period, w)
+
     from .learning.store import CorruptStoreError
 
     entry = store.get(learning_key(setup))
@@ -374,12 +439,12 @@ def resume(store, setup: LearningSetup, ilc: FourierILC) -> str | None:
             raise TypeError(f"'speeds' is a {type(speeds).__name__}, not an object")
         wanted = f"{setup.speed:.4f}"
         if wanted in speeds:
-            ilc.restore(speeds[wanted])
+            restore(speeds[wanted])
             return f"resumed at speed {setup.speed:g}, iteration {ilc.iteration}"
         latest = entry.get("latest")
         if latest not in speeds:
             return None
-        ilc.restore(speeds[latest])
+        restore(speeds[latest])
         ilc.change_speed(setup.speed)
     except (AttributeError, KeyError, IndexError, TypeError, ValueError) as exc:
         raise CorruptStoreError(f"{store.path}: entry {learning_key(setup)!r} does not fit this "
@@ -387,9 +452,9 @@ def resume(store, setup: LearningSetup, ilc: FourierILC) -> str | None:
     return f"predicted from speed {float(latest):g} for speed {setup.speed:g}"
 
 
-def save(store, setup: LearningSetup, ilc: FourierILC) -> None:
+def save(store, setup: LearningSetup, ilc: FourierILC, warp: Warp | None = None) -> None:
     entry = store.get(learning_key(setup)) or {"speeds": {}}
     key = f"{ilc.speed:.4f}"
-    entry["speeds"][key] = ilc.state()
+    entry["speeds"][key] = ilc.state() | ({"warp": warp.w.tolist()} if warp is not None else {})
     entry["latest"] = key
     store.put(learning_key(setup), entry)

@@ -49,6 +49,8 @@ def add_parser(sub) -> None:
                      help="each update within the thrust and tilt-rate limits (a QP; issue 16)")
     lap.add_argument("--margin", type=positive("--margin"), default=0.05,
                      help="--constrained: fraction of each limit kept free for the feedback")
+    lap.add_argument("--time-scaling", action="store_true",
+                     help="--constrained: slow the lap where even the constrained update saturates")
     lap.add_argument("--fast-time", action="store_true", help="in-process plant, no sockets")
     lap.add_argument("--seed", type=int, default=0, help="SITL seed for --fast-time")
     lap.add_argument("--plot", type=output_file, default=None, help="write RMS per lap and before/after top view")
@@ -60,7 +62,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     """Learn a periodic mission: fast time against the in-process SITL, or the real daemon."""
     from service.control.position import TrackingGains
-    from service.laps import LapKind, LapRunner, LapSettings, LearningSetup, build_learner, repeatability, save
+    from service.laps import LapKind, LapRunner, LapSettings, LearningSetup, build_learner, repeatability_statistics, save
 
     for name, least in (("laps", 0), ("order", 0), ("speed_every", 1), ("measure_laps", 1),
                         ("repeatability", 0)):
@@ -68,13 +70,14 @@ def run(args) -> int:
             raise CliError(f"--{name.replace('_', '-')} must be >= {least}")
     if args.speed > args.speed_max and args.speed_step > 0:
         raise CliError("--speed is above --speed-max")
-    setup = LearningSetup(args.mission, args.speed, args.order, args.model, args.step)
+    if args.time_scaling and not args.constrained:
+        raise CliError("--time-scaling needs --constrained")
+    setup = LearningSetup(args.mission, args.speed, args.order, args.model, args.step, retimed=args.time_scaling)
     gains = TrackingGains()
     center = ned_to_zup(parse_vector(args.center, "--center"))
     mission, ilc = build_learner(setup, gains, center)
     out = (lambda text: print(text, file=sys.stderr, flush=True)) if args.json else \
         (lambda text: print(text, flush=True))
-    store = None if args.no_store else open_store(args.store, setup, ilc, args.fresh, out)
     settings = LapSettings(laps=args.laps, speed_step=args.speed_step, speed_every=args.speed_every,
                            speed_max=args.speed_max, measure_laps=args.measure_laps,
                            repeatability=args.repeatability, max_rms=args.max_rms,
@@ -85,7 +88,7 @@ def run(args) -> int:
     def on_lap(result):
         show(result)
         if store is not None and result.kind is LapKind.LEARNING:
-            save(store, setup, ilc)
+            save(store, setup, ilc, runner.warp)
         for fn in publish:
             fn(result)
 
@@ -95,7 +98,13 @@ def run(args) -> int:
 
         constrained = ConstrainedLearning(InputLimits(gains.thrust_min, gains.thrust_max, gains.rate_max,
                                                       margin=args.margin))
-    runner = LapRunner(mission, ilc, settings, gains, on_lap=on_lap, constrained=constrained)
+    retiming = None
+    if args.time_scaling:
+        from service.learning.timing import Retiming
+
+        retiming = Retiming()
+    runner = LapRunner(mission, ilc, settings, gains, on_lap=on_lap, constrained=constrained, retiming=retiming)
+    store = None if args.no_store else open_store(args.store, setup, ilc, args.fresh, out, runner)
     period = mission.nominal_period / args.speed
     budget = 60.0 + (args.laps * (settings.settle_laps + settings.measure_laps)
                      + args.repeatability + 3) * period * 1.5
@@ -120,20 +129,27 @@ def run(args) -> int:
             await fly_laps(service, runner, budget, land=not args.no_land, progress=out)
 
         run_service(config, body, args.realtime)
-    rep = repeatability(runner.results, mission.nominal_period)
+    rep = repeatability_statistics(runner.results, mission.nominal_period)
     summary = {"mission": args.mission, "period_s": mission.nominal_period,
                "laps": [{"speed": r.speed, "rms_m": r.rms_m, "peak_m": r.peak_m,
-                         "thrust_saturated": r.thrust_saturated, "rate_saturated": r.rate_saturated}
+                         "thrust_saturated": r.thrust_saturated, "rate_saturated": r.rate_saturated,
+                         "lap_time_s": r.lap_time_s}
                         for r in runner.results if r.kind is LapKind.LEARNING],
                "aborted": runner.aborted}
     if constrained is not None:
-        summary["constrained_steps"] = [dataclasses.asdict(step) for step in constrained.steps]
-    frozen = [r.rms_m for r in runner.results if r.kind is LapKind.FROZEN]
+        summary["constrained_steps"] = [{k: v for k, v in dataclasses.asdict(step).items() if k != "acceleration"}
+                                        for step in constrained.steps]
+    frozen = [r for r in runner.results if r.kind is LapKind.FROZEN]
     if frozen:
-        summary["frozen_laps_rms_m"] = frozen
-        summary["repeatability_rms_m"] = rep
-        out(f"repeatability limit {rep * 1000:.1f} mm; frozen laps RMS mean "
-            f"{np.mean(frozen) * 1000:.1f} mm ({np.mean(frozen) / rep:.2f}x)")
+        summary["frozen_laps_rms_m"] = [r.rms_m for r in frozen]
+        summary["frozen_laps"] = [{"rms_m": r.rms_m, "thrust_saturated": r.thrust_saturated,
+                                   "rate_saturated": r.rate_saturated, "lap_time_s": r.lap_time_s} for r in frozen]
+        summary["repeatability_rms_m"] = rep.mean
+        summary["repeatability"] = dataclasses.asdict(rep)
+        mean = np.mean(summary["frozen_laps_rms_m"])
+        out(f"repeatability limit {rep.mean * 1000:.1f} mm (95 % interval {rep.low * 1000:.1f}-"
+            f"{rep.high * 1000:.1f} mm over {rep.laps} laps, sd {rep.std * 1000:.1f}); frozen laps RMS mean "
+            f"{mean * 1000:.1f} mm ({mean / rep.mean:.2f}x)")
     if runner.aborted:
         out(f"learning stopped: {runner.aborted}")
     if args.plot:
@@ -146,7 +162,7 @@ def run(args) -> int:
     return 1 if runner.aborted else 0
 
 
-def open_store(path: str, setup, ilc, fresh: bool, out):
+def open_store(path: str, setup, ilc, fresh: bool, out, runner=None):
     """The learning store at ``path``, its saved corrections loaded into ``ilc`` (unless ``fresh``).
     A corrupt store is an error, or with ``fresh`` moved aside (never overwritten)."""
     from service.laps import resume
@@ -154,7 +170,7 @@ def open_store(path: str, setup, ilc, fresh: bool, out):
 
     store = LearningStore(path)
     try:
-        note = None if fresh else resume(store, setup, ilc)
+        note = None if fresh else resume(store, setup, ilc, runner)
         if fresh:
             store.load()
     except CorruptStoreError as exc:
@@ -176,7 +192,7 @@ def lap_progress(out, total: int):
         bar = "#" * max(1, min(40, int(round(8 * math.log10(max(result.rms_m * 1000, 1.0))))))
         out(f"{label}  speed {result.speed:.2f}  RMS {result.rms_m * 1000:8.1f} mm  "
             f"peak {result.peak_m * 1000:8.1f} mm  at the thrust cap {100 * result.thrust_saturated:4.1f} %, "
-            f"rate cap {100 * result.rate_saturated:4.1f} %  {bar}")
+            f"rate cap {100 * result.rate_saturated:4.1f} %  lap {result.lap_time_s:.3f} s  {bar}")
     return show
 
 

@@ -54,15 +54,22 @@ class TrackingGains:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
 
 
-def track(gains: TrackingGains, pos: np.ndarray, vel: np.ndarray, R: np.ndarray,
-          set_pos: np.ndarray, heading: float, set_vel=None, set_acc=None) -> tuple[np.ndarray, float]:
-    """Body rates (FLU) and mass-normalised thrust for the set point (Eqs. (5)-(9))."""
+def demanded_acceleration(gains: TrackingGains, pos: np.ndarray, vel: np.ndarray, set_pos: np.ndarray,
+                          set_vel=None, set_acc=None) -> np.ndarray:
+    """Eq. (5)'s desired acceleration (z-up), before the thrust range limits it."""
     tau = np.array([gains.tau_xy, gains.tau_xy, gains.tau_z])
     zeta = np.array([gains.zeta_xy, gains.zeta_xy, gains.zeta_z])
     vel_err = vel if set_vel is None or not gains.feed_forward else vel - set_vel
-    acc = (set_pos - pos) / tau**2 - 2 * zeta / tau * vel_err  # (5)
+    acc = (set_pos - pos) / tau**2 - 2 * zeta / tau * vel_err
     if gains.feed_forward and set_acc is not None:
         acc = acc + set_acc
+    return acc
+
+
+def track(gains: TrackingGains, pos: np.ndarray, vel: np.ndarray, R: np.ndarray,
+          set_pos: np.ndarray, heading: float, set_vel=None, set_acc=None) -> tuple[np.ndarray, float]:
+    """Body rates (FLU) and mass-normalised thrust for the set point (Eqs. (5)-(9))."""
+    acc = demanded_acceleration(gains, pos, vel, set_pos, set_vel, set_acc)
     # Saturation, altitude first: the vertical specific force within the thrust range, the
     # horizontal acceleration within what the remaining thrust allows.
     a_min, a_max = gains.thrust_min, gains.thrust_max

@@ -31,7 +31,7 @@ The program (a QP, solved by OSQP: sparse, warm-startable, made for exactly this
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse
@@ -71,6 +71,9 @@ class ConstrainedStep:
     rate_max: float
     active: int
     status: str
+    #: the bounded acceleration (the command's or the path's; (n, 3) z-up) predicted with the
+    #: constrained correction
+    acceleration: np.ndarray | None = field(default=None, repr=False, compare=False)
 
 
 def inputs_along(acc: np.ndarray, jerk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -183,7 +186,7 @@ class ConstrainedLearning:
 
         value = A @ z
         active = int(np.sum((high - value < 1e-6) | (value - low < 1e-6)))
-        self.steps.append(ConstrainedStep(*peaks(unconstrained), *peaks(z), active, status))
+        self.steps.append(ConstrainedStep(*peaks(unconstrained), *peaks(z), active, status, force + force_map @ z))
         dU = np.zeros((N + 1, 3), dtype=complex)
         dU[0] = z[:3]
         for k in range(1, N + 1):
