@@ -105,6 +105,7 @@ class LapResult:
     thrust_saturated: float = 0.0
     rate_saturated: float = 0.0
     lap_time_s: float = float("nan")  #: mean duration of its laps
+    lap: np.ndarray = field(repr=False, default=None)  #: (n,) which lap each sample is from
 
 
 class LapRunner:
@@ -150,6 +151,8 @@ class LapRunner:
         self._command: RateThrustCommand | None = None
         self._demand = 0.0  #: |Eq. (5)'s acceleration + g| of the last command [m/s^2]
         self.hover.set_target(self.mission.sample([0.0])[0][0])
+        if ilc.step.kind == "measured" and self.settings.measure_laps < 2:
+            raise ValueError("measured step sizes need at least two measured laps per iteration")
 
     @property
     def done(self) -> bool:
@@ -256,7 +259,7 @@ class LapRunner:
             return
         if self._lap_role(lap) in (LapRole.MEASURE, LapRole.UPDATE, LapRole.REPEAT) and est.time != self._last_estimate_time:
             self._last_estimate_time = est.time
-            self._samples.append((self._phase % T, est.pos - ref, est.pos.copy(), self._saturation()))
+            self._samples.append((self._phase % T, est.pos - ref, est.pos.copy(), self._saturation(), lap))
 
     def _saturation(self) -> tuple[bool, bool]:
         """Whether the last command was at the thrust cap (its demand beyond the cap, or the
@@ -283,7 +286,7 @@ class LapRunner:
                            self.ilc.speed, float(np.sqrt(np.mean(norms**2))), float(norms.max()),
                            phase, error, np.array([x[2] for x in self._samples]),
                            float(saturated[:, 0].mean()), float(saturated[:, 1].mean()),
-                           float(np.mean(laps)) if laps else float("nan"))
+                           float(np.mean(laps)) if laps else float("nan"), np.array([x[4] for x in self._samples]))
         self._samples = []
         self.results.append(result)
         try:
@@ -300,6 +303,8 @@ class LapRunner:
         phase, error = result.phase, result.error
         if role is LapRole.UPDATE:
             self._previous, self._blend_start = self.ilc.coefficients.copy(), self._last_t
+            if self.ilc.step.kind == "measured":
+                self.ilc.measure_noise(phase, error, result.lap)
             if self.constrained is None:
                 self.ilc.update(phase, error)
             else:

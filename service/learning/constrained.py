@@ -112,7 +112,7 @@ class ConstrainedLearning:
         bounds hold the law's commanded acceleration (Paper IV Eq. (5)) rather than the path's:
         the command is what saturates, leading the path by the attitude loop's lag."""
         N, lim = ilc.order, self.limits
-        mu = ilc.step_size() * ilc.harmonic_gain
+        mu = ilc.step_sizes(Y)
         omega = np.array([ilc.omega(k) for k in range(N + 1)])
         G = np.array([ilc.model.response(w) for w in omega])  # (N + 1, 3, 3)
         W = 2 * math.pi / ilc.period

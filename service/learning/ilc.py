@@ -116,9 +116,16 @@ def pseudo_inverse(model: ClosedLoop, omega: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class StepSize:
-    """mu_k^i. ``kind``: "constant" (``value``), "schedule" (min(1, 3/(i+1)), Eq. (38)), or
+    """mu_k^i. ``kind``: "constant" (``value``), "schedule" (min(1, 3/(i+1)), Eq. (38)),
     "mmse" (Eq. (32), from the noise statistics of Eq. (27): variances of the coefficients of the
-    initial disturbance d0, its lap-to-lap change gamma, and the non-repeatable noise n)."""
+    initial disturbance d0, its lap-to-lap change gamma, and the non-repeatable noise n), or
+    "measured": Eq. (32) per harmonic from what the flight shows. Var[N_k] from the spread
+    between the laps each iteration averages (pooled over iterations); Var[D0_k] + Var[N_k]
+    from the first measured |Y_k|^2; and Var[Gamma_k^i], the disturbance's change after update
+    i that Sec. 3.3 leaves as a design choice ("large initially ..., smaller as the algorithm
+    converges"), as ``value`` times the error change the model predicted for that update,
+    |G_k dU_k^i|^2: a correction that moves the vehicle more changes the unmodelled part of the
+    disturbance more."""
 
     kind: str = "schedule"
     value: float = 0.6
@@ -127,29 +134,38 @@ class StepSize:
     var_n: float = 1e-4
 
     def __post_init__(self) -> None:
-        if self.kind not in ("constant", "schedule", "mmse"):
-            raise ValueError(f"step size must be constant, schedule or mmse, got {self.kind!r}")
+        if self.kind not in ("constant", "schedule", "mmse", "measured"):
+            raise ValueError(f"step size must be constant, schedule, mmse or measured, got {self.kind!r}")
         if self.kind == "constant" and not 0.0 < self.value <= 1.0:
             raise ValueError(f"a constant step must be in (0, 1] (Eq. (30)), got {self.value}")
         if min(self.var_d0, self.var_gamma, self.var_n) < 0:
             raise ValueError("noise variances must be >= 0")
+        if self.kind == "measured" and not self.value > 0:
+            raise ValueError(f"measured steps need a model-change fraction > 0, got {self.value}")
 
     @classmethod
     def parse(cls, text: str) -> "StepSize":
-        """``schedule``, ``constant:0.6``, ``mmse`` or ``mmse:VAR_D0,VAR_GAMMA,VAR_N`` [m^2]."""
+        """``schedule``, ``constant:0.6``, ``mmse``, ``mmse:VAR_D0,VAR_GAMMA,VAR_N`` [m^2], or
+        ``measured`` / ``measured:FRACTION`` (Var[Gamma^i] / |G dU^i|^2, default 0.1)."""
         kind, _, value = text.partition(":")
         try:
             if kind == "constant":
                 return cls("constant", float(value))
+            if kind == "measured":
+                return cls("measured", float(value) if value else 0.1)
             if kind == "mmse" and value:
                 var_d0, var_gamma, var_n = (float(v) for v in value.split(","))
                 return cls("mmse", var_d0=var_d0, var_gamma=var_gamma, var_n=var_n)
         except ValueError:
-            raise ValueError(f"--step {text!r}: expected constant:MU or mmse:VAR_D0,VAR_GAMMA,VAR_N") from None
+            raise ValueError(f"--step {text!r}: expected constant:MU, mmse:VAR_D0,VAR_GAMMA,VAR_N or "
+                             f"measured:FRACTION") from None
         return cls(kind)
 
     def sequence(self, iterations: int) -> np.ndarray:
-        """mu^0..mu^(iterations-1) (the same for every k; per-harmonic scaling is separate)."""
+        """mu^0..mu^(iterations-1) (the same for every k; per-harmonic scaling is separate).
+        Measured steps have no sequence before the flight: :meth:`FourierILC.step_sizes`."""
+        if self.kind == "measured":
+            raise ValueError("measured step sizes come from the flight (FourierILC.step_sizes)")
         if self.kind == "constant":
             return np.full(iterations, self.value)
         if self.kind == "schedule":
@@ -157,18 +173,20 @@ class StepSize:
         return mmse_steps(self.var_d0, self.var_gamma, self.var_n, iterations)[0]
 
 
-def mmse_steps(var_d0: float, var_gamma: float, var_n: float, iterations: int):
+def mmse_steps(var_d0: float, var_gamma, var_n: float, iterations: int):
     """Eq. (32) with Var[Y] propagated by Eq. (27): returns (mu (iterations,), Var[Y^i]).
+    ``var_gamma``: one variance, or one per iteration (the disturbance's change after each).
 
     Var[Y^0] = Var[D^0] + Var[N]; mu^i = (Var[Y^i] - Var[N]) / Var[Y^i];
-    Var[Y^(i+1)] = (1 - mu)^2 (Var[Y^i] - Var[N]) + Var[Gamma] + mu^2 Var[N] + Var[N].
+    Var[Y^(i+1)] = (1 - mu)^2 (Var[Y^i] - Var[N]) + Var[Gamma^i] + mu^2 Var[N] + Var[N].
     """
+    var_gamma = np.broadcast_to(np.asarray(var_gamma, dtype=float), (iterations,))
     var_y = np.empty(iterations + 1)
     mu = np.empty(iterations)
     var_y[0] = var_d0 + var_n
     for i in range(iterations):
         mu[i] = (var_y[i] - var_n) / var_y[i] if var_y[i] > 0 else 0.0
-        var_y[i + 1] = (1 - mu[i]) ** 2 * (var_y[i] - var_n) + var_gamma + mu[i] ** 2 * var_n + var_n
+        var_y[i + 1] = (1 - mu[i]) ** 2 * (var_y[i] - var_n) + var_gamma[i] + mu[i] ** 2 * var_n + var_n
     return mu, var_y
 
 
@@ -192,6 +210,11 @@ class FourierILC:
     history: list = field(default_factory=list)  #: [(speed, U)] learnt at previous speeds
 
     def __post_init__(self) -> None:
+        self._noise: np.ndarray | None = None  #: pooled Var[N_k] of one lap's coefficients
+        self._noise_estimates: list[np.ndarray] = []
+        self._laps_averaged = 1
+        self._first_power: np.ndarray | None = None  #: |Y_k|^2 at iteration 0, for measured steps
+        self._changes: list[list[float]] = []  #: |G_k dU_k|^2 of each update since the recursion began
         if self.order < 0:
             raise ValueError(f"order must be >= 0, got {self.order}")
         if self.coefficients is None:
@@ -207,23 +230,59 @@ class FourierILC:
         return synthesise(self.coefficients, phase, self.period)
 
     def step_size(self) -> float:
+        """This iteration's mu (for measured steps: their mean over the harmonics, for display)."""
+        if self.step.kind == "measured":
+            return float(np.mean(self.step_sizes())) if self._first_power is not None else 1.0
         return float(self.step.sequence(self.iteration + 1)[self.iteration])
 
+    def step_sizes(self, Y: np.ndarray | None = None) -> np.ndarray:
+        """mu_k for this iteration (N + 1,), times the per-harmonic factors. ``Y``: the error
+        coefficients about to be learnt from; at iteration 0 measured steps take Var[D0_k] +
+        Var[N_k] from them. Measured steps are Eq. (32)'s sequence rerun with the noise as now
+        measured, so an early, rough estimate of it does not stay in the recursion."""
+        if self.step.kind != "measured":
+            return self.step_size() * self.harmonic_gain
+        if self._noise is None:
+            raise ValueError("measured step sizes need measure_noise() on the iteration's laps first")
+        if Y is not None and (self._first_power is None or self.iteration == 0):
+            self._first_power, self._changes = np.sum(np.abs(Y) ** 2, axis=1), []  # (re)start: new speed or resumed
+        if self._first_power is None:
+            raise ValueError("measured steps need the first error coefficients")
+        var_n = self._noise / self._laps_averaged
+        changes = np.array(self._changes).reshape(-1, self.order + 1)
+        mu = [mmse_steps(max(power - noise, 0.0), np.r_[self.step.value * changes[:, k], 0.0], noise,
+                         len(changes) + 1)[0][-1]
+              for k, (power, noise) in enumerate(zip(self._first_power, var_n))]
+        return np.array(mu) * self.harmonic_gain
+
+    def measure_noise(self, phase: np.ndarray, error: np.ndarray, lap: np.ndarray) -> None:
+        """Var[N_k] of one lap's coefficients from the laps of one iteration (at least two; same
+        correction, so they differ by noise alone), pooled with the earlier iterations'."""
+        laps = np.unique(lap)
+        if len(laps) < 2:
+            raise ValueError("measuring the noise needs at least two laps per iteration")
+        Y = np.array([analyse(phase[lap == i], error[lap == i], self.period, self.order) for i in laps])
+        spread = np.sum(np.abs(Y - Y.mean(axis=0)) ** 2, axis=(0, 2)) / (len(laps) - 1)
+        self._noise_estimates.append(spread)
+        self._noise = np.mean(self._noise_estimates, axis=0)
+        self._laps_averaged = len(laps)
+
     def update(self, phase: np.ndarray, error: np.ndarray) -> np.ndarray:
-        """One learning iteration from a lap's errors (n, p) at nominal phases (n,); returns Y."""
+        """One learning iteration from a lap's errors (n, p) at nominal phases (n,); returns Y.
+        Measured steps need :meth:`measure_noise` on the same laps first."""
         Y = analyse(phase, error, self.period, self.order)
-        mu = self.step_size()
-        for k in range(self.order + 1):
-            Ginv = pseudo_inverse(self.model, self.omega(k))
-            self.coefficients[k] -= mu * self.harmonic_gain[k] * (Ginv @ Y[k])
-        self.coefficients[0] = self.coefficients[0].real  # a constant shift is real
-        self.iteration += 1
+        mu = self.step_sizes(Y)
+        self.apply(np.array([-mu[k] * (pseudo_inverse(self.model, self.omega(k)) @ Y[k])
+                             for k in range(self.order + 1)]))
         return Y
 
     def apply(self, delta: np.ndarray) -> None:
-        """An iteration's change of the coefficients chosen elsewhere (the constrained update)."""
+        """An iteration's change of the coefficients (chosen here or by the constrained update)."""
         self.coefficients = self.coefficients + delta
-        self.coefficients[0] = self.coefficients[0].real
+        self.coefficients[0] = self.coefficients[0].real  # a constant shift is real
+        if self.step.kind == "measured":
+            self._changes.append([np.sum(np.abs(self.model.response(self.omega(k)) @ delta[k]) ** 2)
+                                  for k in range(self.order + 1)])
         self.iteration += 1
 
     def change_speed(self, speed: float) -> None:

@@ -173,7 +173,8 @@ def test_schedule_is_eq_38():
     np.testing.assert_allclose(StepSize("schedule").sequence(6), [1, 1, 1, 0.75, 0.6, 0.5])
 
 
-@pytest.mark.parametrize("text,kind", [("schedule", "schedule"), ("mmse", "mmse"), ("constant:0.6", "constant")])
+@pytest.mark.parametrize("text,kind", [("schedule", "schedule"), ("mmse", "mmse"), ("constant:0.6", "constant"),
+                                       ("measured", "measured"), ("measured:0.05", "measured")])
 def test_step_parsing(text, kind):
     assert StepSize.parse(text).kind == kind
 
@@ -213,6 +214,59 @@ def test_mmse_steps_match_a_monte_carlo_of_eq_27_and_are_optimal():
             perturbed = mu.copy()
             perturbed[i] = np.clip(mu[i] + delta, 0.0, 1.0)
             assert simulate(perturbed)[i + 1] > empirical[i + 1]
+
+
+def _noisy_laps(ilc, model, D, t, noise, laps):
+    """``laps`` laps of a linear closed loop's error with lap-to-lap noise: every harmonic's
+    coefficient gets a circular Gaussian of E|N_k|^2 = ``noise`` (per axis)."""
+    Y = _linear_lap(ilc, model, D)
+    phase, error, lap = [], [], []
+    for i in range(laps):
+        N = (RNG.normal(size=Y.shape) + 1j * RNG.normal(size=Y.shape)) * math.sqrt(noise / 2)
+        N[0] = N[0].real
+        phase.append(t)
+        error.append(synthesise(Y + N, t, ilc.period))
+        lap.append(np.full(len(t), i))
+    return np.concatenate(phase), np.concatenate(error), np.concatenate(lap)
+
+
+def test_measured_steps_find_the_noise_and_follow_eq_32_for_it():
+    """Eq. (32) with Var[N] measured from the spread of 3 laps per iteration and Var[Gamma^i]
+    a tenth of each update's predicted error change: the pooled estimate finds the noise; the
+    steps are Eq. (32)'s for the true noise (whose optimality the Monte Carlo test above
+    checks); mu stays near 1 while the corrections are large against the noise, then falls as
+    the error reaches it."""
+    model = simple_model(0.35, 0.7, 0.3, 0.8)
+    t = np.linspace(0.0, 3.0, 120, endpoint=False)
+    D, noise, fraction = _random_coeffs(4, 3) * 0.1, 1e-4, 0.1
+    ilc = FourierILC(model, 4, 3.0, step=StepSize.parse(f"measured:{fraction}"), speed=0.8)
+    steps = []
+    for _ in range(30):
+        phase, error, lap = _noisy_laps(ilc, model, D, t, noise, 3)
+        ilc.measure_noise(phase, error, lap)
+        steps.append(ilc.step_sizes(analyse(phase, error, 3.0, 4)))
+        ilc.update(phase, error)
+    steps = np.array(steps)
+    np.testing.assert_allclose(ilc._noise[1:], 3 * noise, rtol=0.25)  # 3 axes, 90 lap pairs
+    assert ilc._noise[0] == pytest.approx(3 * noise / 2, rel=0.25)  # Y_0 is real: half of it
+    var_n = 3 * noise / 3  # one harmonic's, averaged over 3 laps
+    changes = np.array(ilc._changes)
+    for k in range(1, 5):
+        expected = mmse_steps(np.sum(np.abs(D[k]) ** 2), fraction * changes[:, k], var_n, 30)[0]
+        np.testing.assert_allclose(steps[:, k], expected, rtol=0.1, atol=0.01)
+    assert steps[:2, 1:].min() > 0.9 and steps[-1].max() < 0.15
+
+
+def test_measured_steps_need_two_laps_per_iteration():
+    from service.laps import LapRunner, LapSettings, LearningSetup, build_learner
+
+    mission, ilc = build_learner(LearningSetup(step="measured"), TrackingGains(), np.zeros(3))
+    with pytest.raises(ValueError, match="two measured laps"):
+        LapRunner(mission, ilc, LapSettings(measure_laps=1))
+    with pytest.raises(ValueError, match="measure_noise"):
+        ilc.update(np.linspace(0, 1, 50), np.zeros((50, 3)))
+    with pytest.raises(ValueError):
+        StepSize.parse("measured:-1")
 
 
 # -- time scaling (Eqs. (34)-(35)) ------------------------------------------------------------------
