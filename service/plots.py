@@ -183,7 +183,9 @@ def plot_learning(results, mission, ilc, path: str) -> None:
     right.set_ylabel("north [m]")
     right.set_aspect("equal")
     right.legend(fontsize=8)
-    fig.suptitle(f"skylap: learning the {mission.name} (order {ilc.order}, {ilc.model.name})")
+    last = (frozen or learnt)[-1] if learnt else None
+    lap = f"; last lap {last.lap_time_s:.2f} s" if last is not None and np.isfinite(last.lap_time_s) else ""
+    fig.suptitle(f"skylap: learning the {mission.name} (order {ilc.order}, {ilc.model.name}){lap}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

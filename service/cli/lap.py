@@ -32,7 +32,9 @@ def add_parser(sub) -> None:
     lap.add_argument("--order", type=positive_int("--order"), default=10, help="Fourier series order N")
     lap.add_argument("--model", choices=["simple", "full"], default="full",
                      help="closed-loop model: simple = Eq. (11), full = with attitude loop, lags, latency")
-    lap.add_argument("--step", default="schedule", help="schedule | constant:MU | mmse")
+    lap.add_argument("--step", default=None,
+                     help="measured[:FRACTION] | schedule | constant:MU | mmse[:VAR_D0,VAR_GAMMA,VAR_N] "
+                          "(default: measured with 2 or more --measure-laps, else schedule)")
     lap.add_argument("--measure-laps", type=positive_int("--measure-laps"), default=2, help="laps averaged per iteration")
     lap.add_argument("--repeatability", type=int, default=0, metavar="K",
                      help="fly K extra laps with frozen corrections and report the repeatability")
@@ -72,7 +74,10 @@ def run(args) -> int:
         raise CliError("--speed is above --speed-max")
     if args.time_scaling and not args.constrained:
         raise CliError("--time-scaling needs --constrained")
-    setup = LearningSetup(args.mission, args.speed, args.order, args.model, args.step, retimed=args.time_scaling)
+    step = args.step or ("measured" if args.measure_laps >= 2 else "schedule")
+    if step.startswith("measured") and args.measure_laps < 2:
+        raise CliError("--step measured needs --measure-laps 2 or more (it measures the noise between them)")
+    setup = LearningSetup(args.mission, args.speed, args.order, args.model, step, retimed=args.time_scaling)
     gains = TrackingGains()
     center = ned_to_zup(parse_vector(args.center, "--center"))
     mission, ilc = build_learner(setup, gains, center)
@@ -109,7 +114,7 @@ def run(args) -> int:
     budget = 60.0 + (args.laps * (settings.settle_laps + settings.measure_laps)
                      + args.repeatability + 3) * period * 1.5
     out(f"{args.mission}: period {mission.nominal_period:.3f} s at lambda 1, "
-        f"{period:.3f} s at {args.speed:g}; order {args.order}, {args.model} model, step {args.step}")
+        f"{period:.3f} s at {args.speed:g}; order {args.order}, {args.model} model, step {step}")
     if args.fast_time:
         from service.fasttime import fly
         from sitl.vehicle import SimVehicle, VehicleConfig

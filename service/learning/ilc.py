@@ -125,7 +125,10 @@ class StepSize:
     i that Sec. 3.3 leaves as a design choice ("large initially ..., smaller as the algorithm
     converges"), as ``value`` times the error change the model predicted for that update,
     |G_k dU_k^i|^2: a correction that moves the vehicle more changes the unmodelled part of the
-    disturbance more."""
+    disturbance more. Eq. (32) assumes G exact; where it is not (the high harmonics, whose
+    phase the model gets least right), a step near 1 diverges, and a large correction there
+    keeps Var[Gamma] and so mu high. Measured steps are therefore never above the schedule
+    (38): Eq. (32) makes them smaller where the noise dominates."""
 
     kind: str = "schedule"
     value: float = 0.6
@@ -253,7 +256,8 @@ class FourierILC:
         mu = [mmse_steps(max(power - noise, 0.0), np.r_[self.step.value * changes[:, k], 0.0], noise,
                          len(changes) + 1)[0][-1]
               for k, (power, noise) in enumerate(zip(self._first_power, var_n))]
-        return np.array(mu) * self.harmonic_gain
+        schedule = StepSize("schedule").sequence(len(changes) + 1)[-1]
+        return np.minimum(mu, schedule) * self.harmonic_gain
 
     def measure_noise(self, phase: np.ndarray, error: np.ndarray, lap: np.ndarray) -> None:
         """Var[N_k] of one lap's coefficients from the laps of one iteration (at least two; same

@@ -111,6 +111,8 @@ def _main(*argv):
     (("plan", "--to", "1,0,0", "--optimize", "none", "--alpha-x", "-1"), "--alpha-x"),  # was 2.9e59 s
     (("sitl", "--instance", "-1"), "instance"),  # was system id 0, the broadcast id
     (("fly", "lap", "circle", "--laps", "0"), "--laps"),
+    (("fly", "lap", "circle", "--time-scaling", "--no-store"), "--time-scaling"),
+    (("fly", "lap", "circle", "--step", "measured", "--measure-laps", "1", "--no-store"), "--measure-laps"),
     (("identify", "--fast-time", "--out", "/nonexistent/x.toml"), "--out"),
 ])
 def test_bad_values_are_one_line_errors_naming_the_value(capsys, argv, option):

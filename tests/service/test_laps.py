@@ -8,7 +8,8 @@ import sys
 import numpy as np
 
 from service.control.position import TrackingGains
-from service.laps import LapKind, LapRunner, LapSettings, LearningSetup, build_learner, repeatability
+from service.laps import (LapKind, LapRunner, LapSettings, LearningSetup, build_learner, repeatability,
+                          repeatability_statistics)
 from service.fasttime import fly
 from sitl.vehicle import SimVehicle, VehicleConfig
 
@@ -38,6 +39,19 @@ def test_figure_eight_at_0_7_learns_to_the_repeatability_limit_without_drift():
     assert np.mean(frozen) <= 1.5 * limit, (np.mean(frozen), limit)  # after 10 learning laps
     for i in range(4, 10):  # laps 5..10 against the best lap before each
         assert learnt[i] <= 1.3 * min(learnt[:i]), (i, learnt)
+
+
+def test_measured_steps_learn_the_figure_eight_to_within_1_25x_of_the_limit_over_15_laps():
+    """Issue 16: ``fly lap``'s default steps (Eq. (32) from the noise measured between the 2
+    laps of each iteration), the limit over 15 frozen laps as the thesis took it, with its
+    95 % interval."""
+    runner, mission, _ = _run(LearningSetup(step="measured"), LapSettings(laps=10, repeatability=15))
+    assert runner.aborted is None and runner.done
+    frozen = [r.rms_m for r in runner.results if r.kind is LapKind.FROZEN]
+    assert len(frozen) == 15
+    limit = repeatability_statistics(runner.results, mission.nominal_period)
+    assert limit.laps == 15 and 0.003 < limit.low < limit.mean < limit.high < 0.03
+    assert np.mean(frozen) <= 1.25 * limit.mean, (np.mean(frozen), limit)
 
 
 def test_a_lap_beyond_the_error_bound_stops_learning_and_hovers():

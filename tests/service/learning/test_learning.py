@@ -235,7 +235,7 @@ def test_measured_steps_find_the_noise_and_follow_eq_32_for_it():
     a tenth of each update's predicted error change: the pooled estimate finds the noise; the
     steps are Eq. (32)'s for the true noise (whose optimality the Monte Carlo test above
     checks); mu stays near 1 while the corrections are large against the noise, then falls as
-    the error reaches it."""
+    the error reaches it, never above the schedule (38)."""
     model = simple_model(0.35, 0.7, 0.3, 0.8)
     t = np.linspace(0.0, 3.0, 120, endpoint=False)
     D, noise, fraction = _random_coeffs(4, 3) * 0.1, 1e-4, 0.1
@@ -253,6 +253,7 @@ def test_measured_steps_find_the_noise_and_follow_eq_32_for_it():
     changes = np.array(ilc._changes)
     for k in range(1, 5):
         expected = mmse_steps(np.sum(np.abs(D[k]) ** 2), fraction * changes[:, k], var_n, 30)[0]
+        expected = np.minimum(expected, StepSize("schedule").sequence(30))
         np.testing.assert_allclose(steps[:, k], expected, rtol=0.1, atol=0.01)
     assert steps[:2, 1:].min() > 0.9 and steps[-1].max() < 0.15
 
