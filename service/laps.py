@@ -21,10 +21,12 @@ so the daemon and the fast-time harness run it unchanged. Phases:
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from dataclasses import dataclass, field
 from enum import Enum
+from concurrent.futures import Future
 from typing import Callable
 
 import numpy as np
@@ -114,17 +116,23 @@ class LapRunner:
     def __init__(self, mission: Periodic, ilc: FourierILC, settings: LapSettings | None = None,
                  gains: TrackingGains | None = None, core_config: CoreConfig | None = None,
                  on_lap: Callable[[LapResult], None] | None = None, constrained=None,
-                 retiming: Retiming | None = None):
+                 retiming: Retiming | None = None,
+                 background: Callable[[Callable[[], object]], Future] | None = None):
         """``constrained``: a :class:`service.learning.constrained.ConstrainedLearning` making
         each update within the input limits (None: Eq. (19) unconstrained). ``retiming`` (with
         ``constrained`` only): slow the reference where even the constrained update leaves the
-        command beyond the thrust limit (:mod:`.learning.timing`)."""
+        command beyond the thrust limit (:mod:`.learning.timing`). ``background``: runs each
+        update away from the caller's thread (an executor's ``submit``; the daemon's, whose tick
+        an update of 10-22 ms would overrun); the laps fly on with the old correction until it
+        lands. None: the update is made in the step that ends the lap (fast time)."""
         if retiming is not None and constrained is None:
             raise ValueError("per-segment time scaling needs the constrained update")
         self.mission = mission.scaled(1.0)  # phase runs in nominal time; the speed is ilc.speed
         self.ilc = ilc
         self.constrained = constrained
         self.retiming = retiming
+        self.background = background
+        self._pending: tuple[Future, LapResult] | None = None
         self.warp: Warp | None = None  #: None: uniform time (Paper IV)
         self.settings = settings or LapSettings()
         self.gains = gains or TrackingGains()
@@ -156,7 +164,8 @@ class LapRunner:
 
     @property
     def done(self) -> bool:
-        return self.phase is Phase.HOVER
+        """Hovering, with no update still to land."""
+        return self.phase is Phase.HOVER and self._pending is None
 
     def _lap_role(self, lap: int) -> LapRole:
         """What lap number ``lap`` (0-based, counted from the end of the lead-in) is for."""
@@ -175,6 +184,8 @@ class LapRunner:
     # -- the core step ------------------------------------------------------------------------
 
     def step(self, estimate: Estimate | None, t: float) -> Output:
+        if self._pending is not None:
+            self._land_pending()
         if self.phase is not Phase.TRACK or estimate is None or not estimate.finite():
             if self.phase is Phase.TRACK and (estimate is None or not estimate.finite()):
                 self._stop("estimate lost during laps")
@@ -289,54 +300,95 @@ class LapRunner:
                            float(np.mean(laps)) if laps else float("nan"), np.array([x[4] for x in self._samples]))
         self._samples = []
         self.results.append(result)
+        deferred = False
         try:
-            self._learn(role, result)
+            deferred = self._learn(role, result)
         finally:
-            if self.on_lap is not None:
+            if self.on_lap is not None and not deferred:
                 self.on_lap(result)  # after the update, so a saved state includes it
 
-    def _learn(self, role: LapRole, result: LapResult) -> None:
+    def _learn(self, role: LapRole, result: LapResult) -> bool:
+        """Start an iteration's update; True if it runs in the background (it lands later)."""
         if result.rms_m > self.settings.max_rms or result.peak_m > self.settings.max_peak:
             self._stop(f"lap error RMS {result.rms_m:.2f} m / peak {result.peak_m:.2f} m beyond the "
                        f"bounds {self.settings.max_rms} / {self.settings.max_peak} m")
+            return False
+        if role is not LapRole.UPDATE:
+            return False
+        if self.background is None:
+            flown = self.ilc.coefficients.copy()
+            self._land(self._update(self.ilc, self.warp, result), flown)
+            return False
+        if self._pending is not None:  # the last update is still running: wait for it
+            self._land_pending(wait=True)
+        ilc, warp = copy.deepcopy(self.ilc), self.warp
+        self._pending = (self.background(lambda: self._update(ilc, warp, result)), result)
+        return True
+
+    def _land_pending(self, wait: bool = False) -> None:
+        """Apply a background update that has finished (or, with ``wait``, wait for it). One that
+        failed learns nothing: the lap flies on with the correction it had."""
+        future, result = self._pending
+        if not (wait or future.done()):
             return
+        self._pending = None
+        try:
+            update = future.result()
+        except Exception:
+            log.exception("learning update failed; the correction stays as it was")
+            update = None
+        if update is not None:
+            self._land(update, self.ilc.coefficients.copy())
+        if self.on_lap is not None:
+            self.on_lap(result)
+
+    def _update(self, ilc: FourierILC, warp: Warp | None, result: LapResult) -> tuple[FourierILC, Warp | None]:
+        """One iteration's update of ``ilc`` (and the warp) from a measured lap: pure but for
+        ``ilc``, so it can run on a copy away from the loop's thread."""
         phase, error = result.phase, result.error
-        if role is LapRole.UPDATE:
-            self._previous, self._blend_start = self.ilc.coefficients.copy(), self._last_t
-            if self.ilc.step.kind == "measured":
-                self.ilc.measure_noise(phase, error, result.lap)
-            if self.constrained is None:
-                self.ilc.update(phase, error)
-            else:
-                self._constrained_update(phase, error, result.thrust_saturated)
-            self._iterations_at_speed += 1
-            s = self.settings
-            if s.speed_step > 0 and self._iterations_at_speed >= s.speed_every \
-                    and self.ilc.speed + 1e-9 < s.speed_max:
-                new = min(s.speed_max, round(self.ilc.speed + s.speed_step, 6))
-                log.info("speed %.2f -> %.2f", self.ilc.speed, new)
-                self.ilc.change_speed(new)
-                self._iterations_at_speed = 0
+        if ilc.step.kind == "measured":
+            ilc.measure_noise(phase, error, result.lap)
+        if self.constrained is None:
+            ilc.update(phase, error)
+            return ilc, warp
+        return ilc, self._constrained_update(ilc, warp, phase, error, result.thrust_saturated)
 
+    def _land(self, update: tuple[FourierILC, Warp | None], flown: np.ndarray) -> None:
+        """Fly an update from the next tick, blended in from ``flown``, the correction until now."""
+        ilc, self.warp = update
+        self._previous, self._blend_start = flown, self._last_t
+        if ilc is not self.ilc:
+            self.ilc.adopt(ilc)
+        self._iterations_at_speed += 1
+        s = self.settings
+        if s.speed_step > 0 and self._iterations_at_speed >= s.speed_every \
+                and self.ilc.speed + 1e-9 < s.speed_max:
+            new = min(s.speed_max, round(self.ilc.speed + s.speed_step, 6))
+            log.info("speed %.2f -> %.2f", self.ilc.speed, new)
+            self.ilc.change_speed(new)
+            self._iterations_at_speed = 0
 
-    def _constrained_update(self, phase: np.ndarray, error: np.ndarray, saturated: float) -> None:
-        """Eq. (19)'s step, as the constrained program chooses it (:mod:`.learning.constrained`)."""
-        ilc, lam, limits = self.ilc, self.ilc.speed, self.constrained.limits
+    def _constrained_update(self, ilc: FourierILC, warp: Warp | None, phase: np.ndarray, error: np.ndarray,
+                            saturated: float) -> Warp | None:
+        """Eq. (19)'s step, as the constrained program chooses it (:mod:`.learning.constrained`);
+        returns the warp for the next laps."""
+        lam, limits = ilc.speed, self.constrained.limits
         grid = np.linspace(0.0, self.mission.nominal_period, limits.samples, endpoint=False)
         _, vel, acc, jerk = self.mission.sample(grid)
-        reference = (vel * lam, acc * lam**2, jerk * lam**3) if self.warp is None \
-            else self.warp.reference(grid, lam, vel, acc, jerk)
+        reference = (vel * lam, acc * lam**2, jerk * lam**3) if warp is None \
+            else warp.reference(grid, lam, vel, acc, jerk)
         Y = analyse(phase, error, ilc.period, ilc.order)
         ilc.apply(self.constrained.update(ilc, Y, reference, grid, self.gains))
         step = self.constrained.steps[-1]
         log.info("constrained update: peak thrust %.2f m/s^2 and tilt rate %.2f rad/s predicted (unconstrained "
                  "%.2f, %.2f), %d bounds active, %s", step.thrust_max, step.rate_max,
                  step.unconstrained_thrust_max, step.unconstrained_rate_max, step.active, step.status)
-        if self.retiming is not None and saturated > self.retiming.trigger:
-            warp = self.warp or Warp(self.mission.nominal_period, limits.samples)
-            self.warp = warp.retimed(step.acceleration, limits.thrust_max * (1 - limits.margin), self.retiming)
-            log.info("retimed: slowest factor %.3f, lap %.3f s at speed %.2f", self.warp.w.min(),
-                     self.warp.lap_time(lam), lam)
+        if self.retiming is None or saturated <= self.retiming.trigger:
+            return warp
+        warp = (warp or Warp(self.mission.nominal_period, limits.samples)).retimed(
+            step.acceleration, limits.thrust_max * (1 - limits.margin), self.retiming)
+        log.info("retimed: slowest factor %.3f, lap %.3f s at speed %.2f", warp.w.min(), warp.lap_time(lam), lam)
+        return warp
 
 
 @dataclass(frozen=True)

@@ -49,7 +49,8 @@ class LoopStats:
         return {"rate_hz": self.rate_hz, "ticks": self.ticks, "missed_deadlines": self.missed,
                 "period_jitter_p50_ms": pct(jitter, 50), "period_jitter_p99_ms": pct(jitter, 99),
                 "latency_p50_ms": pct(latencies, 50), "latency_p99_ms": pct(latencies, 99),
-                "compute_p50_ms": pct(computes, 50), "compute_p99_ms": pct(computes, 99)}
+                "compute_p50_ms": pct(computes, 50), "compute_p99_ms": pct(computes, 99),
+                "compute_max_ms": pct(computes, 100)}
 
 
 async def fixed_rate(rate_hz: float, stats: LoopStats) -> AsyncIterator[tuple[float, float]]:

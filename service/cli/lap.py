@@ -125,13 +125,22 @@ def run(args) -> int:
     else:
         from service.fly import fly_laps
 
+        loop = {}
+
         config = service_config(args)
         setup_logging(args.verbose)
 
         async def body(service):
+            from concurrent.futures import ThreadPoolExecutor
+
             await service.wait_vehicle(timeout=15.0)
             publish.append(lambda r: service.monitoring.publish("learning", lambda: learning_message(r, ilc)))
-            await fly_laps(service, runner, budget, land=not args.no_land, progress=out)
+            with ThreadPoolExecutor(1, thread_name_prefix="skylap-learning") as updates:
+                runner.background = updates.submit  # an update (10-22 ms constrained) must not hold the tick
+                await fly_laps(service, runner, budget, land=not args.no_land, progress=out)
+            loop.update({k: service.stats.summary()[k] for k in (
+                "rate_hz", "period_jitter_p99_ms", "latency_p99_ms", "compute_p99_ms", "compute_max_ms", "ticks",
+                "missed_deadlines")})
 
         run_service(config, body, args.realtime)
     rep = repeatability_statistics(runner.results, mission.nominal_period)
@@ -141,6 +150,8 @@ def run(args) -> int:
                          "lap_time_s": r.lap_time_s}
                         for r in runner.results if r.kind is LapKind.LEARNING],
                "aborted": runner.aborted}
+    if not args.fast_time:
+        summary["loop"] = loop
     if constrained is not None:
         summary["constrained_steps"] = [{k: v for k, v in dataclasses.asdict(step).items() if k != "acceleration"}
                                         for step in constrained.steps]

@@ -289,6 +289,11 @@ class FourierILC:
                                   for k in range(self.order + 1)])
         self.iteration += 1
 
+    def adopt(self, other: "FourierILC") -> None:
+        """Take the whole state of ``other``, a copy of this learner updated elsewhere (off the
+        loop's thread), so that every holder of this object sees the update."""
+        vars(self).update(vars(other))
+
     def change_speed(self, speed: float) -> None:
         """Predict U at the new speed (Eqs. (34)-(35); zeroth order with one past speed) and
         reset the iteration counter (Paper IV Sec. 4.3)."""

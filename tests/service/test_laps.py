@@ -93,3 +93,44 @@ def test_fly_lap_cli_fast_time_json_and_resume(tmp_path):
     store.write_text(store.read_text()[:-30])  # corrupt it
     third = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert third.returncode == 2 and "--fresh" in third.stderr
+
+
+def test_updates_made_in_the_background_land_later_and_a_failed_one_learns_nothing(caplog):
+    """The daemon runs each update off its loop's thread (10-22 ms when constrained): here each
+    one is held for 50 ticks. Until it lands the laps fly the old correction; then learning goes
+    on as before. An update that raises is logged and changes nothing."""
+    from concurrent.futures import Future
+
+    gains = TrackingGains()
+    mission, ilc = build_learner(LearningSetup(mission="circle", order=3), gains, np.array([0.0, 0.0, 5.0]))
+    held, flown_while_held = [], []
+
+    def background(job):
+        future = Future()
+        held.append([job, future, 0, ilc.coefficients.copy()])
+        return future
+
+    runner = LapRunner(mission, ilc, LapSettings(laps=5, measure_laps=1), gains, background=background)
+
+    def tick(t, out):
+        for entry in held:
+            job, future, ticks, before = entry
+            if future.done():
+                continue
+            entry[2] += 1
+            flown_while_held.append(np.array_equal(ilc.coefficients, before))
+            if entry[2] == 50:
+                if len(held) == 3:
+                    future.set_exception(RuntimeError("solver crashed"))
+                else:
+                    future.set_result(job())
+        return runner.done
+
+    config = VehicleConfig(seed=0, plant=dataclasses.replace(VehicleConfig().plant, seed=0))
+    fly(runner, SimVehicle.hovering(config, (0.0, 0.0, -5.0)), 90.0, on_tick=tick)
+    rms = [r.rms_m for r in runner.results]
+    assert runner.aborted is None and len(rms) == 5 and len(held) == 5
+    assert all(flown_while_held)  # the old correction until each update landed
+    assert ilc.iteration == 4  # five updates, one failed
+    assert "learning update failed" in caplog.text
+    assert rms[-1] < 0.2 * rms[0] and rms[1] < rms[0]
