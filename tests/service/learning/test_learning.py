@@ -216,13 +216,13 @@ def test_mmse_steps_match_a_monte_carlo_of_eq_27_and_are_optimal():
             assert simulate(perturbed)[i + 1] > empirical[i + 1]
 
 
-def _noisy_laps(ilc, model, D, t, noise, laps):
+def _noisy_laps(ilc, model, D, t, noise, laps, rng):
     """``laps`` laps of a linear closed loop's error with lap-to-lap noise: every harmonic's
     coefficient gets a circular Gaussian of E|N_k|^2 = ``noise`` (per axis)."""
     Y = _linear_lap(ilc, model, D)
     phase, error, lap = [], [], []
     for i in range(laps):
-        N = (RNG.normal(size=Y.shape) + 1j * RNG.normal(size=Y.shape)) * math.sqrt(noise / 2)
+        N = (rng.normal(size=Y.shape) + 1j * rng.normal(size=Y.shape)) * math.sqrt(noise / 2)
         N[0] = N[0].real
         phase.append(t)
         error.append(synthesise(Y + N, t, ilc.period))
@@ -238,11 +238,14 @@ def test_measured_steps_find_the_noise_and_follow_eq_32_for_it():
     the error reaches it, never above the schedule (38)."""
     model = simple_model(0.35, 0.7, 0.3, 0.8)
     t = np.linspace(0.0, 3.0, 120, endpoint=False)
-    D, noise, fraction = _random_coeffs(4, 3) * 0.1, 1e-4, 0.1
+    rng = np.random.default_rng(11)  # its own: under xdist the module's depends on the tests before
+    D = (rng.normal(size=(5, 3)) + 1j * rng.normal(size=(5, 3))) * 0.1
+    D[0] = D[0].real
+    noise, fraction = 1e-4, 0.1
     ilc = FourierILC(model, 4, 3.0, step=StepSize.parse(f"measured:{fraction}"), speed=0.8)
     steps = []
     for _ in range(30):
-        phase, error, lap = _noisy_laps(ilc, model, D, t, noise, 3)
+        phase, error, lap = _noisy_laps(ilc, model, D, t, noise, 3, rng)
         ilc.measure_noise(phase, error, lap)
         steps.append(ilc.step_sizes(analyse(phase, error, 3.0, 4)))
         ilc.update(phase, error)
@@ -255,7 +258,7 @@ def test_measured_steps_find_the_noise_and_follow_eq_32_for_it():
         expected = mmse_steps(np.sum(np.abs(D[k]) ** 2), fraction * changes[:, k], var_n, 30)[0]
         expected = np.minimum(expected, StepSize("schedule").sequence(30))
         np.testing.assert_allclose(steps[:, k], expected, rtol=0.1, atol=0.01)
-    assert steps[:2, 1:].min() > 0.9 and steps[-1].max() < 0.15
+    assert steps[0].min() > 0.95 and steps[-1].max() < 0.15
 
 
 def test_measured_steps_need_two_laps_per_iteration():
