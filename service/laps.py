@@ -24,9 +24,9 @@ from __future__ import annotations
 import copy
 import logging
 import math
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from enum import Enum
-from concurrent.futures import Future
 from typing import Callable
 
 import numpy as np
