@@ -24,6 +24,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import numpy as np  # noqa: E402
 
 from service.control.position import TrackingGains  # noqa: E402
+from service.core import CoreConfig  # noqa: E402
 from service.laps import (LapKind, LapRunner, LapSettings, LearningSetup, build_learner,  # noqa: E402
                           repeatability_statistics)
 from service.learning.constrained import ConstrainedLearning, InputLimits  # noqa: E402
@@ -42,8 +43,8 @@ def run(job: dict) -> dict:
         ilc.harmonic_gain = np.minimum(1.0, job["rolloff"] / np.maximum(k, 1))
     constrained = ConstrainedLearning(InputLimits(gains.thrust_min, gains.thrust_max, gains.rate_max)) \
         if job.get("constrained") else None
-    runner = LapRunner(mission, ilc, settings, gains, constrained=constrained,
-                       retiming=Retiming() if job.get("retimed") else None)
+    runner = LapRunner(mission, ilc, settings, gains, CoreConfig(plan_deadline=None),  # no wall clock: reproducible
+                       constrained=constrained, retiming=Retiming() if job.get("retimed") else None)
     seed = job.get("seed", 0)
     config = VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed))
     vehicle = SimVehicle.hovering(config, (0.0, 0.0, -5.0))

@@ -108,7 +108,15 @@ def run(args) -> int:
         from service.learning.timing import Retiming
 
         retiming = Retiming()
-    runner = LapRunner(mission, ilc, settings, gains, on_lap=on_lap, constrained=constrained, retiming=retiming)
+    if args.fast_time:
+        from service.core import CoreConfig
+
+        core_config = CoreConfig(plan_deadline=None)  # no wall clock: reproducible for a seed
+    else:
+        config = service_config(args)
+        core_config = config.core
+    runner = LapRunner(mission, ilc, settings, gains, core_config, on_lap=on_lap, constrained=constrained,
+                       retiming=retiming)
     store = None if args.no_store else open_store(args.store, setup, ilc, args.fresh, out, runner)
     period = mission.nominal_period / args.speed
     budget = 60.0 + (args.laps * (settings.settle_laps + settings.measure_laps)
@@ -119,15 +127,13 @@ def run(args) -> int:
         from service.fasttime import fly
         from sitl.vehicle import SimVehicle, VehicleConfig
 
-        config = VehicleConfig(seed=args.seed, plant=dataclasses.replace(VehicleConfig().plant, seed=args.seed))
-        vehicle = SimVehicle.hovering(config, zup_to_ned(runner.hover.target))
+        vehicle_config = VehicleConfig(seed=args.seed, plant=dataclasses.replace(VehicleConfig().plant, seed=args.seed))
+        vehicle = SimVehicle.hovering(vehicle_config, zup_to_ned(runner.hover.target))
         fly(runner, vehicle, budget, on_tick=lambda t, o: runner.done)
     else:
         from service.fly import fly_laps
 
         loop = {}
-
-        config = service_config(args)
         setup_logging(args.verbose)
 
         async def body(service):

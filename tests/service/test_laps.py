@@ -8,16 +8,19 @@ import sys
 import numpy as np
 
 from service.control.position import TrackingGains
+from service.core import CoreConfig
 from service.laps import (LapKind, LapRunner, LapSettings, LearningSetup, build_learner, repeatability,
                           repeatability_statistics)
 from service.fasttime import fly
 from sitl.vehicle import SimVehicle, VehicleConfig
 
+REPRODUCIBLE = CoreConfig(plan_deadline=None)  #: the approach's plans without a wall-clock budget
+
 
 def _run(setup, settings, seed=0):
     gains = TrackingGains()
     mission, ilc = build_learner(setup, gains, np.array([0.0, 0.0, 5.0]))
-    runner = LapRunner(mission, ilc, settings, gains)
+    runner = LapRunner(mission, ilc, settings, gains, REPRODUCIBLE)
     config = VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed))
     vehicle = SimVehicle.hovering(config, (0.0, 0.0, -5.0))
     laps = settings.laps * (settings.settle_laps + settings.measure_laps) + settings.repeatability + 3
@@ -110,7 +113,7 @@ def test_updates_made_in_the_background_land_later_and_a_failed_one_learns_nothi
         held.append([job, future, 0, ilc.coefficients.copy()])
         return future
 
-    runner = LapRunner(mission, ilc, LapSettings(laps=5, measure_laps=1), gains, background=background)
+    runner = LapRunner(mission, ilc, LapSettings(laps=5, measure_laps=1), gains, REPRODUCIBLE, background=background)
 
     def tick(t, out):
         for entry in held:

@@ -10,6 +10,7 @@ from scipy.integrate import solve_ivp
 
 from protocol.frames import GRAVITY
 from service.control.position import TrackingGains
+from service.core import CoreConfig
 from service.fasttime import fly
 from service.laps import LapKind, LapRunner, LapSettings, LearningSetup, build_learner
 from service.learning.constrained import ConstrainedLearning, InputLimits
@@ -103,7 +104,7 @@ def test_in_flight_the_retimed_lap_leaves_the_thrust_cap():
     gains = TrackingGains()
     mission, ilc = build_learner(LearningSetup(speed=0.95, order=5), gains, np.array([0.0, 0.0, 5.0]))
     limits = InputLimits(gains.thrust_min, gains.thrust_max, gains.rate_max)
-    runner = LapRunner(mission, ilc, LapSettings(laps=12, measure_laps=1), gains,
+    runner = LapRunner(mission, ilc, LapSettings(laps=12, measure_laps=1), gains, CoreConfig(plan_deadline=None),
                        constrained=ConstrainedLearning(limits), retiming=Retiming())
     config = VehicleConfig(seed=1, plant=dataclasses.replace(VehicleConfig().plant, seed=1))
     fly(runner, SimVehicle.hovering(config, (0.0, 0.0, -5.0)), 120.0, on_tick=lambda t, o: runner.done)
