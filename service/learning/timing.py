@@ -61,10 +61,6 @@ class Warp:
         self._coefficients = coefficients
         self._frequency = 2j * np.pi * np.arange(len(coefficients)) / period
 
-    @property
-    def uniform(self) -> bool:
-        return bool(np.all(self.w == 1.0))
-
     def at(self, phase) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """w, w' [1/s] and w'' [1/s^2] at nominal phase(s) [s]."""
         rotation = np.exp(np.multiply.outer(np.asarray(phase, dtype=float), self._frequency)) * self._coefficients

@@ -60,7 +60,7 @@ def test_uniform_warp_is_paper_ivs_time_scaling():
     _, vel, acc, jerk = mission.sample(phase)
     for got, want in zip(warp.reference(phase, speed, vel, acc, jerk), (vel * speed, acc * speed**2, jerk * speed**3)):
         np.testing.assert_allclose(got, want, atol=1e-12)
-    assert warp.uniform and warp.lap_time(speed) == pytest.approx(mission.nominal_period / speed)
+    assert warp.lap_time(speed) == pytest.approx(mission.nominal_period / speed)
 
 
 def test_retiming_slows_only_where_the_command_is_beyond_the_limit():
