@@ -3,8 +3,10 @@ with the daemon against a vehicle."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
+import logging
 import math
 import os
 import sys
@@ -16,6 +18,8 @@ from protocol.frames import ned_to_zup, zup_to_ned
 
 from .common import (CliError, add_service_arguments, finite, output_file, parse_vector, positive, positive_int,
                      run_service, service_config, setup_logging)
+
+log = logging.getLogger("skylap.laps")
 
 
 def add_parser(sub) -> None:
@@ -89,11 +93,21 @@ def run(args) -> int:
                            max_peak=args.max_peak)
     show = lap_progress(out, args.laps)
     publish = []
+    worker = []  #: over MAVLink, the executor that also takes the saves off the loop's thread
+
+    def persist(learner, warp) -> None:
+        try:
+            save(store, setup, learner, warp)
+        except OSError as exc:  # a full disk must not stop the flight; the next lap saves again
+            log.error("saving the learnt correction failed: %s", exc)
 
     def on_lap(result):
         show(result)
         if store is not None and result.kind is LapKind.LEARNING:
-            save(store, setup, ilc, runner.warp)
+            if worker:  # a save (write, fsync, rename) takes 1-6 ms: not on the tick
+                worker[0].submit(persist, copy.deepcopy(ilc), runner.warp)
+            else:
+                persist(ilc, runner.warp)
         for fn in publish:
             fn(result)
 
@@ -143,6 +157,7 @@ def run(args) -> int:
             publish.append(lambda r: service.monitoring.publish("learning", lambda: learning_message(r, ilc)))
             with ThreadPoolExecutor(1, thread_name_prefix="skylap-learning") as updates:
                 runner.background = updates.submit  # an update (10-22 ms constrained) must not hold the tick
+                worker.append(updates)
                 await fly_laps(service, runner, budget, land=not args.no_land, progress=out)
             loop.update({k: service.stats.summary()[k] for k in (
                 "rate_hz", "period_jitter_p99_ms", "latency_p99_ms", "compute_p99_ms", "compute_max_ms", "ticks",

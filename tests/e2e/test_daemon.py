@@ -197,13 +197,15 @@ def test_stopping_the_daemon_hands_back(sitl, tmp_path, sig):
 
 
 def test_fly_lap_over_udp_with_the_daemon_learns(sitl, tmp_path, skylap):
-    """The real daemon flies laps against the SITL process; learning messages arrive on zenoh."""
+    """The real daemon flies laps against the SITL process; learning messages arrive on zenoh,
+    and every update, made and saved on the learning worker, is in the store."""
     zport = free_tcp_port()
+    store = tmp_path / "learning.json"
     messages: list = []
     session, _ = _subscriber(f"tcp/127.0.0.1:{zport}", "learning", messages)
     try:
         out = skylap("fly", "lap", "circle", "--laps", "5", "--speed", "0.7", "--order", "4",
-                     "--measure-laps", "1", "--connect", sitl.connect, "--json", "--no-store", "--no-land",
+                     "--measure-laps", "1", "--connect", sitl.connect, "--json", "--store", str(store), "--no-land",
                      "--log-dir", str(tmp_path / "logs"), "--zenoh-listen", f"tcp/127.0.0.1:{zport}",
                      timeout=180)
     finally:
@@ -218,6 +220,11 @@ def test_fly_lap_over_udp_with_the_daemon_learns(sitl, tmp_path, skylap):
     received = [monitor.Learning.from_json(p) for _, p in messages]
     assert [m.iteration for m in received] == list(range(5))
     np.testing.assert_allclose([m.rms_m for m in received], rms)
+    from service.laps import LearningSetup, learning_key
+    from service.learning.store import LearningStore
+
+    saved = LearningStore(str(store)).get(learning_key(LearningSetup("circle", 0.7, 4, step="schedule")))
+    assert saved["speeds"]["0.7000"]["iteration"] == 5
 
 
 async def test_daemon_ignores_every_other_sender_once_bound(sitl, tmp_path):
