@@ -33,11 +33,11 @@ import numpy as np
 
 from protocol.frames import GRAVITY
 
-from .control.position import TrackingGains, demanded_acceleration, heading_of, track
+from .control.position import TrackingGains, command_for, demanded_acceleration, heading_of
 from .core import CoreConfig, CoreMode, Estimate, FlightCore, Output, RateThrustCommand
 from .learning.fourier import analyse, synthesise
 from .learning.ilc import FourierILC
-from .learning.timing import Retiming, Warp
+from .learning.timing import Retiming, Warp, warped
 from .missions.periodic import Periodic
 
 log = logging.getLogger("skylap.laps")
@@ -134,6 +134,7 @@ class LapRunner:
         self.background = background
         self._pending: tuple[Future, LapResult] | None = None
         self.warp: Warp | None = None  #: None: uniform time (Paper IV)
+        self._rate_factor: float | None = None  #: w at the phase flown last (None: evaluate it)
         self.settings = settings or LapSettings()
         self.gains = gains or TrackingGains()
         self.hover = FlightCore(core_config)
@@ -220,16 +221,22 @@ class LapRunner:
         smooth = ramp * ramp * (3 - 2 * ramp)
         self._speed_now = self.ilc.speed * smooth
         lam = self._speed_now
-        self._phase += lam * dt * (1.0 if self.warp is None else float(self.warp.at(self._phase)[0]))
-        ref, vel, acc, jerk = self.mission.sample([self._phase])
         if self.warp is None:
+            self._phase += lam * dt
+            ref, vel, acc, _ = self.mission.sample([self._phase])
             set_vel, set_acc = vel[0] * lam, acc[0] * lam * lam
         else:
-            set_vel, set_acc, _ = (x[0] for x in self.warp.reference([self._phase], lam, vel, acc, jerk))
+            if self._rate_factor is None:  # the warp has just changed
+                self._rate_factor = float(self.warp.at(self._phase)[0])
+            self._phase += lam * dt * self._rate_factor
+            ref, vel, acc, jerk = self.mission.sample([self._phase])
+            factor = self.warp.at([self._phase])
+            set_vel, set_acc, _ = (x[0] for x in warped(factor, lam, vel, acc, jerk))
+            self._rate_factor = float(factor[0][0])  #: w here: the next tick's phase rate
         set_pos = ref[0] + self._correction(self._phase) * smooth
-        rates, thrust = track(self.gains, est.pos, est.vel, est.attitude, set_pos, self.heading, set_vel, set_acc)
-        self._demand = float(np.linalg.norm(demanded_acceleration(self.gains, est.pos, est.vel, set_pos, set_vel,
-                                                                  set_acc) + [0.0, 0.0, GRAVITY]))
+        demand = demanded_acceleration(self.gains, est.pos, est.vel, set_pos, set_vel, set_acc)
+        self._demand = float(np.linalg.norm(demand + [0.0, 0.0, GRAVITY]))
+        rates, thrust = command_for(self.gains, demand, est.attitude, self.heading)
         if ramp < 1.0:
             self._first_lap_at = math.ceil(self._phase / self.mission.nominal_period)
         else:
@@ -355,7 +362,9 @@ class LapRunner:
 
     def _land(self, update: tuple[FourierILC, Warp | None], flown: np.ndarray) -> None:
         """Fly an update from the next tick, blended in from ``flown``, the correction until now."""
-        ilc, self.warp = update
+        ilc, warp = update
+        if warp is not self.warp:
+            self.warp, self._rate_factor = warp, None
         self._previous, self._blend_start = flown, self._last_t
         if ilc is not self.ilc:
             self.ilc.adopt(ilc)

@@ -94,6 +94,16 @@ def finite(text: str) -> float:
     return value
 
 
+def add_fast_time_arguments(p, seeded: str, tables: str) -> None:
+    """``--fast-time`` and the SITL it builds in this process: ``--start``, ``--seed`` (of
+    ``seeded``) and ``--sitl-config`` (the TOML ``tables``)."""
+    p.add_argument("--fast-time", action="store_true",
+                   help="fly in fast time against the SITL vehicle in this process, instead of over MAVLink")
+    p.add_argument("--start", default="0,0,-3", metavar="N,E,D", help="where the vehicle hovers [m]")
+    p.add_argument("--seed", type=int, default=0, help=f"--fast-time: seed of {seeded}")
+    p.add_argument("--sitl-config", default=None, help=f"--fast-time: TOML file, the SITL's {tables} tables")
+
+
 def add_service_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", default=None, help="MAVLink URL (udpin:127.0.0.1:14540)")
     p.add_argument("--autopilot", choices=("auto", "px4", "ardupilot"), default=None,

@@ -7,20 +7,15 @@ import math
 import sys
 from dataclasses import replace
 
-from .common import (CliError, add_service_arguments, parse_vector, positive, positive_int, run_service,
-                     service_config, setup_logging)
+from .common import (CliError, add_fast_time_arguments, add_service_arguments, parse_vector, positive, positive_int,
+                     run_service, service_config, setup_logging)
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("intercept", help="meet thrown balls mid-flight, then rest (Paper III)")
     add_service_arguments(p)
     p.add_argument("--throws", type=positive_int("--throws"), default=10, help="balls to meet")
-    p.add_argument("--fast-time", action="store_true",
-                   help="fly in fast time against the SITL vehicle in this process, instead of over MAVLink")
-    p.add_argument("--start", default="0,0,-3", metavar="N,E,D", help="where the vehicle hovers [m]")
-    p.add_argument("--seed", type=int, default=0, help="--fast-time: seed of the throws and the SITL's noise")
-    p.add_argument("--sitl-config", default=None,
-                   help="--fast-time: TOML file, the SITL's [vehicle], [plant] and [ball] (the launcher) tables")
+    add_fast_time_arguments(p, "the throws and the SITL's noise", "[vehicle], [plant] and [ball] (the launcher)")
     p.add_argument("--timeout", type=positive("--timeout"), default=30.0,
                    help="over MAVLink: [s] to wait for each throw")
     p.add_argument("--plot", default=None, metavar="F.png",

@@ -9,8 +9,8 @@ import sys
 import time
 from dataclasses import replace
 
-from .common import (CliError, add_service_arguments, finite, output_file, parse_vector, positive, positive_int,
-                     run_service, service_config, setup_logging)
+from .common import (CliError, add_fast_time_arguments, add_service_arguments, finite, output_file, parse_vector,
+                     positive, positive_int, run_service, service_config, setup_logging)
 
 
 def add_parser(sub) -> None:
@@ -32,12 +32,7 @@ def add_parser(sub) -> None:
     p.add_argument("--wait-laps", type=int, default=2, help="--learn: laps waited after an update")
     p.add_argument("--store", default="skylap-learning.json", help="--learn: learnt coefficients file")
     p.add_argument("--no-store", action="store_true", help="--learn: neither load nor save coefficients")
-    p.add_argument("--fast-time", action="store_true",
-                   help="fly in fast time against the SITL vehicle in this process, instead of over MAVLink")
-    p.add_argument("--start", default="0,0,-3", metavar="N,E,D", help="where the vehicle hovers [m]")
-    p.add_argument("--seed", type=int, default=0, help="--fast-time: seed of the SITL's noise and the placement")
-    p.add_argument("--sitl-config", default=None,
-                   help="--fast-time: TOML file, the SITL's [vehicle], [plant] and [pendulum] tables")
+    add_fast_time_arguments(p, "the SITL's noise and the placement", "[vehicle], [plant] and [pendulum]")
     p.add_argument("--plot", type=output_file, default=None, metavar="F.png",
                    help="errors over time and the flown circle (Paper VI Figs. 4-6; with --learn Paper V Figs. 4-5)")
     p.add_argument("--json", action="store_true", help="last stdout line: JSON summary")

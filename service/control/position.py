@@ -69,7 +69,12 @@ def demanded_acceleration(gains: TrackingGains, pos: np.ndarray, vel: np.ndarray
 def track(gains: TrackingGains, pos: np.ndarray, vel: np.ndarray, R: np.ndarray,
           set_pos: np.ndarray, heading: float, set_vel=None, set_acc=None) -> tuple[np.ndarray, float]:
     """Body rates (FLU) and mass-normalised thrust for the set point (Eqs. (5)-(9))."""
-    acc = demanded_acceleration(gains, pos, vel, set_pos, set_vel, set_acc)
+    return command_for(gains, demanded_acceleration(gains, pos, vel, set_pos, set_vel, set_acc), R, heading)
+
+
+def command_for(gains: TrackingGains, acc: np.ndarray, R: np.ndarray, heading: float) -> tuple[np.ndarray, float]:
+    """Eqs. (6)-(9): body rates (FLU) and thrust for Eq. (5)'s acceleration ``acc`` (limited in
+    place to what the thrust range allows)."""
     # Saturation, altitude first: the vertical specific force within the thrust range, the
     # horizontal acceleration within what the remaining thrust allows.
     a_min, a_max = gains.thrust_min, gains.thrust_max

@@ -213,8 +213,7 @@ class FourierILC:
     history: list = field(default_factory=list)  #: [(speed, U)] learnt at previous speeds
 
     def __post_init__(self) -> None:
-        self._noise: np.ndarray | None = None  #: pooled Var[N_k] of one lap's coefficients
-        self._noise_estimates: list[np.ndarray] = []
+        self._noise_estimates: list[np.ndarray] = []  #: Var[N_k] of one lap's coefficients, per iteration
         self._laps_averaged = 1
         self._first_power: np.ndarray | None = None  #: |Y_k|^2 at iteration 0, for measured steps
         self._changes: list[list[float]] = []  #: |G_k dU_k|^2 of each update since the recursion began
@@ -268,8 +267,12 @@ class FourierILC:
         Y = np.array([analyse(phase[lap == i], error[lap == i], self.period, self.order) for i in laps])
         spread = np.sum(np.abs(Y - Y.mean(axis=0)) ** 2, axis=(0, 2)) / (len(laps) - 1)
         self._noise_estimates.append(spread)
-        self._noise = np.mean(self._noise_estimates, axis=0)
         self._laps_averaged = len(laps)
+
+    @property
+    def _noise(self) -> np.ndarray | None:
+        """Var[N_k] of one lap's coefficients, pooled over the iterations measured."""
+        return np.mean(self._noise_estimates, axis=0) if self._noise_estimates else None
 
     def update(self, phase: np.ndarray, error: np.ndarray) -> np.ndarray:
         """One learning iteration from a lap's errors (n, p) at nominal phases (n,); returns Y.

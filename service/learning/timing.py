@@ -73,9 +73,7 @@ class Warp:
     def reference(self, phase, speed: float, vel, acc, jerk) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The reference's velocity, acceleration and jerk in time (module docstring) from its
         derivatives in nominal phase (each (n, 3)) at ``phase`` (n,)."""
-        w, dw, d2w = (x[:, None] for x in self.at(phase))
-        return (speed * w * vel, speed**2 * (w * w * acc + w * dw * vel),
-                speed**3 * w * (w * w * jerk + 3 * w * dw * acc + (dw * dw + w * d2w) * vel))
+        return warped(self.at(phase), speed, vel, acc, jerk)
 
     def retimed(self, acceleration: np.ndarray, thrust_max: float, settings: Retiming) -> "Warp":
         """The warp for the next iteration, from the command's acceleration (n, 3) z-up
@@ -96,3 +94,10 @@ class Warp:
         kernel /= kernel.sum()
         padded = np.concatenate([lowest[-half:], lowest, lowest[:half]])
         return Warp(self.period, np.convolve(padded, kernel, mode="valid"))
+
+
+def warped(factor, speed: float, vel, acc, jerk) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The chain rule of the module docstring, from w, w' and w'' (:meth:`Warp.at`, each (n,))."""
+    w, dw, d2w = (x[:, None] for x in factor)
+    return (speed * w * vel, speed**2 * (w * w * acc + w * dw * vel),
+            speed**3 * w * (w * w * jerk + 3 * w * dw * acc + (dw * dw + w * d2w) * vel))
