@@ -52,6 +52,8 @@ def add_parser(sub) -> None:
     p.add_argument("--a-max", type=positive("--a-max"), default=20.0, help="max thrust [m/s^2]")
     p.add_argument("--omega-max", type=positive("--omega-max"), default=10.0,
                    help="roll/pitch rate limit [rad/s]")
+    p.add_argument("--thrust-rate-max", type=positive("--thrust-rate-max"), default=math.inf,
+                   help="how fast the motors change the thrust [m/s^3] (default: no limit, the thesis' model)")
     p.add_argument("--optimize", choices=("full", "alpha", "none"), default="full",
                    help="what the search optimises: alpha and zdd_min, alpha only, or nothing")
     p.add_argument("--eps", type=positive("--eps"), default=1e-3, help="alpha bisection tolerance")
@@ -113,7 +115,8 @@ def _intercept_from_args(args):
         if not np.all(lo < hi):
             raise CliError(f"--space-min {args.space_min} must be below --space-max {args.space_max} on every axis")
         space = SpaceLimits(corners[0], corners[1])
-    limits = VehicleLimits(a_min=args.a_min, a_max=args.a_max, omega_xy_max=args.omega_max)
+    limits = VehicleLimits(a_min=args.a_min, a_max=args.a_max, omega_xy_max=args.omega_max,
+                           thrust_rate_max=args.thrust_rate_max)
     try:
         return plan_interception(limits, ned_to_zup(parse_vector(args.start, "--from")),
                                  ned_to_zup(parse_vector(args.vel, "--vel")), ned_to_zup(parse_vector(args.acc, "--acc")),
@@ -128,7 +131,8 @@ def _plan_from_args(args):
     from service.planning.generator import Generator, InitialState, PlannerSettings, warm_up
 
     warm_up()
-    limits = VehicleLimits(a_min=args.a_min, a_max=args.a_max, omega_xy_max=args.omega_max)
+    limits = VehicleLimits(a_min=args.a_min, a_max=args.a_max, omega_xy_max=args.omega_max,
+                           thrust_rate_max=args.thrust_rate_max)
     settings = PlannerSettings(jerk_bound=args.jerk_bound, optimize=args.optimize, eps=args.eps,
                                zmin_step=args.zmin_step, alpha_x=args.alpha_x, alpha_z=args.alpha_z,
                                zdd_min=args.zdd_min, frame_yaw=args.frame_yaw)
@@ -156,7 +160,8 @@ def plan_summary(plan, samples_dt: float | None = None) -> dict:
         "duration": plan.duration, "alpha_x": plan.params.alpha_x, "alpha_z": plan.params.alpha_z,
         "zdd_min": plan.params.zdd_min, "jerk_max": max(plan.jerks),
         "frame_yaw_deg": math.degrees(plan.frame_yaw), "feasible": verdict.feasible,
-        "max_body_rate": verdict.max_body_rate, "thrust_min": verdict.thrust_min,
+        "max_body_rate": verdict.max_body_rate, "max_thrust_rate": verdict.max_thrust_rate,
+        "thrust_min": verdict.thrust_min,
         "thrust_max": verdict.thrust_max, "axes": axes, "compute_us": plan.compute_s * 1e6,
     }
     if not verdict.feasible:

@@ -21,17 +21,33 @@ Each of |wx|, |wy| is at most sqrt(wx^2 + wy^2), which holds whatever wz is.
 Split jerk bound ("split", issue 11). The same rate is ||f x f_dot|| / ||f||^2. Write f_dot =
 j_h + j_z e_z (horizontal and vertical parts); then ||f x f_dot|| <= ||f|| ||j_h|| + |j_z| ||f_h||,
 f_h being f's horizontal part, so the rate is at most ||j_h|| / ||f|| + |j_z| ||f_h|| / ||f||^2.
-With s = ||f_h|| and f_z = z'' + g >= zdd_min + g, ||f_h|| / ||f||^2 = s / (s^2 + f_z^2) <= 1 / (2 f_z)
-whatever s is: a vertical jerk turns the thrust at most half as fast as a horizontal one. With
-|j_x|, |j_y| <= J_h and |j_z| <= J_z every plan is body-rate feasible if
+With s = ||f_h||, f_z = z'' + g >= F = zdd_min + g and ||f|| >= f_z, the second factor is
+s / (s^2 + f_z^2), which falls with f_z and, below s = f_z, grows with s. Where the plan keeps
+s <= H, it is therefore at most
 
-    sqrt(2) J_h + J_z / 2 <= (zdd_min + g) omega_xy_max,
+    c(H) = H / (H^2 + F^2)  if H < F,   1 / (2 F) otherwise  (any H, H = inf included),
 
-which allows a vertical jerk up to 2 (zdd_min + g) omega_xy_max, 3.5 times the tight bound, where
-the horizontal axes need little (a change of thrust magnitude needs no rotation). The budget is
-shared as J_z = 2 beta B, J_h = (1 - beta) B / sqrt(2), B = (zdd_min + g) omega_xy_max, for the
-shares beta of :data:`SPLIT_SHARES`; the generator keeps the fastest plan over them and the
-equal tight bounds (either bound alone proves feasibility).
+and with |j_x|, |j_y| <= J_h and |j_z| <= J_z every plan is body-rate feasible if
+
+    sqrt(2) J_h / F + c(H) J_z <= omega_xy_max.
+
+Uncapped (c = 1 / (2 F)) this allows a vertical jerk up to 2 F omega_xy_max, 3.5 times the tight
+bound: a vertical jerk turns the thrust at most half as fast as a horizontal one. With a cap H
+well below F, as in a climb or a descent whose horizontal axes need little thrust, c(H) ~ H / F^2
+and the vertical jerk grows without bound as H -> 0: a change of thrust magnitude needs no
+rotation. The cap holds when the horizontal boxes do: ||f_h||^2 <= x''max(t)^2 + y''max(t)^2, whose
+root moves on a segment from ||(x0'', y0'')|| to the steady sqrt(x''max^2 + y''max^2) =
+sqrt(a_max^2 - (z''max + g)^2) (Eqs. (32)-(34) and the ramp below), so it is at most the larger
+end. The initial one must be <= H, and the steady one is <= H for alpha_z >= :func:`alpha_z_floor`,
+where the search starts alpha_z's bisection. The budget is shared as J_h = (1 - beta) F
+omega_xy_max / sqrt(2), J_z = beta omega_xy_max / c(H), over the shares and caps of
+:data:`SPLIT_ALLOCATIONS`; the generator keeps the fastest plan over them and the equal tight
+bounds (each allocation alone proves feasibility).
+
+Thrust rate (every mode). Nothing above limits how fast ||f|| changes; in the thesis' model the
+thrust is an input. The motors follow it with a lag, so ``thrust_rate_max`` bounds |d||f||/dt| =
+|f . f_dot| / ||f|| <= ||f_dot|| <= sqrt(J_x^2 + J_y^2 + J_z^2): every allocation is scaled down,
+if needed, until that norm is within it (a smaller jerk keeps every bound above).
 
 Initial acceleration (Eqs. (35)-(39)). The per-axis acceleration bounds start at the initial
 acceleration and ramp to their steady values. This module uses the *constant-time* ramp of the
@@ -90,12 +106,16 @@ class VehicleLimits:
     omega_xy_max: float = 10.0
     omega_z_max: float = 3.0
     g: float = GRAVITY
+    #: |d thrust / dt| the motors can follow [m/s^3]; inf: the thrust is an input (the thesis' model)
+    thrust_rate_max: float = math.inf
 
     def __post_init__(self) -> None:
         for name in ("a_min", "a_max", "omega_xy_max", "omega_z_max", "g"):
             value = getattr(self, name)
             if not math.isfinite(value):
                 raise ValueError(f"{name} must be finite, got {value}")
+        if not self.thrust_rate_max > 0:  # also refuses nan
+            raise ValueError(f"thrust_rate_max must be > 0 (inf: no limit), got {self.thrust_rate_max}")
         if self.a_min <= 0:
             raise ValueError(f"a_min must be > 0 (fixed-pitch rotors, Eq. (5)), got {self.a_min}")
         if self.a_min >= self.a_max:
@@ -112,25 +132,62 @@ class VehicleLimits:
         return self.a_min - self.g, 0.0
 
 
-def jerk_limit(limits: VehicleLimits, zdd_min: float, mode: JerkBound | str) -> float:
-    """Per-axis jerk bound for ``zdd_min`` (see the module docstring for the proof)."""
+def jerk_limit(limits: VehicleLimits, zdd_min, mode: JerkBound | str):
+    """Per-axis jerk bound for ``zdd_min`` (a float or an array; see the module docstring for the
+    proof), within the thrust rate: sqrt(3) J <= thrust_rate_max."""
     divisor = math.sqrt(12.0) if JerkBound(mode) is JerkBound.PAPER else math.sqrt(3.0)
-    return (zdd_min + limits.g) * limits.omega_xy_max / divisor
+    return np.minimum((zdd_min + limits.g) * limits.omega_xy_max / divisor,
+                      limits.thrust_rate_max / math.sqrt(3.0))
 
 
-SPLIT_SHARES = (0.15, 0.5, 0.85)  #: the vertical axis' shares beta of the split jerk bound
+#: (beta, H) of the split jerk bound: the vertical axis' share of the rate budget and the cap on
+#: ||f_h|| [m/s^2] its proof needs (inf: none). Uncapped shares for moves with a horizontal part;
+#: capped ones for climbs and descents, whose horizontal axes need little thrust (the caps are
+#: above the few 0.1 m/s^2 of horizontal acceleration a hovering vehicle starts a plan with).
+SPLIT_ALLOCATIONS = ((0.05, math.inf), (0.15, math.inf), (0.3, math.inf), (0.5, math.inf),
+                     (0.7, math.inf), (0.98, 0.05), (0.98, 0.3), (0.98, 1.0))
 
 
-def jerk_allocations(limits: VehicleLimits, zdd_min: float, mode: JerkBound | str) -> list[np.ndarray]:
-    """The per-axis jerk bounds (x, y, z) the search tries for ``zdd_min``: the equal bound of
-    :func:`jerk_limit`, and for ``split`` also each share of the split bound."""
+@dataclass(frozen=True)
+class JerkAllocation:
+    """Per-axis jerk bounds (x, y, z) and the cap on the horizontal thrust ||f_h|| [m/s^2] that
+    their proof of feasibility needs (inf: none)."""
+
+    jerks: np.ndarray
+    horizontal_cap: float = math.inf
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def split_jerks(g, omega_xy_max, thrust_rate_max, zdd_min, beta, cap):
+    """(J_h, J_z) of the split bound for share ``beta`` and cap ``cap`` (module docstring), scaled
+    into the thrust rate."""
+    floor = zdd_min + g
+    vertical_factor = cap / (cap * cap + floor * floor) if cap < floor else 0.5 / floor
+    horizontal = (1.0 - beta) * floor * omega_xy_max / np.sqrt(2.0)
+    vertical = beta * omega_xy_max / vertical_factor
+    scale = min(1.0, thrust_rate_max / np.sqrt(2.0 * horizontal * horizontal + vertical * vertical))
+    return horizontal * scale, vertical * scale
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def alpha_z_floor(a_max, g, cap):
+    """The least alpha_z whose steady horizontal bound sqrt(a_max^2 - (z''max + g)^2) is within
+    ``cap`` (Eqs. (32)-(34)); 0 for a cap the whole thrust cannot reach."""
+    if cap * cap >= a_max * a_max - g * g:
+        return 0.0
+    return (np.sqrt(a_max * a_max - cap * cap) - g) / (a_max - g)
+
+
+def jerk_allocations(limits: VehicleLimits, zdd_min: float, mode: JerkBound | str) -> list[JerkAllocation]:
+    """The allocations the search tries for ``zdd_min``: the equal bound of :func:`jerk_limit`,
+    and for ``split`` also each (share, cap) of :data:`SPLIT_ALLOCATIONS` (module docstring)."""
     mode = JerkBound(mode)
-    out = [np.full(3, jerk_limit(limits, zdd_min, mode))]
+    out = [JerkAllocation(np.full(3, jerk_limit(limits, zdd_min, mode)))]
     if mode is JerkBound.SPLIT:
-        budget = (zdd_min + limits.g) * limits.omega_xy_max
-        for beta in SPLIT_SHARES:
-            horizontal = (1.0 - beta) * budget / math.sqrt(2.0)
-            out.append(np.array([horizontal, horizontal, 2.0 * beta * budget]))
+        for beta, cap in SPLIT_ALLOCATIONS:
+            horizontal, vertical = split_jerks(limits.g, limits.omega_xy_max, limits.thrust_rate_max,
+                                               zdd_min, beta, cap)
+            out.append(JerkAllocation(np.array([horizontal, horizontal, vertical]), cap))
     return out
 
 

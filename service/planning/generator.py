@@ -32,8 +32,8 @@ import numpy as np
 from .jit import njit
 
 from .axis import _solve_one
-from .decoupling import (DecouplingParams, JerkBound, VehicleLimits, axis_bound_table, jerk_allocations,
-                         check_initial_state, decouple, jerk_limit)
+from .decoupling import (SPLIT_ALLOCATIONS, DecouplingParams, JerkBound, VehicleLimits, alpha_z_floor,
+                         axis_bound_table, check_initial_state, decouple, jerk_limit, split_jerks)
 from .plan import Plan
 
 _RTOL = 1e-14
@@ -115,11 +115,12 @@ def _durations(a_max, g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, table,
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _lower_bound(a_max, g, zdd_min, rel, vel, acc, jerks):
-    """Largest per-axis duration with each axis given the whole thrust budget (x, y: alpha_z -> 0;
-    z: alpha_z -> 1), or -1 where that needs an initial ramp or violates condition (35): then it
-    is no valid bound and the point is not pruned."""
-    h = np.sqrt(a_max * a_max - g * g)
+def _lower_bound(a_max, g, zdd_min, rel, vel, acc, jerks, horizontal_cap):
+    """Largest per-axis duration with each axis given the whole thrust budget (x, y: alpha_z -> 0,
+    within the allocation's cap on the horizontal thrust; z: alpha_z -> 1), or -1 where that needs
+    an initial ramp or violates condition (35): then it is no valid bound and the point is not
+    pruned."""
+    h = min(np.sqrt(a_max * a_max - g * g), horizontal_cap)
     z_top = a_max - g
     if acc[2] < zdd_min or acc[2] > z_top or abs(acc[0]) > h or abs(acc[1]) > h:
         return -1.0
@@ -139,14 +140,44 @@ def _lower_bounds(a_max, g, grid, jerk_per_z, rel, vel, acc):
     out = np.empty(grid.size)
     for k in range(grid.size):
         jerks = np.full(3, jerk_per_z[k])
-        out[k] = _lower_bound(a_max, g, grid[k], rel, vel, acc, jerks)
+        out[k] = _lower_bound(a_max, g, grid[k], rel, vel, acc, jerks, np.inf)
     return out
 
 
+_SHARES = np.array([beta for beta, _ in SPLIT_ALLOCATIONS])
+_CAPS = np.array([cap for _, cap in SPLIT_ALLOCATIONS])
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
-def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best):
-    """Nested bisections of Sec. 6.1; ``best`` = [duration, alpha_x, alpha_z, horizontal] is
-    updated in place, horizontal being t_f,x + t_f,y of the best.
+def _split_candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps, rel, vel, acc,
+                      out_z, out_jerks, out_floor, out_bound):
+    """Every allocation of :func:`.decoupling.jerk_allocations` ("split") at every zdd_min of
+    ``grid`` whose cap the initial horizontal acceleration is within: zdd_min, jerks, alpha_z
+    floor and lower bound (:func:`_lower_bound`) into the ``out_`` arrays. Returns their number."""
+    horizontal0 = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1])
+    n = 0
+    for k in range(grid.size):
+        for m in range(shares.size + 1):
+            if m == 0:  # the equal bound
+                out_jerks[n, :] = jerk_per_z[k]
+                cap = np.inf
+            else:
+                cap = caps[m - 1]
+                if horizontal0 > cap:
+                    continue
+                horizontal, vertical = split_jerks(g, omega, thrust_rate_max, grid[k], shares[m - 1], cap)
+                out_jerks[n, 0], out_jerks[n, 1], out_jerks[n, 2] = horizontal, horizontal, vertical
+            out_z[n] = grid[k]
+            out_floor[n] = alpha_z_floor(a_max, g, cap)
+            out_bound[n] = _lower_bound(a_max, g, grid[k], rel, vel, acc, out_jerks[n], cap)
+            n += 1
+    return n
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best, alpha_z_lo):
+    """Nested bisections of Sec. 6.1, alpha_z's on [alpha_z_lo, 1); ``best`` = [duration,
+    alpha_x, alpha_z, horizontal] is updated in place, horizontal being t_f,x + t_f,y of the best.
 
     Among parameters of the same duration t_f, the one whose horizontal plans take longest wins:
     the closest to the synchronised maneuver of Sec. 6.1. When the vertical axis alone sets t_f
@@ -161,7 +192,7 @@ def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best):
     jrk = np.empty((3, 7))
     tf = np.empty(3)
     evals = 0
-    z_lo, z_hi = 0.0, 1.0
+    z_lo, z_hi = alpha_z_lo, 1.0
     while True:
         # Once alpha_z has converged, synchronise x and y fully there (no early abort).
         final = z_hi - z_lo <= eps
@@ -314,28 +345,32 @@ class Generator:
         rel, vel, acc = frame
         z0 = float(acc[2])
         grid = self._zdd_min_grid(z0) if s.optimize == "full" else np.array([best.params.zdd_min])
-        # (zdd_min, jerks, lower bound), the most promising first; a point whose bound could not
-        # be computed (-1) before all
-        if s.jerk_bound is JerkBound.SPLIT:  # every share at every zdd_min, each with its own bound
-            candidates = sorted(((float(z), jerks, _lower_bound(lim.a_max, lim.g, z, rel, vel, acc, jerks))
-                                 for z in grid.tolist() for jerks in jerk_allocations(lim, z, s.jerk_bound)),
-                                key=lambda c: -math.inf if c[2] < 0 else c[2])
+        # (zdd_min, jerks, alpha_z floor, lower bound), the most promising first; a point whose
+        # bound could not be computed (-1) before all
+        jerk_per_z = self._base_jerk(grid)  # linear in zdd_min: the whole grid at once
+        if s.jerk_bound is JerkBound.SPLIT:  # every allocation at every zdd_min, each with its own bound
+            size = grid.size * (_SHARES.size + 1)
+            zs, jerks, floors, bounds = np.empty(size), np.empty((size, 3)), np.empty(size), np.empty(size)
+            n = _split_candidates(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, jerk_per_z,
+                                  _SHARES, _CAPS, rel, vel, acc, zs, jerks, floors, bounds)
+            zs, jerks, floors, bounds = zs[:n], jerks[:n], floors[:n], bounds[:n]
         else:
-            jerk_per_z = self._base_jerk(grid)  # linear in zdd_min: the whole grid at once
+            zs, floors = grid, np.zeros(grid.size)
+            jerks = np.repeat(jerk_per_z[:, None], 3, axis=1)
             bounds = _lower_bounds(lim.a_max, lim.g, grid, jerk_per_z, rel, vel, acc)
-            order = np.argsort(np.where(bounds < 0, -np.inf, bounds), kind="stable")
-            candidates = ((float(grid[i]), np.full(3, jerk_per_z[i]), bounds[i]) for i in order.tolist())
+        order = np.argsort(np.where(bounds < 0, -np.inf, bounds), kind="stable")
+        candidates = ((float(zs[i]), jerks[i], float(floors[i]), bounds[i]) for i in order.tolist())
         evals = best.evaluations
-        for z, jerks, bound in candidates:
+        for z, axis_jerks, alpha_z_lo, bound in candidates:
             if budget.spent(evals):
                 break
             if 0 <= bound >= best.duration:
                 continue
             slot = np.array([math.inf, 0.5, 0.5, 0.0])
-            evals += _optimize_alpha(lim.a_max, lim.g, z, rel, vel, acc, jerks, s.eps, slot)
+            evals += _optimize_alpha(lim.a_max, lim.g, z, rel, vel, acc, axis_jerks, s.eps, slot, alpha_z_lo)
             if slot[0] < best.duration:
                 best = _Candidate(best.frame_yaw, DecouplingParams(float(slot[1]), float(slot[2]), z),
-                                  jerks, float(slot[0]), evals)
+                                  axis_jerks.copy(), float(slot[0]), evals)
         return replace(best, evaluations=evals)
 
     def _raise_jerk(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
@@ -358,7 +393,7 @@ class Generator:
                 evals += 1
             else:
                 evals += _optimize_alpha(lim.a_max, lim.g, best.params.zdd_min, rel, vel, acc,
-                                         jerks, s.eps, slot)
+                                         jerks, s.eps, slot, 0.0)
             cand = _Candidate(best.frame_yaw, DecouplingParams(float(slot[1]), float(slot[2]),
                                                                best.params.zdd_min),
                               jerks, float(slot[0]), evals)
@@ -405,7 +440,7 @@ def _batch(a_max, g, rel, vel, acc, alpha_x, alpha_z, zdd_min, jerk, optimize, e
         ax, az = alpha_x, alpha_z
         if optimize:
             slot = np.array([np.inf, alpha_x, alpha_z, 0.0])
-            _optimize_alpha(a_max, g, zdd_min, rel[i], vel[i], acc[i], jerks, eps, slot)
+            _optimize_alpha(a_max, g, zdd_min, rel[i], vel[i], acc[i], jerks, eps, slot, 0.0)
             ax, az = slot[1], slot[2]
         code = _durations(a_max, g, ax, az, zdd_min, rel[i], vel[i], acc[i], jerks, table, dur, jrk, tf)
         for k in range(3):

@@ -14,7 +14,8 @@ piece), its maximum at an end. The body-rate magnitude along the piece is exactl
     sqrt(wx^2 + wy^2) = ||f x f_dot|| / ||f||^2 = ||f0 x j|| / ||f(t)||^2
 
 (f x j = f0 x j is constant), whose maximum is ||f0 x j|| / min ||f||^2. This is exact, and no
-larger than the ||j|| / min ||f|| bound. The verdict uses only the plan's piecewise-constant jerk
+larger than the ||j|| / min ||f|| bound. The thrust rate d||f||/dt = f . j / ||f|| is the slope of
+a convex function of t, so it rises along the piece and its extremes are at the ends. The verdict uses only the plan's piecewise-constant jerk
 and its initial state, not how the plan was made.
 """
 
@@ -39,15 +40,18 @@ class Verdict:
     thrust_min: float
     thrust_max: float
     max_body_rate: float
+    max_thrust_rate: float  #: max |d thrust / dt| [m/s^3]
     end_position_error: float
     end_speed: float
     reasons: tuple[str, ...]
 
 
 def verify(plan: Plan, rtol: float = 1e-9, end_tol: float = 1e-6) -> Verdict:
-    """Check thrust in [a_min, a_max] and body rate <= omega_xy_max on every piece, and rest at the end."""
+    """Check thrust in [a_min, a_max], body rate <= omega_xy_max and thrust rate <= thrust_rate_max
+    on every piece, and rest at the end."""
     lim = plan.limits
-    thrust_min, thrust_max, rate_max, end_pos, end_speed, end_acc = _verify_pieces(*plan.pieces, lim.g)
+    (thrust_min, thrust_max, rate_max, thrust_rate, end_pos, end_speed,
+     end_acc) = _verify_pieces(*plan.pieces, lim.g)
     reasons = []
     if thrust_min < lim.a_min * (1 - rtol):
         reasons.append(f"thrust {thrust_min:.6g} below a_min={lim.a_min}")
@@ -55,10 +59,13 @@ def verify(plan: Plan, rtol: float = 1e-9, end_tol: float = 1e-6) -> Verdict:
         reasons.append(f"thrust {thrust_max:.6g} above a_max={lim.a_max}")
     if rate_max > lim.omega_xy_max * (1 + rtol):
         reasons.append(f"body rate {rate_max:.6g} above omega_xy_max={lim.omega_xy_max}")
+    if thrust_rate > lim.thrust_rate_max * (1 + rtol):
+        reasons.append(f"thrust rate {thrust_rate:.6g} above thrust_rate_max={lim.thrust_rate_max}")
     if end_pos > end_tol or end_speed > end_tol or end_acc > end_tol:
         reasons.append(f"does not end at rest on target (position error {end_pos:.3g} m, "
                        f"speed {end_speed:.3g} m/s)")
-    return Verdict(not reasons, thrust_min, thrust_max, rate_max, end_pos, end_speed, tuple(reasons))
+    return Verdict(not reasons, thrust_min, thrust_max, rate_max, thrust_rate, end_pos, end_speed,
+                   tuple(reasons))
 
 
 @njit(cache=True, nogil=True)
@@ -74,7 +81,7 @@ def _verify_pieces(initial, durations, jerks, g):
 
     The pieces are cut wherever any axis's jerk may change. All quantities are rotation-invariant
     about the vertical, so the planning frame serves. Returns (min thrust, max thrust, max body
-    rate, and the position error, speed and acceleration at the end).
+    rate, max |thrust rate|, and the position error, speed and acceleration at the end).
     """
     ends = np.cumsum(durations, axis=1)
     cuts = np.unique(np.concatenate((np.zeros(1), ends.ravel())))
@@ -86,7 +93,7 @@ def _verify_pieces(initial, durations, jerks, g):
     for i in range(3):
         at_start[:, :, i] = _sample(initial[i, 0], initial[i, 1], initial[i, 2], durations[i], jerks[i], starts)
         at_mid[:, :, i] = _sample(initial[i, 0], initial[i, 1], initial[i, 2], durations[i], jerks[i], mids)
-    f_lo, f_hi, rate_hi = np.inf, 0.0, 0.0
+    f_lo, f_hi, rate_hi, thrust_rate_hi = np.inf, 0.0, 0.0, 0.0
     for k in range(n):
         if lengths[k] <= 0.0:
             continue
@@ -100,6 +107,9 @@ def _verify_pieces(initial, durations, jerks, g):
         f_end = f0 + j * lengths[k]
         f_lo = min(f_lo, f_min)
         f_hi = max(f_hi, np.sqrt(_dot(f0, f0)), np.sqrt(_dot(f_end, f_end)))
+        for f in (f0, f_end):
+            norm = np.sqrt(_dot(f, f))
+            thrust_rate_hi = max(thrust_rate_hi, abs(_dot(f, j)) / norm if norm > 0 else np.sqrt(jj))
         cross = np.array([f0[1] * j[2] - f0[2] * j[1], f0[2] * j[0] - f0[0] * j[2],
                           f0[0] * j[1] - f0[1] * j[0]])
         rate_hi = max(rate_hi, np.sqrt(_dot(cross, cross)) / f_min ** 2 if f_min > 0 else np.inf)
@@ -108,7 +118,7 @@ def _verify_pieces(initial, durations, jerks, g):
         end[:, :, i] = _sample(initial[i, 0], initial[i, 1], initial[i, 2], durations[i], jerks[i],
                                cuts[-1:])
     p, v, a = end[0, 0], end[1, 0], end[2, 0]
-    return f_lo, f_hi, rate_hi, np.sqrt(_dot(p, p)), np.sqrt(_dot(v, v)), np.sqrt(_dot(a, a))
+    return f_lo, f_hi, rate_hi, thrust_rate_hi, np.sqrt(_dot(p, p)), np.sqrt(_dot(v, v)), np.sqrt(_dot(a, a))
 
 
 @dataclass(frozen=True)

@@ -212,18 +212,19 @@ def reachable_interval(p0: float, v0: float, a0: float, jerk: float, lower, uppe
 # -- three axes -------------------------------------------------------------------------------
 
 @njit(**_JIT)
-def _search(a_max, g, omega, jerk_divisor, zdd_grid, alpha_z_grid, alpha_x_grid, rel, vel, acc, t_hat,
-            q_hat, low, high, out_params, out_tf):
+def _search(a_max, g, omega, jerk_divisor, jerk_cap, zdd_grid, alpha_z_grid, alpha_x_grid, rel, vel, acc,
+            t_hat, q_hat, low, high, out_params, out_tf):
     """The grid search of the module docstring; fills the best (alpha_x, alpha_z, zdd_min) and its
     time to rest (inf when no grid point intercepts). ``rel``, ``q_hat``, ``low`` and ``high``
-    are in the planning frame, about a common origin."""
+    are in the planning frame, about a common origin; ``jerk_cap`` is the thrust rate's bound on
+    the per-axis jerk (:func:`.decoupling.jerk_limit`)."""
     table, jerks = np.empty((3, 6)), np.empty(3)
     dur, jrk = np.empty(7), np.empty(7)
     best = np.inf
     z_row = np.full(6, np.nan)  #: the vertical bounds of the last z solve: alpha_x rarely moves them
     z_tf = np.inf  #: its time to rest, inf when it does not intercept within the limits
     for zdd_min in zdd_grid:
-        J = (zdd_min + g) * omega / jerk_divisor
+        J = min((zdd_min + g) * omega / jerk_divisor, jerk_cap)
         jerks[:] = J
         z_row[:] = np.nan
         for alpha_z in alpha_z_grid:
@@ -452,8 +453,8 @@ def _grid_search(limits, settings, rel, v, a, t_hat, q, low, high, box, steps) -
     box = np.column_stack([np.maximum(box[:, 0], whole[:, 0]), np.minimum(box[:, 1], whole[:, 1])])
     params, best = np.empty(3), np.empty(1)
     grids = [_cell_centres(lo, hi, steps) for lo, hi in box]
-    _search(limits.a_max, limits.g, limits.omega_xy_max, divisor, grids[2], grids[1], grids[0], rel, v, a,
-            t_hat, q, low, high, params, best)
+    _search(limits.a_max, limits.g, limits.omega_xy_max, divisor, limits.thrust_rate_max / math.sqrt(3.0),
+            grids[2], grids[1], grids[0], rel, v, a, t_hat, q, low, high, params, best)
     return params, float(best[0])
 
 

@@ -1,12 +1,14 @@
 """The 3-D generator: Paper II Sec. 8.1 numbers, jerk-bound modes, frame yaw, anytime, properties."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from service.planning.decoupling import InitialStateError, VehicleLimits
+from service.planning.decoupling import (SPLIT_ALLOCATIONS, InitialStateError, VehicleLimits, alpha_z_floor,
+                                         split_jerks, steady_bounds)
 from service.planning.generator import Generator, InitialState, PlannerSettings, plan_batch
 from service.planning.inputs import verify
 
@@ -164,28 +166,73 @@ def test_batch_matches_single_plans():
     assert np.all(optimized.durations <= batch.durations * (1 + 1e-12))
 
 
-@settings(max_examples=300, deadline=None)
-@given(f_h=st.tuples(st.floats(-20, 20), st.floats(-20, 20)), f_z=st.floats(0.5, 20),
-       share=st.floats(0.0, 1.0), signs=st.tuples(*[st.floats(-1, 1)] * 3))
-def test_the_split_jerk_bound_keeps_the_body_rate_within_its_limit(f_h, f_z, share, signs):
-    """decoupling's proof: |j_x|, |j_y| <= J_h and |j_z| <= J_z with sqrt(2) J_h + J_z / 2 <=
-    f_z omega keep ||f x j|| / ||f||^2 <= omega, whatever the horizontal thrust."""
-    omega = 10.0
-    budget = f_z * omega
-    J_h, J_z = (1 - share) * budget / math.sqrt(2), 2 * share * budget
-    f = np.array([f_h[0], f_h[1], f_z])
+@settings(max_examples=500, deadline=None)
+@given(allocation=st.sampled_from(SPLIT_ALLOCATIONS), zdd_min=st.floats(-8.8, -0.01),
+       rate_max=st.sampled_from([math.inf, 300.0, 60.0]), heading=st.floats(0, 2 * math.pi),
+       reach=st.floats(0, 1), lift=st.floats(0, 10), signs=st.tuples(*[st.floats(-1, 1)] * 3))
+def test_the_split_jerk_bound_keeps_the_body_and_thrust_rates_within_their_limits(
+        allocation, zdd_min, rate_max, heading, reach, lift, signs):
+    """decoupling's proof: with ||f_h|| within the allocation's cap (or anything, uncapped) and
+    f_z >= zdd_min + g, |j_x|, |j_y| <= J_h and |j_z| <= J_z keep ||f x j|| / ||f||^2 <= omega
+    and ||j|| within the thrust rate."""
+    limits = VehicleLimits(thrust_rate_max=rate_max)
+    beta, cap = allocation
+    J_h, J_z = split_jerks(limits.g, limits.omega_xy_max, rate_max, zdd_min, beta, cap)
+    s = reach * (min(cap, 25.0))
+    f = np.array([s * math.cos(heading), s * math.sin(heading), zdd_min + limits.g + lift])
     j = np.array([signs[0] * J_h, signs[1] * J_h, signs[2] * J_z])
-    assert np.linalg.norm(np.cross(f, j)) / (f @ f) <= omega * (1 + 1e-12)
+    assert np.linalg.norm(np.cross(f, j)) / (f @ f) <= limits.omega_xy_max * (1 + 1e-12)
+    assert np.linalg.norm(j) <= rate_max * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("cap", [0.05, 0.3, 1.0, 5.0])
+def test_from_the_alpha_z_floor_up_the_horizontal_bounds_are_within_the_cap(cap):
+    limits = VehicleLimits()
+    floor = alpha_z_floor(limits.a_max, limits.g, cap)
+    for alpha_z in np.linspace(floor, 1.0, 7)[:-1]:
+        for alpha_x in (0.01, 0.5, 0.99):
+            x_max, y_max, _ = steady_bounds(limits.a_max, limits.g, alpha_x, alpha_z)
+            assert math.hypot(x_max, y_max) <= cap * (1 + 1e-9)
+
+
+def hover_states():
+    """Near-hover starts whose horizontal acceleration is within the capped allocations' caps."""
+    return st.builds(lambda pos, vel, acc: InitialState(np.array(pos), np.array(vel), np.array(acc)),
+                     st.tuples(*[st.floats(-10, 10)] * 3), st.tuples(*[st.floats(-1, 1)] * 3),
+                     st.tuples(st.floats(-0.04, 0.04), st.floats(-0.04, 0.04), st.floats(-1, 1)))
+
+
+@settings(max_examples=300, deadline=None)
+@given(state=hover_states(), rate_max=st.sampled_from([math.inf, 300.0, 60.0]))
+def test_split_plans_from_near_hover_are_feasible_with_their_thrust_rate(state, rate_max):
+    """Where every cap is open to the search (issue 11): the verifier passes each plan, the
+    thrust rate included."""
+    limits = VehicleLimits(thrust_rate_max=rate_max)
+    p = Generator(limits, PlannerSettings(jerk_bound="split")).plan(state, np.zeros(3))
+    verdict = verify(p)
+    assert verdict.feasible, verdict.reasons
+    assert verdict.max_thrust_rate <= rate_max * (1 + 1e-9)
+
+
+def test_the_verifier_refuses_a_plan_whose_thrust_changes_faster_than_the_motors():
+    fast = plan((0.0, 0.0, 2.0), jerk_bound="split")
+    assert verify(fast).max_thrust_rate > 200.0
+    slow_motors = VehicleLimits(thrust_rate_max=200.0)
+    verdict = verify(replace(fast, limits=slow_motors))
+    assert not verdict.feasible and any("thrust rate" in r for r in verdict.reasons)
+    within = Generator(slow_motors, PlannerSettings(jerk_bound="split")).plan(REST, np.array([0.0, 0.0, 2.0]))
+    assert verify(within).feasible and within.duration > fast.duration
 
 
 @pytest.mark.parametrize("target", [(0.0, 0.0, 2.0), (0.0, 0.0, -5.0), (5.0, 0.0, 5.0), (10.0, 0.0, 0.0)])
 def test_the_split_jerk_bound_is_never_slower_than_tight_and_still_feasible(target):
     """Issue 11: on vertical moves the split bound frees the thrust's magnitude (2 m up: 1.39 s
-    tight, 1.16 s split); the verifier, which knows nothing of how the plan was made, passes it."""
+    tight, 0.96 s split, against a minimum of 0.92 s); the verifier, which knows nothing of how the
+    plan was made, passes it."""
     tight = plan(target, jerk_bound="tight")
     split = plan(target, jerk_bound="split")
     verdict = verify(split)
     assert verdict.feasible, verdict.reasons
     assert split.duration <= tight.duration * (1 + 1e-9)
     if target[0] == 0.0:
-        assert split.duration < 0.9 * tight.duration
+        assert split.duration < 0.75 * tight.duration

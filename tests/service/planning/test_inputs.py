@@ -60,10 +60,11 @@ def test_heading_hold_rates_reproduce_the_held_attitude():
     assert np.allclose(y_b @ np.array([math.cos(0.7), math.sin(0.7), 0]), 0, atol=1e-12)
 
 
-@pytest.mark.parametrize("mode", ["paper", "tight", "verified"])
-def test_verifier_bounds_the_densely_sampled_rates(mode):
+@pytest.mark.parametrize("mode, target", [("paper", (8.0, 0.0, 8.0)), ("tight", (8.0, 0.0, 8.0)),
+                                          ("verified", (8.0, 0.0, 8.0)), ("split", (0.0, 0.0, 2.0))])
+def test_verifier_bounds_the_densely_sampled_rates(mode, target):
     p = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode)).plan(
-        InitialState(np.zeros(3)), np.array([8.0, 0.0, 8.0]))
+        InitialState(np.zeros(3)), np.array(target))
     verdict = verify(p)
     t = np.linspace(0, p.duration, 20001)
     inputs = plan_inputs(p, t)
@@ -72,6 +73,9 @@ def test_verifier_bounds_the_densely_sampled_rates(mode):
     assert sampled_rate >= verdict.max_body_rate * 0.99  # the bound is exact, not loose
     assert inputs.thrust.max() <= verdict.thrust_max + 1e-9
     assert inputs.thrust.min() >= verdict.thrust_min - 1e-9
+    sampled_thrust_rate = np.abs(np.diff(inputs.thrust) / np.diff(t)).max()
+    assert sampled_thrust_rate <= verdict.max_thrust_rate * (1 + 1e-6)
+    assert sampled_thrust_rate >= verdict.max_thrust_rate * 0.99
 
 
 def test_verifier_rejects_an_infeasible_plan():
