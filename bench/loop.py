@@ -58,7 +58,7 @@ def main() -> None:
     parser.add_argument("--load", type=int, default=0, help="busy processes beside the flight")
     parser.add_argument("--realtime", action="store_true")
     parser.add_argument("--runs", type=int, default=1)
-    parser.add_argument("--jerk-bound", default="tight", choices=("tight", "paper", "verified", "split"),
+    parser.add_argument("--jerk-bound", default="tight", choices=("tight", "paper", "verified", "split", "capped"),
                         help="the planner's jerk bound (issue 11's split, for its real-time cost)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()

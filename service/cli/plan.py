@@ -65,8 +65,8 @@ def add_parser(sub) -> None:
                    help="fixed alpha_z in (0, 1) for --optimize none")
     p.add_argument("--zdd-min", type=finite, default=None,
                    help="fixed zdd_min for --optimize none|alpha (default (a_min - g) / 2)")
-    p.add_argument("--jerk-bound", choices=("tight", "paper", "verified", "split"), default="tight",
-                   help="per-axis jerk bound: tight, Paper II's as printed, verified, or split (issue 11)")
+    p.add_argument("--jerk-bound", choices=("tight", "paper", "verified", "split", "capped"), default="tight",
+                   help="per-axis jerk bound: tight, Paper II's as printed, verified, split or capped (issue 11)")
     p.add_argument("--frame-yaw", type=frame_yaw, default="auto", help="decoupling frame yaw: auto or degrees")
     p.add_argument("--deadline-ms", type=positive("--deadline-ms"), default=None,
                    help="anytime budget: best feasible plan found within this time")

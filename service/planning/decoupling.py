@@ -40,9 +40,11 @@ root moves on a segment from ||(x0'', y0'')|| to the steady sqrt(x''max^2 + y''m
 sqrt(a_max^2 - (z''max + g)^2) (Eqs. (32)-(34) and the ramp below), so it is at most the larger
 end. The initial one must be <= H, and the steady one is <= H for alpha_z >= :func:`alpha_z_floor`,
 where the search starts alpha_z's bisection. The budget is shared as J_h = (1 - beta) F
-omega_xy_max / sqrt(2), J_z = beta omega_xy_max / c(H), over the shares and caps of
-:data:`SPLIT_ALLOCATIONS`; the generator keeps the fastest plan over them and the equal tight
-bounds (each allocation alone proves feasibility).
+omega_xy_max / sqrt(2), J_z = beta omega_xy_max / c(H), over the shares of
+:data:`SPLIT_ALLOCATIONS` ("split", uncapped) or :data:`CAPPED_ALLOCATIONS` ("capped", with caps
+too); the generator keeps the fastest plan over them and the equal tight bounds (each allocation
+alone proves feasibility). A capped plan is only as good as its cap in flight: a gust that pushes
+the horizontal acceleration past it leaves the next plan a far smaller vertical jerk.
 
 Thrust rate (every mode). Nothing above limits how fast ||f|| changes; in the thesis' model the
 thrust is an input. The motors follow it with a lag, so ``thrust_rate_max`` bounds |d||f||/dt| =
@@ -95,6 +97,7 @@ class JerkBound(str, Enum):
     TIGHT = "tight"  #: projection bound: (zdd_min + g) omega / sqrt(3)
     VERIFIED = "verified"  #: tight, then raised while the rigorous verifier proves the plan feasible
     SPLIT = "split"  #: tight, or a horizontal/vertical split of the rate budget (module docstring)
+    CAPPED = "capped"  #: split, and splits whose proof caps the horizontal thrust (module docstring)
 
 
 @dataclass(frozen=True)
@@ -141,11 +144,15 @@ def jerk_limit(limits: VehicleLimits, zdd_min, mode: JerkBound | str):
 
 
 #: (beta, H) of the split jerk bound: the vertical axis' share of the rate budget and the cap on
-#: ||f_h|| [m/s^2] its proof needs (inf: none). Uncapped shares for moves with a horizontal part;
-#: capped ones for climbs and descents, whose horizontal axes need little thrust (the caps are
-#: above the few 0.1 m/s^2 of horizontal acceleration a hovering vehicle starts a plan with).
-SPLIT_ALLOCATIONS = ((0.05, math.inf), (0.15, math.inf), (0.3, math.inf), (0.5, math.inf),
-                     (0.7, math.inf), (0.98, 0.05), (0.98, 0.3), (0.98, 1.0))
+#: ||f_h|| [m/s^2] its proof needs (inf: none)
+SPLIT_ALLOCATIONS = tuple((beta, math.inf) for beta in (0.05, 0.15, 0.3, 0.5, 0.7, 0.9))
+#: ``capped`` adds shares for climbs and descents, whose horizontal axes need little thrust
+CAPPED_ALLOCATIONS = SPLIT_ALLOCATIONS + ((0.98, 0.05), (0.98, 0.3), (0.98, 1.0))
+
+
+def split_allocations(mode: JerkBound | str) -> tuple[tuple[float, float], ...]:
+    """The (beta, H) pairs a jerk mode searches besides the equal bound (none but for split, capped)."""
+    return {JerkBound.SPLIT: SPLIT_ALLOCATIONS, JerkBound.CAPPED: CAPPED_ALLOCATIONS}.get(JerkBound(mode), ())
 
 
 @dataclass(frozen=True)
@@ -180,14 +187,12 @@ def alpha_z_floor(a_max, g, cap):
 
 def jerk_allocations(limits: VehicleLimits, zdd_min: float, mode: JerkBound | str) -> list[JerkAllocation]:
     """The allocations the search tries for ``zdd_min``: the equal bound of :func:`jerk_limit`,
-    and for ``split`` also each (share, cap) of :data:`SPLIT_ALLOCATIONS` (module docstring)."""
-    mode = JerkBound(mode)
+    and each (share, cap) of :func:`split_allocations` (module docstring)."""
     out = [JerkAllocation(np.full(3, jerk_limit(limits, zdd_min, mode)))]
-    if mode is JerkBound.SPLIT:
-        for beta, cap in SPLIT_ALLOCATIONS:
-            horizontal, vertical = split_jerks(limits.g, limits.omega_xy_max, limits.thrust_rate_max,
-                                               zdd_min, beta, cap)
-            out.append(JerkAllocation(np.array([horizontal, horizontal, vertical]), cap))
+    for beta, cap in split_allocations(mode):
+        horizontal, vertical = split_jerks(limits.g, limits.omega_xy_max, limits.thrust_rate_max,
+                                           zdd_min, beta, cap)
+        out.append(JerkAllocation(np.array([horizontal, horizontal, vertical]), cap))
     return out
 
 

@@ -32,8 +32,8 @@ import numpy as np
 from .jit import njit
 
 from .axis import _solve_one
-from .decoupling import (SPLIT_ALLOCATIONS, DecouplingParams, JerkBound, VehicleLimits, alpha_z_floor,
-                         axis_bound_table, check_initial_state, decouple, jerk_limit, split_jerks)
+from .decoupling import (DecouplingParams, JerkBound, VehicleLimits, alpha_z_floor, axis_bound_table,
+                         check_initial_state, decouple, jerk_limit, split_allocations, split_jerks)
 from .plan import Plan
 
 _RTOL = 1e-14
@@ -144,15 +144,11 @@ def _lower_bounds(a_max, g, grid, jerk_per_z, rel, vel, acc):
     return out
 
 
-_SHARES = np.array([beta for beta, _ in SPLIT_ALLOCATIONS])
-_CAPS = np.array([cap for _, cap in SPLIT_ALLOCATIONS])
-
-
 @njit(cache=True, nogil=True, error_model="numpy")
 def _split_candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps, rel, vel, acc,
                       out_z, out_jerks, out_floor, out_bound):
-    """Every allocation of :func:`.decoupling.jerk_allocations` ("split") at every zdd_min of
-    ``grid`` whose cap the initial horizontal acceleration is within: zdd_min, jerks, alpha_z
+    """Every allocation of :func:`.decoupling.jerk_allocations` (shares and caps) at every zdd_min
+    of ``grid`` whose cap the initial horizontal acceleration is within: zdd_min, jerks, alpha_z
     floor and lower bound (:func:`_lower_bound`) into the ``out_`` arrays. Returns their number."""
     horizontal0 = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1])
     n = 0
@@ -348,11 +344,13 @@ class Generator:
         # (zdd_min, jerks, alpha_z floor, lower bound), the most promising first; a point whose
         # bound could not be computed (-1) before all
         jerk_per_z = self._base_jerk(grid)  # linear in zdd_min: the whole grid at once
-        if s.jerk_bound is JerkBound.SPLIT:  # every allocation at every zdd_min, each with its own bound
-            size = grid.size * (_SHARES.size + 1)
+        shares_caps = split_allocations(s.jerk_bound)
+        if shares_caps:  # every allocation at every zdd_min, each with its own bound
+            shares, caps = np.array(shares_caps).T.copy()
+            size = grid.size * (shares.size + 1)
             zs, jerks, floors, bounds = np.empty(size), np.empty((size, 3)), np.empty(size), np.empty(size)
             n = _split_candidates(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, jerk_per_z,
-                                  _SHARES, _CAPS, rel, vel, acc, zs, jerks, floors, bounds)
+                                  shares, caps, rel, vel, acc, zs, jerks, floors, bounds)
             zs, jerks, floors, bounds = zs[:n], jerks[:n], floors[:n], bounds[:n]
         else:
             zs, floors = grid, np.zeros(grid.size)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from service.planning.decoupling import (SPLIT_ALLOCATIONS, InitialStateError, VehicleLimits, alpha_z_floor,
+from service.planning.decoupling import (CAPPED_ALLOCATIONS, InitialStateError, VehicleLimits, alpha_z_floor,
                                          split_jerks, steady_bounds)
 from service.planning.generator import Generator, InitialState, PlannerSettings, plan_batch
 from service.planning.inputs import verify
@@ -141,7 +141,7 @@ def has_vertical_margin(state, limits=VehicleLimits()):
 
 
 @settings(max_examples=400, deadline=None)
-@given(state=initial_states(), mode=st.sampled_from(["tight", "paper", "split"]),
+@given(state=initial_states(), mode=st.sampled_from(["tight", "paper", "split", "capped"]),
        optimize=st.sampled_from(["full", "alpha", "none"]))
 def test_every_plan_from_random_states_is_feasible_and_ends_at_rest(state, mode, optimize):
     assume(has_vertical_margin(state))
@@ -167,7 +167,7 @@ def test_batch_matches_single_plans():
 
 
 @settings(max_examples=500, deadline=None)
-@given(allocation=st.sampled_from(SPLIT_ALLOCATIONS), zdd_min=st.floats(-8.8, -0.01),
+@given(allocation=st.sampled_from(CAPPED_ALLOCATIONS), zdd_min=st.floats(-8.8, -0.01),
        rate_max=st.sampled_from([math.inf, 300.0, 60.0]), heading=st.floats(0, 2 * math.pi),
        reach=st.floats(0, 1), lift=st.floats(0, 10), signs=st.tuples(*[st.floats(-1, 1)] * 3))
 def test_the_split_jerk_bound_keeps_the_body_and_thrust_rates_within_their_limits(
@@ -208,31 +208,32 @@ def test_split_plans_from_near_hover_are_feasible_with_their_thrust_rate(state, 
     """Where every cap is open to the search (issue 11): the verifier passes each plan, the
     thrust rate included."""
     limits = VehicleLimits(thrust_rate_max=rate_max)
-    p = Generator(limits, PlannerSettings(jerk_bound="split")).plan(state, np.zeros(3))
+    p = Generator(limits, PlannerSettings(jerk_bound="capped")).plan(state, np.zeros(3))
     verdict = verify(p)
     assert verdict.feasible, verdict.reasons
     assert verdict.max_thrust_rate <= rate_max * (1 + 1e-9)
 
 
 def test_the_verifier_refuses_a_plan_whose_thrust_changes_faster_than_the_motors():
-    fast = plan((0.0, 0.0, 2.0), jerk_bound="split")
+    fast = plan((0.0, 0.0, 2.0), jerk_bound="capped")
     assert verify(fast).max_thrust_rate > 200.0
     slow_motors = VehicleLimits(thrust_rate_max=200.0)
     verdict = verify(replace(fast, limits=slow_motors))
     assert not verdict.feasible and any("thrust rate" in r for r in verdict.reasons)
-    within = Generator(slow_motors, PlannerSettings(jerk_bound="split")).plan(REST, np.array([0.0, 0.0, 2.0]))
+    within = Generator(slow_motors, PlannerSettings(jerk_bound="capped")).plan(REST, np.array([0.0, 0.0, 2.0]))
     assert verify(within).feasible and within.duration > fast.duration
 
 
+@pytest.mark.parametrize("mode, vertical_gain", [("split", 0.9), ("capped", 0.75)])
 @pytest.mark.parametrize("target", [(0.0, 0.0, 2.0), (0.0, 0.0, -5.0), (5.0, 0.0, 5.0), (10.0, 0.0, 0.0)])
-def test_the_split_jerk_bound_is_never_slower_than_tight_and_still_feasible(target):
-    """Issue 11: on vertical moves the split bound frees the thrust's magnitude (2 m up: 1.39 s
-    tight, 0.96 s split, against a minimum of 0.92 s); the verifier, which knows nothing of how the
-    plan was made, passes it."""
+def test_the_split_jerk_bounds_are_never_slower_than_tight_and_still_feasible(target, mode, vertical_gain):
+    """Issue 11: on vertical moves the split bounds free the thrust's magnitude (2 m up: 1.39 s
+    tight, 1.16 s split, 0.96 s capped, against a minimum of 0.92 s); the verifier, which knows
+    nothing of how the plan was made, passes them."""
     tight = plan(target, jerk_bound="tight")
-    split = plan(target, jerk_bound="split")
+    split = plan(target, jerk_bound=mode)
     verdict = verify(split)
     assert verdict.feasible, verdict.reasons
     assert split.duration <= tight.duration * (1 + 1e-9)
     if target[0] == 0.0:
-        assert split.duration < 0.75 * tight.duration
+        assert split.duration < vertical_gain * tight.duration

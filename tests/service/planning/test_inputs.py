@@ -61,7 +61,7 @@ def test_heading_hold_rates_reproduce_the_held_attitude():
 
 
 @pytest.mark.parametrize("mode, target", [("paper", (8.0, 0.0, 8.0)), ("tight", (8.0, 0.0, 8.0)),
-                                          ("verified", (8.0, 0.0, 8.0)), ("split", (0.0, 0.0, 2.0))])
+                                          ("verified", (8.0, 0.0, 8.0)), ("capped", (0.0, 0.0, 2.0))])
 def test_verifier_bounds_the_densely_sampled_rates(mode, target):
     p = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode)).plan(
         InitialState(np.zeros(3)), np.array(target))
