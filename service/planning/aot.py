@@ -76,7 +76,8 @@ def exercise() -> None:
     from .decoupling import VehicleLimits
     from .intercept import SpaceLimits, plan_interception
 
-    for settings in (PlannerSettings(), PlannerSettings(optimize="none"), PlannerSettings(optimize="alpha")):
+    for settings in (PlannerSettings(), PlannerSettings(optimize="none"), PlannerSettings(optimize="alpha"),
+                     PlannerSettings(jerk_bound="capped")):
         for start, target in (((0.0, 0.0, 0.0), (10.0, 0.0, 5.0)), ((1.0, -2.0, 3.0), (1.0, -2.0, 2.5))):
             plan = Generator(settings=settings).plan(InitialState(np.array(start), np.array([0.5, 0.0, 0.0])),
                                                      np.array(target))

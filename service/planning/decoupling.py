@@ -145,9 +145,9 @@ def jerk_limit(limits: VehicleLimits, zdd_min, mode: JerkBound | str):
 
 #: (beta, H) of the split jerk bound: the vertical axis' share of the rate budget and the cap on
 #: ||f_h|| [m/s^2] its proof needs (inf: none)
-SPLIT_ALLOCATIONS = tuple((beta, math.inf) for beta in (0.05, 0.15, 0.3, 0.5, 0.7, 0.9))
+SPLIT_ALLOCATIONS = tuple((beta, math.inf) for beta in (0.05, 0.15, 0.3, 0.5, 0.7, 0.85))
 #: ``capped`` adds shares for climbs and descents, whose horizontal axes need little thrust
-CAPPED_ALLOCATIONS = SPLIT_ALLOCATIONS + ((0.98, 0.05), (0.98, 0.3), (0.98, 1.0))
+CAPPED_ALLOCATIONS = SPLIT_ALLOCATIONS + tuple((0.85, cap) for cap in (0.05, 0.3, 1.0))
 
 
 def split_allocations(mode: JerkBound | str) -> tuple[tuple[float, float], ...]:

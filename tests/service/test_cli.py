@@ -32,6 +32,13 @@ def test_plan_json_contract():
     assert np.allclose(s["q_ned_frd"][0], [1, 0, 0, 0], atol=1e-12)
 
 
+def test_plan_capped_within_the_motors_thrust_rate():
+    r = run("plan", "--to", "0,0,-2", "--jerk-bound", "capped", "--thrust-rate-max", "150", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["feasible"] is True and 100 < out["max_thrust_rate"] <= 150 * (1 + 1e-9)
+
+
 def test_thesis_example_from_the_cli():
     r = run("plan", "--to", "8,0,-8", "--jerk-bound", "paper", "--frame-yaw", "0", "--json")
     out = json.loads(r.stdout.strip().splitlines()[-1])
@@ -42,6 +49,7 @@ def test_thesis_example_from_the_cli():
     (("--to", "1,2"), "--to"),
     (("--to", "1,0,0", "--a-min", "25"), "a_min"),
     (("--to", "1,0,0", "--omega-max", "-1"), "--omega-max"),
+    (("--to", "1,0,0", "--thrust-rate-max", "0"), "--thrust-rate-max"),
     (("--to", "inf,0,0"), "--to"),
     (("--to", "1,0,0", "--acc", "0,0,-30"), "thrust"),
 ])
@@ -70,6 +78,8 @@ def test_sitl_rejects_a_bad_config_file(tmp_path, toml, said):
     ("[service]\nconnect = \"tcp:1:2\"\n", "connection URL"),
     ("[core]\nlatency = -1\n", "latency"),
     ("[limits]\na_max = 0.5\n", "a_max"),
+    ("[limits]\nthrust_rate_max = -300\n", "thrust_rate_max must be > 0"),
+    ("[limits]\nthrust_rate_max = nan\n", "thrust_rate_max must be > 0"),
     ("[servce]\n", "unknown tables"),
     ("[service]\ngeofence_lower_ned = [0, 0, 0]\n", "or neither"),
     ("[service]\ngeofence_lower_ned = [0, 0, 0]\ngeofence_upper_ned = [10, 10, 0]\n", "lower < upper"),
