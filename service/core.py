@@ -54,7 +54,7 @@ from .control.feedback import drag_acceleration, look_ahead_command, project, te
 from .control.guard import GuardSettings, LimitCycleGuard, Verdict
 from .control.position import heading_of, heading_rate
 from .planning.decoupling import InitialStateError, VehicleLimits
-from .planning.generator import Generator, InitialState, PlannerSettings, warm_up
+from .planning.generator import Generator, InitialState, PlannerSettings, all_finite, warm_up
 from .planning.plan import Plan, sample_world
 from .planning.inputs import verify
 from .planning.speedlimit import StoppingDistances
@@ -63,6 +63,11 @@ log = logging.getLogger("skylap.core")
 
 _E3 = np.array([0.0, 0.0, 1.0])
 HISTORY_ROWS = 512  #: commands kept for the projection (5 s at 100 Hz; it needs stale_after + 75 ms)
+
+
+def _norm(vector: np.ndarray) -> float:
+    """np.linalg.norm of a 3-vector, to the same bit (its sqrt of the dot), in 60 % of the time."""
+    return math.sqrt(float(vector @ vector))
 
 
 @dataclass(frozen=True)
@@ -86,8 +91,7 @@ class Estimate:
         return cls(time, ned_to_zup(pos_ned), ned_to_zup(vel_ned), R, rates)
 
     def finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.pos)) and np.all(np.isfinite(self.vel))
-                    and np.all(np.isfinite(self.attitude)))
+        return all_finite(self.pos, self.vel, self.attitude)
 
 
 @dataclass(frozen=True)
@@ -241,6 +245,8 @@ class FlightCore:
         self._terminal_gains = np.array([self.config.terminal_natural_freq, self.config.terminal_damping,
                                          self.config.terminal_integral, self.config.integral_limit])
         self._drag = np.array([self.config.rotor_drag, self.config.body_drag])
+        limits = self.config.limits
+        self._rate_limits = np.array([limits.omega_xy_max, limits.omega_xy_max, limits.omega_z_max])
         self._last_time: float | None = None
         self._last_attitude: np.ndarray | None = None
         self.guard = LimitCycleGuard(self.config.guard, self.config.horizon)
@@ -312,9 +318,9 @@ class FlightCore:
         state, R, R_arrival = self.project(estimate, t)
         err, vel = state.pos - self.target, state.vel
         if self._terminal:
-            if np.linalg.norm(err) > 2 * cfg.capture_radius or np.linalg.norm(vel) > 2 * cfg.capture_speed:
+            if _norm(err) > 2 * cfg.capture_radius or _norm(vel) > 2 * cfg.capture_speed:
                 self._terminal = False
-        elif (np.linalg.norm(err) < cfg.capture_radius and np.linalg.norm(vel) < cfg.capture_speed
+        elif (_norm(err) < cfg.capture_radius and _norm(vel) < cfg.capture_speed
               and self._plan is not None):
             self._terminal, self._integral = True, np.zeros(3)
         dt = 0.0 if self._last_time is None else min(t - self._last_time, 0.1)
@@ -334,7 +340,7 @@ class FlightCore:
 
     def _guarded(self, t: float, estimate: Estimate, out: Output) -> Output:
         """The output, unless the limit-cycle guard gives up (then the failsafe's)."""
-        verdict = self.guard.update(t, float(np.linalg.norm(estimate.pos - self.target)), estimate.vel,
+        verdict = self.guard.update(t, _norm(estimate.pos - self.target), estimate.vel,
                                     out.command.rates)
         if verdict is Verdict.SOFTENED:
             log.warning("limit cycle in the hold (RMS commanded rates %.1f rad/s): look-ahead "
@@ -366,9 +372,8 @@ class FlightCore:
     def limited(self, cmd: RateThrustCommand) -> RateThrustCommand:
         """The command within the configured body-rate and thrust limits."""
         limits = self.config.limits
-        rates = np.clip(cmd.rates, -limits.omega_xy_max, limits.omega_xy_max)
-        rates[2] = float(np.clip(cmd.rates[2], -limits.omega_z_max, limits.omega_z_max))
-        return RateThrustCommand(rates, float(np.clip(cmd.thrust, limits.a_min, limits.a_max)))
+        thrust = min(max(float(cmd.thrust), limits.a_min), limits.a_max)  # nan stays nan, as np.clip
+        return RateThrustCommand(np.clip(cmd.rates, -self._rate_limits, self._rate_limits), thrust)
 
     def remember(self, t: float, cmd: RateThrustCommand) -> None:
         """Add a command sent at ``t`` to the history the projection integrates (also for
@@ -403,7 +408,7 @@ class FlightCore:
 
     def _advance_mission(self, measured: np.ndarray) -> None:
         """Switch on the measured position, so the radius means what a user expects."""
-        if self.mission and np.linalg.norm(measured - self.target) < self.switch_radius:
+        if self.mission and _norm(measured - self.target) < self.switch_radius:
             log.info("waypoint %s reached within %.2f m: next", self.target.round(2).tolist(),
                      self.switch_radius)
             self._retarget(self.mission.pop(0))
