@@ -8,6 +8,7 @@ import json
 import sys
 import time
 
+from ..files import write_atomically
 from .common import (CliError, add_service_arguments, output_file, parse_vector, positive, positive_int, run_service,
                      service_config, setup_logging)
 
@@ -69,8 +70,7 @@ def run(args) -> int:
         say(line)
     say(f"  (fitted in {time.monotonic() - started:.1f} s)")
     base = load_toml(args.config, ("service", "core", "limits"))
-    with open(args.out, "w") as fh:
-        fh.write(config_text(derived.tables(), ident, base))
+    write_atomically(args.out, config_text(derived.tables(), ident, base))
     say(f"wrote {args.out}: fly with --config {args.out}")
     if args.plot is not None:
         plot(excitation.recording, ident, args.plot)

@@ -19,7 +19,8 @@ import json
 import logging
 import os
 import stat
-import tempfile
+
+from ..files import write_atomically
 
 FORMAT, VERSION = "skylap-learning", 2  #: version 1 had a plain SHA-256, which authenticates nothing
 TEMP_PREFIX = ".learning-"
@@ -98,16 +99,5 @@ class LearningStore:
         entries[key] = value
         payload = {"format": FORMAT, "version": VERSION, "hmac": _digest(self._key(create=True), entries),
                    "entries": entries}
-        folder = os.path.dirname(os.path.abspath(self.path))
-        os.makedirs(folder, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=TEMP_PREFIX, suffix=".tmp", dir=folder)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                json.dump(payload, fh)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, self.path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
+        write_atomically(self.path, json.dumps(payload), TEMP_PREFIX)
