@@ -95,7 +95,7 @@ class JerkBound(str, Enum):
 
     PAPER = "paper"  #: Paper II, Eq. (30): (zdd_min + g) omega / sqrt(12)
     TIGHT = "tight"  #: projection bound: (zdd_min + g) omega / sqrt(3)
-    VERIFIED = "verified"  #: tight, then raised while the rigorous verifier proves the plan feasible
+    VERIFIED = "verified"  #: capped, then raised while the rigorous verifier proves the plan feasible
     SPLIT = "split"  #: tight, or a horizontal/vertical split of the rate budget (module docstring)
     CAPPED = "capped"  #: split, and splits whose proof caps the horizontal thrust (module docstring)
 
@@ -151,8 +151,10 @@ CAPPED_ALLOCATIONS = SPLIT_ALLOCATIONS + tuple((0.85, cap) for cap in (0.05, 0.3
 
 
 def split_allocations(mode: JerkBound | str) -> tuple[tuple[float, float], ...]:
-    """The (beta, H) pairs a jerk mode searches besides the equal bound (none but for split, capped)."""
-    return {JerkBound.SPLIT: SPLIT_ALLOCATIONS, JerkBound.CAPPED: CAPPED_ALLOCATIONS}.get(JerkBound(mode), ())
+    """The (beta, H) pairs a jerk mode's proven search tries besides the equal bound (``verified``
+    starts from ``capped``'s best plan)."""
+    return {JerkBound.SPLIT: SPLIT_ALLOCATIONS, JerkBound.CAPPED: CAPPED_ALLOCATIONS,
+            JerkBound.VERIFIED: CAPPED_ALLOCATIONS}.get(JerkBound(mode), ())
 
 
 @dataclass(frozen=True)

@@ -17,9 +17,12 @@ Beyond the thesis:
   and because the per-axis jerk bounds form a box, a move along a frame diagonal is faster than
   along an axis. ``frame_yaw=None`` ("auto") tries frames whose diagonal lies along the horizontal
   displacement and along the velocity, and the unrotated frame, and keeps the fastest;
-* ``JerkBound.VERIFIED`` raises the jerk bound above the tight one by bisection on a scale factor,
-  re-optimising alpha at each step, for as long as the rigorous verifier of :mod:`.inputs` proves
-  the plan feasible.
+* ``JerkBound.SPLIT`` and ``CAPPED`` search several proven allocations of the rate budget between
+  the axes (:mod:`.decoupling`) at every zdd_min;
+* ``JerkBound.VERIFIED`` starts from ``capped``'s plan and raises each allocation at every
+  zdd_min by bisection on a scale factor, re-optimising alpha at each step, for as long as the
+  rigorous verifier of :mod:`.inputs` proves the plan feasible (issue 11: "verified searching
+  zdd_min and J together").
 """
 
 from __future__ import annotations
@@ -33,10 +36,13 @@ from .jit import njit
 
 from .axis import _solve_one
 from .decoupling import (DecouplingParams, JerkBound, VehicleLimits, alpha_z_floor, axis_bound_table,
-                         check_initial_state, decouple, jerk_limit, split_allocations, split_jerks)
+                         check_initial_state, decouple, jerk_allocations, jerk_limit, split_allocations,
+                         split_jerks)
 from .plan import Plan
 
 _RTOL = 1e-14
+RAISE_MAX = 4.0  #: ``verified``: the largest jerk scale tried over a proven allocation
+RAISE_STEPS = 10  #: ``verified``: bisection steps on the scale (to 0.3 % of it)
 
 
 def all_finite(*arrays: np.ndarray) -> bool:
@@ -382,35 +388,49 @@ class Generator:
         return replace(best, evaluations=evals)
 
     def _raise_jerk(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
-        """Bisection on a common jerk scale factor k >= 1, kept while the verifier passes."""
+        """``verified``'s refinement: at every zdd_min of the grid, the equal bound and each share
+        of ``split``, scaled by k in [1, RAISE_MAX] by bisection while the verifier proves the plan
+        feasible (alpha re-optimised at each k). A candidate is tried in the order of its lower
+        bound at the largest k, and skipped when that bound cannot beat the best so far."""
         from .inputs import verify
 
         lim, s = self.limits, self.settings
-        frame = self._frame_problem(initial, target, best.frame_yaw)
-        rel, vel, acc = frame
-        k_ok, k_bad = 1.0, 4.0
+        rel, vel, acc = self._frame_problem(initial, target, best.frame_yaw)
+        grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
+        bases = [(float(z), a.jerks) for z in grid.tolist()
+                 for a in jerk_allocations(lim, float(z), JerkBound.SPLIT)]
+        bounds = [_lower_bound(lim.a_max, lim.g, z, rel, vel, acc, jerks * RAISE_MAX, np.inf) for z, jerks in bases]
         evals = best.evaluations
-        for _ in range(12):
+        for k_index in np.argsort(np.where(np.array(bounds) < 0, -np.inf, bounds), kind="stable").tolist():
+            z, base = bases[k_index]
             if budget.spent(evals):
                 break
-            k = 0.5 * (k_ok + k_bad)
-            jerks = np.full(3, self._base_jerk(best.params.zdd_min) * k)
-            slot = np.array([math.inf, best.params.alpha_x, best.params.alpha_z, 0.0])
-            if s.optimize == "none":
-                slot[0] = self._evaluate(frame, best.params, jerks)
-                evals += 1
-            else:
-                evals += _optimize_alpha(lim.a_max, lim.g, best.params.zdd_min, rel, vel, acc,
-                                         jerks, s.eps, slot, 0.0)
-            cand = _Candidate(best.frame_yaw, DecouplingParams(float(slot[1]), float(slot[2]),
-                                                               best.params.zdd_min),
-                              jerks, float(slot[0]), evals)
-            if verify(self._build(initial, target, cand)).feasible:
-                k_ok = k
-                if cand.duration <= best.duration:
-                    best = cand
-            else:
-                k_bad = k
+            if 0 <= bounds[k_index] >= best.duration:
+                continue
+            k_ok, k_bad = 1.0, RAISE_MAX
+            for _ in range(RAISE_STEPS):
+                if budget.spent(evals):
+                    break
+                k = 0.5 * (k_ok + k_bad)
+                jerks = base * k
+                slot = np.array([math.inf, best.params.alpha_x, best.params.alpha_z, 0.0])
+                if s.optimize == "none":
+                    slot[0] = self._evaluate((rel, vel, acc), DecouplingParams(best.params.alpha_x,
+                                                                               best.params.alpha_z, z), jerks)
+                    evals += 1
+                else:
+                    evals += _optimize_alpha(lim.a_max, lim.g, z, rel, vel, acc, jerks, s.eps, slot, 0.0)
+                if not math.isfinite(slot[0]):
+                    k_bad = k
+                    continue
+                cand = _Candidate(best.frame_yaw, DecouplingParams(float(slot[1]), float(slot[2]), z),
+                                  jerks, float(slot[0]), evals)
+                if verify(self._build(initial, target, cand)).feasible:
+                    k_ok = k
+                    if cand.duration < best.duration:
+                        best = cand
+                else:
+                    k_bad = k
         return replace(best, evaluations=evals)
 
     def _build(self, initial: InitialState, target: np.ndarray, cand: "_Candidate") -> Plan:

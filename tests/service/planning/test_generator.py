@@ -237,3 +237,26 @@ def test_the_split_jerk_bounds_are_never_slower_than_tight_and_still_feasible(ta
     assert split.duration <= tight.duration * (1 + 1e-9)
     if target[0] == 0.0:
         assert split.duration < vertical_gain * tight.duration
+
+
+@pytest.mark.parametrize("target", [(3.0, 0.0, 5.0), (5.0, 0.0, -2.0), (0.0, 0.0, 2.0), (2.0, 0.0, 0.0)])
+def test_verified_is_never_slower_than_capped_and_passes_the_verifier(target):
+    """Issue 11: ``verified`` raises the proven allocations at every zdd_min while the verifier
+    passes (3 m across 5 m up: 2.019 s tight, 1.878 capped, 1.744 verified)."""
+    capped = plan(target, jerk_bound="capped")
+    verified = plan(target, jerk_bound="verified")
+    assert verify(verified).feasible
+    assert verified.duration <= capped.duration * (1 + 1e-12)
+    if target[0] and target[2]:  # a diagonal: where the proofs leave the most to the verifier
+        assert verified.duration < 0.95 * capped.duration
+
+
+@settings(max_examples=40, deadline=None)
+@given(state=initial_states(), optimize=st.sampled_from(["full", "alpha", "none"]))
+def test_verified_plans_from_random_states_pass_the_verifier(state, optimize):
+    assume(has_vertical_margin(state))
+    p = Generator(VehicleLimits(), PlannerSettings(jerk_bound="verified", optimize=optimize)).plan(
+        state, np.zeros(3), max_evaluations=3000)
+    verdict = verify(p)
+    assert verdict.feasible, verdict.reasons
+    assert verdict.end_position_error < 1e-6
