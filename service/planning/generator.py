@@ -401,11 +401,11 @@ class Generator:
                  for a in jerk_allocations(lim, float(z), JerkBound.SPLIT)]
         bounds = [_lower_bound(lim.a_max, lim.g, z, rel, vel, acc, jerks * RAISE_MAX, np.inf) for z, jerks in bases]
         evals = best.evaluations
-        for k_index in np.argsort(np.where(np.array(bounds) < 0, -np.inf, bounds), kind="stable").tolist():
-            z, base = bases[k_index]
+        for index in np.argsort(np.where(np.array(bounds) < 0, -np.inf, bounds), kind="stable").tolist():
+            z, base = bases[index]
             if budget.spent(evals):
                 break
-            if 0 <= bounds[k_index] >= best.duration:
+            if 0 <= bounds[index] >= best.duration:
                 continue
             k_ok, k_bad = 1.0, RAISE_MAX
             for _ in range(RAISE_STEPS):
