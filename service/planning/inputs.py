@@ -15,8 +15,8 @@ piece), its maximum at an end. The body-rate magnitude along the piece is exactl
 
 (f x j = f0 x j is constant), whose maximum is ||f0 x j|| / min ||f||^2. This is exact, and no
 larger than the ||j|| / min ||f|| bound. The thrust rate d||f||/dt = f . j / ||f|| is the slope of
-a convex function of t, so it rises along the piece and its extremes are at the ends. The verdict uses only the plan's piecewise-constant jerk
-and its initial state, not how the plan was made.
+a convex function of t, so it rises along the piece and its extremes are at the ends. The verdict
+uses only the plan's piecewise-constant jerk and its initial state, not how the plan was made.
 """
 
 from __future__ import annotations
