@@ -139,8 +139,8 @@ def jerk_limit(limits: VehicleLimits, zdd_min, mode: JerkBound | str):
     """Per-axis jerk bound for ``zdd_min`` (a float or an array; see the module docstring for the
     proof), within the thrust rate: sqrt(3) J <= thrust_rate_max."""
     divisor = math.sqrt(12.0) if JerkBound(mode) is JerkBound.PAPER else math.sqrt(3.0)
-    return np.minimum((zdd_min + limits.g) * limits.omega_xy_max / divisor,
-                      limits.thrust_rate_max / math.sqrt(3.0))
+    bound, cap = (zdd_min + limits.g) * limits.omega_xy_max / divisor, limits.thrust_rate_max / math.sqrt(3.0)
+    return np.minimum(bound, cap) if isinstance(bound, np.ndarray) else min(bound, cap)
 
 
 #: (beta, H) of the split jerk bound: the vertical axis' share of the rate budget and the cap on
