@@ -72,7 +72,7 @@ def test_retiming_slows_only_where_the_command_is_beyond_the_limit():
     acceleration[over, 0] = 17.0  # |a + g| = 19.6 there
     settings = Retiming(step=0.05, spread=0.05)
     warp = Warp(period).retimed(acceleration, cap, settings)
-    s = (warp.w / 1.0) ** 2  # the acceleration scales as w^2
+    s = warp.w**2  # the acceleration scales as w^2
     thrust = np.linalg.norm(s[:, None] * acceleration + [0.0, 0.0, GRAVITY], axis=1)
     assert thrust[over].max() <= cap + 1e-9  # the points beyond the limit are brought to it
     assert warp.w.min() >= 1.0 - settings.step - 1e-12  # by at most one step per update
