@@ -414,18 +414,14 @@ class FlightCore:
             self._retarget(self.mission.pop(0))
 
     def _replan(self, state: InitialState, t: float) -> Plan | None:
-        goal = self.target
-        if self.speed_limit is not None:
+        """The plan to the target; to the speed limit's look-ahead point instead when that plan
+        could be faster than the limit (its :attr:`Plan.speed_bound`). A move the limit does not
+        bind is flown, and measured, as the generator plans it."""
+        plan = self._plan_to(state, self.target)
+        if self.speed_limit is not None and plan.speed_bound > self.config.max_speed:
             goal = self.speed_limit.look_ahead_point(state.pos, self.target)
-        try:
-            plan = self.generator.plan(state, goal, deadline_s=self.config.plan_deadline,
-                                       warm_start=self._plan, max_evaluations=self.config.plan_evaluations)
-        except InitialStateError:
-            # The projected thrust is outside what a plan may start from (e.g. tilted beyond the
-            # zdd_min range): start from the closest admissible acceleration, rest.
-            state = InitialState(state.pos, state.vel, np.zeros(3))
-            plan = self.generator.plan(state, goal, deadline_s=self.config.plan_deadline,
-                                       max_evaluations=self.config.plan_evaluations)
+            if not np.array_equal(goal, self.target):
+                plan = self._plan_to(state, goal)
         if self.config.verify_plans:
             verdict = verify(replace(plan, limits=self.config.limits))  # against *our* limits
             if not verdict.feasible:
@@ -433,6 +429,17 @@ class FlightCore:
                 return None
         self._plan, self._plan_start = plan, t + self.config.rate_lag
         return plan
+
+    def _plan_to(self, state: InitialState, goal: np.ndarray) -> Plan:
+        try:
+            return self.generator.plan(state, goal, deadline_s=self.config.plan_deadline,
+                                       warm_start=self._plan, max_evaluations=self.config.plan_evaluations)
+        except InitialStateError:
+            # The projected thrust is outside what a plan may start from (e.g. tilted beyond the
+            # zdd_min range): start from the closest admissible acceleration, rest.
+            state = InitialState(state.pos, state.vel, np.zeros(3))
+            return self.generator.plan(state, goal, deadline_s=self.config.plan_deadline,
+                                       max_evaluations=self.config.plan_evaluations)
 
     def _align(self, R: np.ndarray, direction: np.ndarray) -> np.ndarray:
         """Body rates turning the thrust axis onto ``direction`` at ``attitude_gain``."""

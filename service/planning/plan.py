@@ -65,6 +65,12 @@ class Plan:
         return tuple(AxisLimits(jerks[i], AccelBound(*bounds[i][0:3]), AccelBound(*bounds[i][3:6]))
                      for i in range(3))
 
+    @cached_property
+    def speed_bound(self) -> float:
+        """An upper bound on the speed ||v(t)|| over the plan [m/s]: the norm of the per-axis
+        peaks (a rotation about the vertical keeps the norm, so the planning frame's axes serve)."""
+        return float(np.sqrt(np.sum(peak_speeds(*self.pieces) ** 2)))
+
     def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Exact (pos, vel, acc, jerk), each (n, 3), in the z-up world frame."""
         out = sample_world(*self.pieces, self.frame_yaw, self.target,
@@ -94,3 +100,22 @@ def sample_world(initial, durations, jerks, frame_yaw, target, t):
         world[k, :, 2] = out[k, :, 2]
     world[0] += target
     return world
+
+
+@njit(cache=True, nogil=True)
+def peak_speeds(initial, durations, jerks):
+    """max_t |v_i(t)| of each axis: on a constant-jerk piece the velocity is quadratic, so its
+    extremes are at the piece's ends or where the acceleration crosses zero. (3,)"""
+    peaks = np.zeros(3)
+    for i in range(3):
+        v, a = initial[i, 1], initial[i, 2]
+        peak = abs(v)
+        for k in range(durations.shape[1]):
+            d, j = durations[i, k], jerks[i, k]
+            if j != 0.0 and 0.0 < -a / j < d:
+                tau = -a / j
+                peak = max(peak, abs(v + a * tau + 0.5 * j * tau * tau))
+            v, a = v + a * d + 0.5 * j * d * d, a + j * d
+            peak = max(peak, abs(v))
+        peaks[i] = peak
+    return peaks

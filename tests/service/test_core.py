@@ -156,6 +156,20 @@ def test_the_speed_limit_bounds_long_moves_which_still_arrive(target_ned):
     assert peak <= 8.0 and arrived, (peak, arrived)
 
 
+def test_a_move_the_speed_limit_does_not_bind_is_planned_to_the_target_itself():
+    """10 m north and 3 m up peaks at 9 m/s. The look-ahead point, shared by direction, would
+    have cut the vertical part at 2.3 m, and the first plan would not have been the move's."""
+    firsts = {}
+    for max_speed in (15.0, 5.0):
+        core = FlightCore(CoreConfig(max_speed=max_speed))
+        core.set_target(np.array([10.0, 0.0, 8.0]))
+        out = core.step(Estimate(0.0, np.array([0.0, 0.0, 5.0]), np.zeros(3), np.eye(3)), 0.0)
+        firsts[max_speed] = out.plan
+    np.testing.assert_array_equal(firsts[15.0].target, [10.0, 0.0, 8.0])
+    assert firsts[15.0].speed_bound <= 15.0
+    assert np.linalg.norm(firsts[5.0].target - [0.0, 0.0, 5.0]) < 8.0  # the look-ahead point
+
+
 def test_without_the_speed_limit_a_far_target_is_flown_fast():
     peak, _ = _peak_speed_and_arrival((90.0, 0.0, -5.0), None, duration=8.0)
     assert peak > 20.0

@@ -152,6 +152,21 @@ def test_every_plan_from_random_states_is_feasible_and_ends_at_rest(state, mode,
     assert verdict.end_position_error < 1e-6
 
 
+@settings(max_examples=100, deadline=None)
+@given(state=initial_states())
+def test_the_speed_bound_is_the_norm_of_the_per_axis_peaks_of_a_dense_sampling(state):
+    assume(has_vertical_margin(state))
+    p = Generator(VehicleLimits(), PlannerSettings()).plan(state, np.zeros(3))
+    t = np.linspace(0.0, p.duration, 20001)
+    _, vel, _, _ = p.sample(t)
+    assert np.linalg.norm(vel, axis=1).max() <= p.speed_bound + 1e-9
+    # the planning frame's axes: rotate the world velocity back by the frame yaw
+    c, s = math.cos(p.frame_yaw), math.sin(p.frame_yaw)
+    axes = np.column_stack([c * vel[:, 0] + s * vel[:, 1], -s * vel[:, 0] + c * vel[:, 1], vel[:, 2]])
+    sampled = np.sqrt(np.sum(np.abs(axes).max(axis=0) ** 2))
+    assert p.speed_bound == pytest.approx(sampled, rel=1e-4, abs=1e-6)
+
+
 def test_batch_matches_single_plans():
     rng = np.random.default_rng(5)
     gen = Generator(VehicleLimits(), PlannerSettings(optimize="none", frame_yaw=0.0))
