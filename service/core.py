@@ -127,7 +127,7 @@ class CoreConfig:
     #: anytime optimisation budget per tick: wall-clock seconds and/or plan evaluations (None: no
     #: limit of that kind). A budget in evaluations alone makes fast-time flights reproducible.
     plan_deadline: float | None = 0.001
-    plan_evaluations: int | None = 300
+    plan_evaluations: int | None = 60
     latency: float = 0.03  #: estimate age + command delay [s]
     rate_lag: float = 0.045  #: the attitude path's lag, modelled as a delay [s] (the rate loop's)
     thrust_lag: float = 0.045  #: the thrust path's lag, modelled as a delay [s] (the motors')
