@@ -8,7 +8,10 @@ and rotate body vectors into the world frame.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 GRAVITY = 9.81  #: [m/s^2], the one value every part of skylap uses
 FLIP = np.diag([1.0, -1.0, -1.0])
@@ -44,21 +47,27 @@ def quat_to_rot(q) -> np.ndarray:
 
 def rot_to_quat(R) -> np.ndarray:
     """Rotation matrix -> unit quaternion (w, x, y, z) with w >= 0 (Shepperd's method)."""
-    R = np.asarray(R, dtype=float)
-    tr = np.trace(R)
+    return shepperd(np.ascontiguousarray(R, dtype=float))
+
+
+@njit(cache=True, nogil=True)
+def shepperd(R: np.ndarray) -> np.ndarray:
+    """:func:`rot_to_quat`'s compiled kernel, for callers that are compiled themselves."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    q = np.empty(4)
     if tr > max(R[0, 0], R[1, 1], R[2, 2]):
         s = 2.0 * np.sqrt(1.0 + tr)
-        q = np.array([s / 4, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s])
+        q[0], q[1], q[2], q[3] = s / 4, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
     elif R[0, 0] >= R[1, 1] and R[0, 0] >= R[2, 2]:
         s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = np.array([(R[2, 1] - R[1, 2]) / s, s / 4, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s])
+        q[0], q[1], q[2], q[3] = (R[2, 1] - R[1, 2]) / s, s / 4, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
     elif R[1, 1] >= R[2, 2]:
         s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = np.array([(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, s / 4, (R[1, 2] + R[2, 1]) / s])
+        q[0], q[1], q[2], q[3] = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, s / 4, (R[1, 2] + R[2, 1]) / s
     else:
         s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = np.array([(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, s / 4])
-    q /= np.linalg.norm(q)
+        q[0], q[1], q[2], q[3] = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, s / 4
+    q /= math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])  # as np.linalg.norm sums
     return q if q[0] >= 0 else -q
 
 

@@ -53,6 +53,7 @@ from protocol.frames import frd_to_flu, ned_to_zup, quat_to_rot, rot_ned_to_zup
 from .control.feedback import drag_acceleration, look_ahead_command, project, terminal_command, turn
 from .control.guard import GuardSettings, LimitCycleGuard, Verdict
 from .control.position import heading_of, heading_rate
+from .control.setpoint import SetpointSettings
 from .planning.decoupling import InitialStateError, VehicleLimits
 from .planning.generator import Generator, InitialState, PlannerSettings, all_finite, warm_up
 from .planning.plan import Plan, sample_world
@@ -501,4 +502,5 @@ def _warm_up() -> None:
         core.step(replace(at_rest, time=0.01 * k), 0.01 * k)  # plan mode
     core.step(Estimate(0.03, np.array([1.0, 0.0, 5.0]), np.zeros(3), np.eye(3)), 0.03)  # terminal
     heading_rate(1.0, 0.0, np.eye(3))  # called from Python by the tracking controller
+    SetpointSettings().attitude(np.eye(3), np.zeros(3))  # what the shells send each command as
 

@@ -11,24 +11,37 @@ holds that attitude, with bounded tilt, once it goes stale.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
+from numba import njit
 
-from protocol.frames import flu_to_frd, quat_multiply, rot_to_quat, rot_zup_to_ned
+from protocol.frames import shepperd
 
 
+@njit(cache=True, nogil=True)
 def attitude_setpoint(R_zup_flu: np.ndarray, rates_flu: np.ndarray, gains: np.ndarray) -> np.ndarray:
     """The attitude (quaternion w, x, y, z, NED -> FRD) that the autopilot's P attitude loop with
-    ``gains`` (roll, pitch, yaw [1/s]) turns into ``rates_flu`` from attitude ``R_zup_flu``."""
-    phi = flu_to_frd(rates_flu) / np.asarray(gains, dtype=float)  # rotation vector, body FRD
-    angle = float(np.linalg.norm(phi))
-    turn = np.array([1.0, 0.0, 0.0, 0.0])
+    ``gains`` (roll, pitch, yaw [1/s]) turns into ``rates_flu`` from attitude ``R_zup_flu``:
+    ``R_zup_flu`` in NED/FRD (:func:`protocol.frames.rot_zup_to_ned`) turned by the rotation
+    vector rates / gains (FRD). Compiled: in numpy this was 30 us of every tick, 120 us in the
+    daemon's cache-cold ticks."""
+    phi = np.array([rates_flu[0], -rates_flu[1], -rates_flu[2]]) / gains  # rotation vector, body FRD
+    angle = math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
+    w2, x2, y2, z2 = 1.0, 0.0, 0.0, 0.0
     if angle > 1e-12:
-        turn = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * phi / angle])
-    q = quat_multiply(rot_to_quat(rot_zup_to_ned(R_zup_flu)), turn)
-    return q / np.linalg.norm(q)
+        half = np.sin(angle / 2) * phi / angle
+        w2, x2, y2, z2 = np.cos(angle / 2), half[0], half[1], half[2]
+    ned = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            ned[i, j] = R_zup_flu[i, j] if (i == 0) == (j == 0) else -R_zup_flu[i, j]
+    w1, x1, y1, z1 = shepperd(ned)
+    q = np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                  w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    return q / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
 
 
 class SetpointKind(StrEnum):
@@ -54,4 +67,5 @@ class SetpointSettings:
         attitude known yet)."""
         if self.kind is SetpointKind.RATES or R_zup_flu is None:
             return None
-        return attitude_setpoint(R_zup_flu, rates_flu, self.gains)
+        return attitude_setpoint(np.ascontiguousarray(R_zup_flu, dtype=float),
+                                 np.asarray(rates_flu, dtype=float), np.asarray(self.gains, dtype=float))
