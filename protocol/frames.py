@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 GRAVITY = 9.81  #: [m/s^2], the one value every part of skylap uses
 FLIP = np.diag([1.0, -1.0, -1.0])
@@ -50,9 +49,10 @@ def rot_to_quat(R) -> np.ndarray:
     return shepperd(np.ascontiguousarray(R, dtype=float))
 
 
-@njit(cache=True, nogil=True)
 def shepperd(R: np.ndarray) -> np.ndarray:
-    """:func:`rot_to_quat`'s compiled kernel, for callers that are compiled themselves."""
+    """:func:`rot_to_quat` on a float (3, 3) array, written so that numba compiles it too
+    (:mod:`service.control.setpoint` does; this module stays free of numba for the planner's
+    ahead-of-time path)."""
     tr = R[0, 0] + R[1, 1] + R[2, 2]
     q = np.empty(4)
     if tr > max(R[0, 0], R[1, 1], R[2, 2]):

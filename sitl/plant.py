@@ -26,7 +26,7 @@ from numba import njit
 
 from protocol.frames import GRAVITY, quat_to_rot
 
-from .ratecontrol import Airframe, rate_loop
+from .ratecontrol import AIRMODE_DISABLED, AIRMODE_ROLL_PITCH, AIRMODE_ROLL_PITCH_YAW, Airframe, rate_loop
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,10 @@ class PlantConfig:
     airframe: Airframe = field(default_factory=Airframe)
     rate_tau: float = 0.02  #: closed rate-loop time constant [s]
     motor_tau: float = 0.025  #: motor thrust lag [s]; 0 disables
+    #: PX4's MC_AIRMODE for the mixer (:func:`sitl.ratecontrol.mix_torques`): 0, PX4's own
+    #: default, never raises the thrust to make room for the torques; 2, this SITL's default
+    #: (README, "The SITL's mixer"), keeps every torque by raising it
+    airmode: int = 2
     rotor_drag: float = 0.3  #: k_r [1/s]; 0 disables
     body_drag: float = 0.01  #: c_b [kg/m]; 0 disables
     wind: tuple[float, float, float] = (0.5, 0.0, 0.0)  #: constant wind, NED [m/s]
@@ -42,6 +46,10 @@ class PlantConfig:
     ground: bool = True
     dt: float = 0.001  #: integration step [s]
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.airmode not in (AIRMODE_DISABLED, AIRMODE_ROLL_PITCH, AIRMODE_ROLL_PITCH_YAW):
+            raise ValueError(f"airmode must be 0, 1 or 2 (PX4's MC_AIRMODE), got {self.airmode!r}")
 
 
 @dataclass
@@ -69,7 +77,7 @@ class Plant:
         self._mix = np.linalg.inv(self._alloc)
         self._params = np.array([af.mass, af.a_min, af.a_max, af.rotor_thrust_min, af.rotor_thrust_max,
                                  c.rate_tau, c.motor_tau, c.rotor_drag, c.body_drag, *c.wind,
-                                 c.gust_std, c.gust_tau, float(c.ground), c.dt])
+                                 c.gust_std, c.gust_tau, float(c.ground), c.dt, float(c.airmode)])
 
     @classmethod
     def hovering(cls, config: PlantConfig | None = None, pos=(0.0, 0.0, -5.0)) -> "Plant":
@@ -106,7 +114,7 @@ class Plant:
 
 # Indices into the kernel's parameter vector.
 (_MASS, _A_MIN, _A_MAX, _LO, _HI, _RATE_TAU, _MOTOR_TAU, _ROTOR_DRAG, _BODY_DRAG, _WIND_N, _WIND_E,
- _WIND_D, _GUST_STD, _GUST_TAU, _GROUND, _DT) = range(16)
+ _WIND_D, _GUST_STD, _GUST_TAU, _GROUND, _DT, _AIRMODE) = range(17)
 _FRICTION_TAU, _SPIN_DOWN_TAU = 0.05, 0.02  #: [s] ground contact: sliding and rotation decay
 
 
@@ -124,7 +132,7 @@ def _integrate(x, gust, rates_cmd, accel_cmd, motors_on, noise, p, inertia, allo
         pos, vel, q, w, rotor = x[0:3], x[3:6], x[6:10], x[10:13], x[13:17]
         if motors_on:
             target = rate_loop(w, rates_cmd, accel_cmd, inertia, mix, mass, p[_A_MIN], p[_A_MAX],
-                               p[_LO], p[_HI], p[_RATE_TAU])
+                               p[_LO], p[_HI], p[_RATE_TAU], int(p[_AIRMODE]))
         else:
             target = np.zeros(4)
         rotor += (target - rotor) * motor_gain

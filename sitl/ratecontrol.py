@@ -47,14 +47,19 @@ class Airframe:
         return 4 * self.rotor_thrust_min / self.mass
 
 
+#: PX4's MC_AIRMODE values the mixer models (:func:`mix_torques`)
+AIRMODE_DISABLED, AIRMODE_ROLL_PITCH, AIRMODE_ROLL_PITCH_YAW = 0, 1, 2
+
+
 @njit(cache=True)
 def rate_loop(rates: np.ndarray, rates_cmd: np.ndarray, accel_cmd: float, inertia: np.ndarray,
               mix: np.ndarray, mass: float, a_min: float, a_max: float, lo: float, hi: float,
-              tau: float) -> np.ndarray:
+              tau: float, airmode: int) -> np.ndarray:
     """Per-rotor thrust commands [N] for the commanded rates (FRD) and mass-normalised thrust.
 
     The loop asks for the angular acceleration (w_cmd - w) / tau plus the gyroscopic term; ``mix``
-    is the inverse of :meth:`Airframe.allocation`, [lo, hi] the rotor thrust range.
+    is the inverse of :meth:`Airframe.allocation`, [lo, hi] the rotor thrust range, ``airmode``
+    PX4's MC_AIRMODE (:func:`mix_torques`).
     """
     iw = inertia * rates
     torque = np.empty(3)
@@ -62,21 +67,77 @@ def rate_loop(rates: np.ndarray, rates_cmd: np.ndarray, accel_cmd: float, inerti
     torque[1] = inertia[1] * (rates_cmd[1] - rates[1]) / tau + rates[2] * iw[0] - rates[0] * iw[2]
     torque[2] = inertia[2] * (rates_cmd[2] - rates[2]) / tau + rates[0] * iw[1] - rates[1] * iw[0]
     collective = min(max(accel_cmd, a_min), a_max) * mass
-    thrusts = np.empty(4)
-    for i in range(4):
-        thrusts[i] = mix[i, 0] * collective + mix[i, 1] * torque[0] + mix[i, 2] * torque[1] \
-            + mix[i, 3] * torque[2]
-    if thrusts.min() < lo or thrusts.max() > hi:
-        # Desaturate like PX4's mixer, attitude first: shift the collective thrust as far as
-        # the rotor range allows to keep the torques, and only scale the torques down when
-        # their spread alone exceeds the range.
-        diff = thrusts - collective / 4
-        spread = diff.max() - diff.min()
-        if spread > hi - lo:
-            diff *= (hi - lo) / spread
-        base = min(max(collective / 4, lo - diff.min()), hi - diff.max())
-        thrusts = base + diff
+    return mix_torques(mix, collective, torque, lo, hi, airmode)
+
+
+@njit(cache=True)
+def mix_torques(mix: np.ndarray, collective: float, torque: np.ndarray, lo: float, hi: float,
+                airmode: int) -> np.ndarray:
+    """Rotor thrusts [N] for a collective thrust [N] and body torques, desaturated as PX4's
+    mixer does (ControlAllocationSequentialDesaturation) for its MC_AIRMODE:
+
+    * 0, PX4's default: roll, pitch and thrust mixed; the thrust only ever reduced to unsaturate,
+      never raised to make room for the torques; then roll and pitch reduced. Yaw is mixed last
+      and reduced to fit (with 15 % headroom at the top), and the thrust reduced again if needed.
+    * 1: as 0, but the thrust may also be raised for roll and pitch.
+    * 2: every torque kept by shifting the thrust as far as the rotor range allows, the torques
+      scaled down only when their spread alone exceeds it.
+
+    Under 1 and 2, braking at low thrust raises the thrust above the command to keep the roll
+    and pitch torques (by 0.3-1.3 m/s^2 for 0.1 s on a 4 m climb), which the plans do not expect.
+    """
+    if airmode == AIRMODE_ROLL_PITCH_YAW:
+        thrusts = np.empty(4)
+        for i in range(4):
+            thrusts[i] = mix[i, 0] * collective + mix[i, 1] * torque[0] + mix[i, 2] * torque[1] \
+                + mix[i, 3] * torque[2]
+        if thrusts.min() < lo or thrusts.max() > hi:
+            diff = thrusts - collective / 4
+            spread = diff.max() - diff.min()
+            if spread > hi - lo:
+                diff *= (hi - lo) / spread
+            base = min(max(collective / 4, lo - diff.min()), hi - diff.max())
+            thrusts = base + diff
+        return np.minimum(np.maximum(thrusts, lo), hi)
+    thrusts = mix[:, 0] * collective + mix[:, 1] * torque[0] + mix[:, 2] * torque[1]
+    up = mix[:, 0] * collective
+    _desaturate(thrusts, up, lo, hi, airmode == AIRMODE_DISABLED)
+    _desaturate(thrusts, mix[:, 1] * torque[0], lo, hi, False)
+    _desaturate(thrusts, mix[:, 2] * torque[1], lo, hi, False)
+    yaw = mix[:, 3] * torque[2]
+    thrusts += yaw
+    _desaturate(thrusts, yaw, lo, hi + 0.15 * (hi - lo), False)
+    _desaturate(thrusts, up, lo, hi, True)
     return np.minimum(np.maximum(thrusts, lo), hi)
+
+
+@njit(cache=True)
+def _desaturation_gain(thrusts: np.ndarray, direction: np.ndarray, lo: float, hi: float) -> float:
+    """The gain k that best brings ``thrusts + k direction`` into [lo, hi] (PX4's
+    ControlAllocationSequentialDesaturation::computeDesaturationGain)."""
+    k_min, k_max = 0.0, 0.0
+    for i in range(4):
+        if abs(direction[i]) < 1e-12:
+            continue
+        if thrusts[i] < lo:
+            k = (lo - thrusts[i]) / direction[i]
+            k_min, k_max = min(k_min, k), max(k_max, k)
+        if thrusts[i] > hi:
+            k = (hi - thrusts[i]) / direction[i]
+            k_min, k_max = min(k_min, k), max(k_max, k)
+    return k_min + k_max
+
+
+@njit(cache=True)
+def _desaturate(thrusts: np.ndarray, direction: np.ndarray, lo: float, hi: float,
+                reduce_only: bool) -> None:
+    """PX4's desaturateActuators: two passes along ``direction``, the second at half gain;
+    ``reduce_only`` refuses a gain that would add to the direction's quantity."""
+    gain = _desaturation_gain(thrusts, direction, lo, hi)
+    if reduce_only and gain > 0.0:
+        return
+    thrusts += gain * direction
+    thrusts += 0.5 * _desaturation_gain(thrusts, direction, lo, hi) * direction
 
 
 @njit(cache=True)

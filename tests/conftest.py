@@ -13,11 +13,18 @@ import threading
 import time
 
 import pytest
+from hypothesis import settings
 
 from protocol.autopilots import heartbeat_mode
 from service.harness import loopback_ports, running_sitl
 from sitl.endpoint import VehicleEndpoint
 from sitl.vehicle import VehicleConfig
+
+
+# No test asserts a wall-clock time: hypothesis' per-example deadline is one (a kernel loading
+# from numba's cache on its first call took 314 ms beside a busy process).
+settings.register_profile("skylap", deadline=None)
+settings.load_profile("skylap")
 
 
 def pytest_configure(config):

@@ -18,7 +18,10 @@ from enum import StrEnum
 import numpy as np
 from numba import njit
 
-from protocol.frames import shepperd
+from protocol import frames
+
+
+shepperd = njit(cache=True, nogil=True)(frames.shepperd)
 
 
 @njit(cache=True, nogil=True)

@@ -11,14 +11,15 @@ from service.control.guard import GuardSettings
 from service.core import CoreConfig, CoreMode, Estimate, FailsafeReason, FlightCore, Geofence, GeofenceError
 from service.planning.decoupling import VehicleLimits
 from service.planning.generator import Generator
-from service.fasttime import fly
+from service.fasttime import fly, fly_goto
+from sitl.ratecontrol import AIRMODE_DISABLED
 from sitl.vehicle import SimVehicle, VehicleConfig
 
 TARGET_NED = np.array([10.0, 0.0, -8.0])  # 10 m north, 3 m up from the hover at 5 m
 
 
-def _vehicle(seed):
-    cfg = VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed))
+def _vehicle(seed, **plant):
+    cfg = VehicleConfig(seed=seed, plant=dataclasses.replace(VehicleConfig().plant, seed=seed, **plant))
     return SimVehicle.hovering(cfg, (0.0, 0.0, -5.0))
 
 
@@ -154,6 +155,16 @@ def test_the_speed_limit_bounds_long_moves_which_still_arrive(target_ned):
     (the look-ahead point is conservative: about 6 m/s in cruise) and the target is reached."""
     peak, arrived = _peak_speed_and_arrival(target_ned, 8.0)
     assert peak <= 8.0 and arrived, (peak, arrived)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_climb_brakes_as_planned_with_px4s_default_mixer(seed):
+    """4 m up arrives within 1.1x its first plan with PX4's default MC_AIRMODE 0. With the
+    SITL's default mixer, which raises the thrust at low thrust to keep the roll and pitch
+    torques (airmode 2), the braking slipped on one seed of these three (0.93, 1.21, 0.94x)."""
+    f = fly_goto(FlightCore(CoreConfig(plan_deadline=None)), _vehicle(seed, airmode=AIRMODE_DISABLED),
+                 (0.0, 0.0, -9.0), duration=5.0, hold=1.0)
+    assert f.arrival_ratio <= 1.1, f
 
 
 def test_a_move_the_speed_limit_does_not_bind_is_planned_to_the_target_itself():
