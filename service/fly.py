@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from protocol.frames import zup_to_ned
+from protocol.frames import ned_to_zup, zup_to_ned
 
 from .daemon import Service
 
@@ -40,11 +40,14 @@ async def fly_waypoints(service: Service, waypoints_ned, settings: FlySettings |
     waypoints = [np.asarray(w, dtype=float) for w in waypoints_ned]
     if not service.engaged:
         await service.engage()
-    first_plan: list[tuple[float, float]] = []  # (tick time, duration) of the mission's first plan
+    #: (tick time, duration, target) of each leg's first plan, the mission's first plan first
+    first_plan: list[tuple[float, float, np.ndarray]] = []
 
     def observe(now: float, est, out) -> None:
-        if out.plan is not None and not first_plan and service.engaged:
-            first_plan.append((now, out.plan.duration))
+        target = service.core.target
+        if out.plan is not None and service.engaged and (
+                not first_plan or not np.array_equal(first_plan[-1][2], target)):
+            first_plan.append((now, out.plan.duration, target))
 
     service.set_mission_ned(waypoints)
     service.tick_observers.append(observe)
@@ -66,7 +69,7 @@ async def fly_waypoints(service: Service, waypoints_ned, settings: FlySettings |
 
 
 async def _fly(service: Service, waypoints: list[np.ndarray], s: FlySettings, say,
-               first_plan: list[tuple[float, float]]) -> dict:
+               first_plan: list[tuple[float, float, np.ndarray]]) -> dict:
     """Until arrival (then the hold) or the timeout; the summary without the loop figures."""
     say(f"flying {len(waypoints)} waypoint(s): " + " -> ".join(
         ",".join(f"{v:g}" for v in w) for w in waypoints))
@@ -93,18 +96,27 @@ async def _fly(service: Service, waypoints: list[np.ndarray], s: FlySettings, sa
         elif time.monotonic() - last_said > 1.0:
             last_said = time.monotonic()
             say(f"  {to_go:6.2f} m to the current waypoint, {np.linalg.norm(vel):4.1f} m/s")
-    plan_time, plan_duration = first_plan[0] if first_plan else (None, None)
+    plan_time, plan_duration, _ = first_plan[0] if first_plan else (None, None, None)
     summary = {"reached": arrived_at is not None, "first_plan_duration_s": plan_duration,
                "flight_time_s": arrived_at - plan_time
                if arrived_at is not None and plan_time is not None else None}
+    if first_plan and np.array_equal(first_plan[-1][2], ned_to_zup(goal)):
+        # the last waypoint's own first plan, from wherever the switch to it found the vehicle:
+        # a mission's flight time covers every leg, this one the plan its arrival compares with
+        leg_time, leg_duration, _ = first_plan[-1]
+        summary["last_leg"] = {"first_plan_duration_s": leg_duration,
+                               "flight_time_s": arrived_at - leg_time if arrived_at is not None else None}
     if arrived_at is None:
         reason = service.handed_back or f"not within {s.arrive_radius} m / {s.arrive_speed} m/s " \
                                         f"of the last waypoint after {s.timeout:.0f} s"
         say(f"  not reached: {reason}")
         summary["error"] = reason
     else:
+        leg = summary.get("last_leg")
+        last = f"; the last leg {leg['flight_time_s']:.2f} s (its first plan {leg['first_plan_duration_s']:.2f} s)" \
+            if leg is not None and len(waypoints) > 1 else ""
         say(f"  arrived in {summary['flight_time_s']:.2f} s (first plan "
-            f"{summary['first_plan_duration_s']:.2f} s); holding {s.hold:.0f} s")
+            f"{summary['first_plan_duration_s']:.2f} s){last}; holding {s.hold:.0f} s")
         summary.update(await _measure_hold(service, goal, s.hold))
         say(f"  hold: error {summary['final_pos_error_m'] * 1000:.0f} mm, "
             f"RMS speed {summary['hold']['rms_speed_mps']:.3f} m/s, "

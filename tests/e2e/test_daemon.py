@@ -415,6 +415,10 @@ def test_fly_goto_cli_json_summary_and_its_logs_cover_the_landing(sitl, tmp_path
     assert set(flown["loop"]) == {"rate_hz", "period_jitter_p99_ms", "latency_p99_ms",
                                   "compute_p99_ms", "ticks", "missed_deadlines"}
     assert flown["loop"]["ticks"] > 100 and flown["first_plan_duration_s"] > 0
+    # the last leg, 1 m north-east at 2 m, has its own first plan, made after the switch to it
+    leg = flown["last_leg"]
+    assert 0 < leg["flight_time_s"] < flown["flight_time_s"] and 0 < leg["first_plan_duration_s"]
+    assert "the last leg" in out.stderr
     assert f"logs: {logs}" in out.stderr
     csv_file, tlog = next(logs.glob("skylap-*.csv")), next(logs.glob("skylap-*.tlog"))
     summary = json.loads(skylap("log", "summary", str(csv_file), "--json").stdout)
