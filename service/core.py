@@ -316,8 +316,8 @@ class FlightCore:
         if self.heading is None:
             self.heading = heading_of(estimate.attitude)
         self._advance_mission(estimate.pos)
-        state, R, R_arrival = self.project(estimate, t)
-        err, vel = state.pos - self.target, state.vel
+        pos, vel, R, R_arrival, thrust = self._carried(estimate, t)
+        err = pos - self.target
         if self._terminal:
             if _norm(err) > 2 * cfg.capture_radius or _norm(vel) > 2 * cfg.capture_speed:
                 self._terminal = False
@@ -327,10 +327,10 @@ class FlightCore:
         dt = 0.0 if self._last_time is None else min(t - self._last_time, 0.1)
         self._last_time = t
         if self._terminal:
-            out = Output(self._terminal_command(state, t, R, dt), CoreMode.TERMINAL, attitude=R_arrival)
+            out = Output(self._terminal_command(pos, vel, t, R, dt), CoreMode.TERMINAL, attitude=R_arrival)
         else:
             try:
-                plan = self._replan(state, t)
+                plan = self._replan(self._initial_state(pos, vel, R, thrust), t)
             except (InitialStateError, ValueError) as exc:
                 log.warning("replanning failed: %s", exc)
                 return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.REPLAN_FAILED, str(exc))))
@@ -374,7 +374,7 @@ class FlightCore:
         """The command within the configured body-rate and thrust limits."""
         limits = self.config.limits
         thrust = min(max(float(cmd.thrust), limits.a_min), limits.a_max)  # nan stays nan, as np.clip
-        return RateThrustCommand(np.clip(cmd.rates, -self._rate_limits, self._rate_limits), thrust)
+        return RateThrustCommand(np.minimum(np.maximum(cmd.rates, -self._rate_limits), self._rate_limits), thrust)
 
     def remember(self, t: float, cmd: RateThrustCommand) -> None:
         """Add a command sent at ``t`` to the history the projection integrates (also for
@@ -398,14 +398,25 @@ class FlightCore:
         estimate describes time ``est.time - latency``. Before the first command the vehicle is
         taken to be at rest.
         """
+        pos, vel, R, R_arrival, thrust = self._carried(est, t)
+        return self._initial_state(pos, vel, R, thrust), R, R_arrival
+
+    def _carried(self, est: Estimate, t: float):
+        """:meth:`project`'s position, velocity, attitude, arrival attitude and thrust in force,
+        without the plan's initial state, which a terminal tick does not need."""
         cfg = self.config
-        g = cfg.limits.g
-        pos, vel, R, R_arrival, thrust = project(
+        return project(
             np.asarray(est.pos, dtype=float), np.asarray(est.vel, dtype=float),
             np.ascontiguousarray(est.attitude, dtype=float), est.time - cfg.latency, t + cfg.rate_lag,
-            t, self._history[:self._sent], cfg.rate_lag, cfg.thrust_lag, cfg.projection_step, g, self._drag)
+            t, self._history[:self._sent], cfg.rate_lag, cfg.thrust_lag, cfg.projection_step, cfg.limits.g,
+            self._drag)
+
+    def _initial_state(self, pos: np.ndarray, vel: np.ndarray, R: np.ndarray, thrust: float) -> InitialState:
+        """The plan's initial state: a0 is the thrust in force, less gravity and the drag
+        (Eq. (35)); at rest before the first command."""
+        g = self.config.limits.g
         acc0 = R[:, 2] * thrust - g * _E3 - drag_acceleration(vel, R[:, 2], self._drag) if self._sent else np.zeros(3)
-        return InitialState(pos, vel, acc0), R, R_arrival
+        return InitialState(pos, vel, acc0)
 
     def _advance_mission(self, measured: np.ndarray) -> None:
         """Switch on the measured position, so the radius means what a user expects."""
@@ -463,14 +474,14 @@ class FlightCore:
                                            cfg.heading_gain, self.heading)
         return RateThrustCommand(rates, thrust)
 
-    def _terminal_command(self, state: InitialState, t: float, R: np.ndarray,
+    def _terminal_command(self, pos: np.ndarray, vel: np.ndarray, t: float, R: np.ndarray,
                           dt: float) -> RateThrustCommand:
         """Track the frozen plan (rest at the target once it ends): PID on the projected state
         plus the plan's acceleration over the look-ahead horizon as feed-forward, then the
         look-ahead command as in :meth:`_plan_command`."""
         cfg, plan = self.config, self._plan
         rates, thrust = terminal_command(
-            state.pos, state.vel, R, *plan.pieces, plan.frame_yaw, plan.target, plan.duration,
+            pos, vel, R, *plan.pieces, plan.frame_yaw, plan.target, plan.duration,
             t + cfg.rate_lag - self._plan_start, dt, self._integral, self._terminal_gains, cfg.limits.g,
             self.guard.horizon, self._thrust_at(), cfg.heading_gain, self.heading)
         return RateThrustCommand(rates, thrust)
