@@ -84,7 +84,8 @@ def mix_torques(mix: np.ndarray, collective: float, torque: np.ndarray, lo: floa
       scaled down only when their spread alone exceeds it.
 
     Under 1 and 2, braking at low thrust raises the thrust above the command to keep the roll
-    and pitch torques (by 0.3-1.3 m/s^2 for 0.1 s on a 4 m climb), which the plans do not expect.
+    and pitch torques (in a 4 m climb's braking, a median 0.9 m/s^2 above it under 2, 0.2 under
+    0), which the plans do not expect.
     """
     if airmode == AIRMODE_ROLL_PITCH_YAW:
         thrusts = np.empty(4)

@@ -21,7 +21,7 @@ from numba import njit
 from protocol import frames
 
 
-shepperd = njit(cache=True, nogil=True)(frames.shepperd)
+_shepperd = njit(cache=True, nogil=True)(frames.shepperd)
 
 
 @njit(cache=True, nogil=True)
@@ -41,7 +41,7 @@ def attitude_setpoint(R_zup_flu: np.ndarray, rates_flu: np.ndarray, gains: np.nd
     for i in range(3):
         for j in range(3):
             ned[i, j] = R_zup_flu[i, j] if (i == 0) == (j == 0) else -R_zup_flu[i, j]
-    w1, x1, y1, z1 = shepperd(ned)
+    w1, x1, y1, z1 = _shepperd(ned)
     q = np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
                   w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
     return q / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])

@@ -87,15 +87,11 @@ class Warp:
         factor = np.clip(np.sqrt(s), 1.0 - settings.step, 1.0 + settings.recover)
         wanted = np.clip(self.w * factor, settings.floor, 1.0)
         half = max(1, int(round(settings.spread * len(wanted))))
-        lowest = np.lib.stride_tricks.sliding_window_view(_wrapped(wanted, half), 2 * half + 1).min(axis=1)
+        lowest = np.lib.stride_tricks.sliding_window_view(np.pad(wanted, half, mode="wrap"),
+                                                          2 * half + 1).min(axis=1)
         kernel = np.hanning(2 * half + 3)[1:-1]
         kernel /= kernel.sum()
-        return Warp(self.period, np.convolve(_wrapped(lowest, half), kernel, mode="valid"))
-
-
-def _wrapped(values: np.ndarray, half: int) -> np.ndarray:
-    """``values`` of one lap with ``half`` of the lap's other end on each side (a periodic pad)."""
-    return np.concatenate([values[-half:], values, values[:half]])
+        return Warp(self.period, np.convolve(np.pad(lowest, half, mode="wrap"), kernel, mode="valid"))
 
 
 def warped(factor, speed: float, vel, acc, jerk) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

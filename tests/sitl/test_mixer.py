@@ -55,11 +55,17 @@ def test_airmode_1_may_raise_the_thrust_for_roll_but_0_may_not():
 
 
 @pytest.mark.parametrize("airmode", MODES)
-def test_every_rotor_stays_in_its_range(airmode):
+def test_over_random_wrenches_only_px4s_default_never_raises_the_thrust(airmode):
     rng = np.random.default_rng(airmode)
+    raised = 0.0
     for _ in range(2000):
-        thrusts = mix_torques(MIX, rng.uniform(0.0, 12.0), rng.normal(scale=0.1, size=3), LO, HI, airmode)
-        assert np.all(thrusts >= LO - 1e-12) and np.all(thrusts <= HI + 1e-12)
+        collective = rng.uniform(4 * LO, 4 * HI)  # the rate loop's range
+        thrust, _ = wrench(collective, rng.normal(scale=0.1, size=3), airmode)
+        raised = max(raised, thrust - collective)
+    if airmode == AIRMODE_DISABLED:
+        assert raised <= 1e-12
+    else:
+        assert raised > 1.0
 
 
 def test_an_unknown_airmode_is_refused():
