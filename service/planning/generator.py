@@ -27,6 +27,7 @@ Beyond the thesis:
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -120,6 +121,8 @@ def _to_frame(pos, target, vel, acc, yaw):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _durations(a_max, g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf):
+    """Each axis' plan under the decoupled bounds of these parameters, into ``table``, ``dur``,
+    ``jrk`` and ``tf`` (the axes' durations); the code of :func:`.decoupling.axis_bound_table`."""
     code = axis_bound_table(a_max, g, alpha_x, alpha_z, zdd_min, acc, jerks, table)
     if code != 0:
         return code
@@ -150,40 +153,87 @@ def _lower_bound(a_max, g, zdd_min, rel, vel, acc, jerks, horizontal_cap):
     return longest
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _lower_bounds(a_max, g, grid, jerk_per_z, rel, vel, acc):
-    """:func:`_lower_bound` for every zdd_min of ``grid``, the jerk bound of each given."""
-    out = np.empty(grid.size)
-    for k in range(grid.size):
-        jerks = np.full(3, jerk_per_z[k])
-        out[k] = _lower_bound(a_max, g, grid[k], rel, vel, acc, jerks, np.inf)
-    return out
+@njit(cache=True, nogil=True)
+def _zdd_min_grid(lo, hi, z0, step):
+    """zdd_min candidates lo + k * step (Sec. 6.2, lo = a_min - g), strictly below hi = 0 and not
+    above z0''; [lo] if none is."""
+    top = min(z0, hi)
+    grid = lo + np.arange(0, int(np.floor((top - lo) / step)) + 1) * step
+    below = grid[grid < hi]
+    return below if below.size else np.array([lo])
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _split_candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps, rel, vel, acc,
-                      out_z, out_jerks, out_floor, out_bound):
-    """Every allocation of :func:`.decoupling.jerk_allocations` (shares and caps) at every zdd_min
-    of ``grid`` whose cap the initial horizontal acceleration is within: zdd_min, jerks, alpha_z
-    floor and lower bound (:func:`_lower_bound`) into the ``out_`` arrays. Returns their number."""
+def _candidates(a_max, g, omega, thrust_rate_max, jerk_divisor, grid, shares, caps, rel, vel, acc):
+    """The search's candidates at every zdd_min of ``grid``: the equal bound of
+    :func:`.decoupling.jerk_limit` (``(zdd_min + g) omega / jerk_divisor`` within the thrust rate)
+    and each allocation (``shares``, ``caps``) of :func:`.decoupling.jerk_allocations` whose cap
+    the initial horizontal acceleration is within. Returns their zdd_min, jerks, alpha_z floor and
+    lower bound (:func:`_lower_bound`), and the order to try them in: the most promising first,
+    a candidate whose bound could not be computed (-1) before all."""
+    size = grid.size * (shares.size + 1)
+    zs, jerks, floors, bounds = np.empty(size), np.empty((size, 3)), np.empty(size), np.empty(size)
     horizontal0 = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1])
+    jerk_cap = thrust_rate_max / np.sqrt(3.0)
     n = 0
     for k in range(grid.size):
         for m in range(shares.size + 1):
             if m == 0:  # the equal bound
-                out_jerks[n, :] = jerk_per_z[k]
+                jerks[n, :] = min((grid[k] + g) * omega / jerk_divisor, jerk_cap)
                 cap = np.inf
             else:
                 cap = caps[m - 1]
                 if horizontal0 > cap:
                     continue
                 horizontal, vertical = split_jerks(g, omega, thrust_rate_max, grid[k], shares[m - 1], cap)
-                out_jerks[n, 0], out_jerks[n, 1], out_jerks[n, 2] = horizontal, horizontal, vertical
-            out_z[n] = grid[k]
-            out_floor[n] = alpha_z_floor(a_max, g, cap)
-            out_bound[n] = _lower_bound(a_max, g, grid[k], rel, vel, acc, out_jerks[n], cap)
+                jerks[n, 0], jerks[n, 1], jerks[n, 2] = horizontal, horizontal, vertical
+            zs[n] = grid[k]
+            floors[n] = alpha_z_floor(a_max, g, cap)
+            bounds[n] = _lower_bound(a_max, g, grid[k], rel, vel, acc, jerks[n], cap)
             n += 1
-    return n
+    order = np.argsort(np.where(bounds[:n] < 0, -np.inf, bounds[:n]), kind="mergesort")  # stable
+    return zs[:n], jerks[:n], floors[:n], bounds[:n], order
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _search(a_max, g, rel, vel, acc, eps, zs, jerks, floors, bounds, order, cursor, evaluations,
+            max_evaluations, one, best):
+    """Try the candidates of :func:`_candidates` from position ``cursor`` of ``order`` until
+    ``max_evaluations`` are spent, skipping those whose lower bound cannot beat ``best`` =
+    [duration, alpha_x, alpha_z, zdd_min, candidate index], which is updated in place (the
+    index stays -1 until a candidate beats it). With ``one``, stop after one candidate has been
+    optimised, so the caller can check its deadline. Returns (next cursor, evaluations)."""
+    slot = np.empty(4)
+    for position in range(cursor, order.size):
+        if evaluations >= max_evaluations:
+            return order.size, evaluations
+        i = order[position]
+        if 0 <= bounds[i] >= best[0]:
+            continue
+        slot[0], slot[1], slot[2], slot[3] = np.inf, 0.5, 0.5, 0.0
+        evaluations += _optimize_alpha(a_max, g, zs[i], rel, vel, acc, jerks[i], eps, slot, floors[i])
+        if slot[0] < best[0]:
+            best[0], best[1], best[2], best[3], best[4] = slot[0], slot[1], slot[2], zs[i], i
+        if one:
+            return position + 1, evaluations
+    return order.size, evaluations
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _first_pass(a_max, g, pos, target, vel, acc, yaws, alpha_x, alpha_z, zdd_min, jerks):
+    """The planning frame of ``yaws`` in which the plan with these parameters is fastest (the
+    first of equals): its index, its duration (inf if none admits one) and the problem in it."""
+    table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
+    best, best_duration, best_frame = 0, np.inf, np.empty((3, 3))
+    for k in range(yaws.size):
+        frame = _to_frame(pos, target, vel, acc, yaws[k])
+        duration = np.inf
+        if _durations(a_max, g, alpha_x, alpha_z, zdd_min, frame[0], frame[1], frame[2], jerks,
+                      table, dur, jrk, tf) == 0:
+            duration = tf.max()
+        if k == 0 or duration < best_duration:
+            best, best_duration, best_frame = k, duration, frame
+    return best, best_duration, best_frame
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -275,19 +325,12 @@ class Generator:
         yaws = self._candidate_yaws(initial, target) if s.frame_yaw is None else [s.frame_yaw]
         if warm_start is not None and s.frame_yaw is None:
             yaws = [warm_start.frame_yaw] + yaws
-        # First pass: a feasible plan per candidate frame; the fastest frame is optimised further.
-        best: _Candidate | None = None
-        for yaw in yaws:
-            cand = self._first_pass(initial, target, yaw, warm_start)
-            if best is None or cand.duration < best.duration:
-                best = cand
-        assert best is not None
+        best, frame = self._first_pass(initial, target, yaws, warm_start)
         if s.optimize != "none":
-            best = self._optimize(initial, target, best, budget)
+            best = self._optimize(frame, best, budget)
         if s.jerk_bound is JerkBound.VERIFIED:
             best = self._raise_jerk(initial, target, best, budget)
-        plan = self._build(initial, target, best)
-        return replace(plan, compute_s=time.perf_counter() - started, evaluations=best.evaluations)
+        return self._build(initial, target, best, frame, compute_s=time.perf_counter() - started)
 
     def plan_fixed(self, initial: InitialState, target, params: DecouplingParams,
                    frame_yaw: float = 0.0, jerk_scale: float = 1.0) -> Plan:
@@ -307,12 +350,8 @@ class Generator:
         return jerk_limit(self.limits, zdd_min, mode)
 
     def _zdd_min_grid(self, z0: float) -> np.ndarray:
-        """zdd_min candidates a_min - g + k * step, strictly below 0 and not above z0''."""
         lo, hi = self.limits.zdd_min_range
-        top = min(z0, hi)
-        k = np.arange(0, int(math.floor((top - lo) / self.settings.zmin_step)) + 1)
-        grid = lo + k * self.settings.zmin_step
-        return grid[grid < hi] if np.any(grid < hi) else np.array([lo])
+        return _zdd_min_grid(lo, hi, z0, self.settings.zmin_step)
 
     def _default_zdd_min(self, z0: float) -> float:
         lo, hi = self.limits.zdd_min_range
@@ -341,50 +380,39 @@ class Generator:
                           params.zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf)
         return float(tf.max()) if code == 0 else math.inf
 
-    def _first_pass(self, initial, target, yaw, warm_start) -> "_Candidate":
+    def _first_pass(self, initial, target, yaws: list[float], warm_start) -> tuple["_Candidate", np.ndarray]:
+        """A feasible plan per candidate frame (the warm start's parameters, if it has any that
+        still satisfy condition (35)); the fastest frame's, and the problem in that frame."""
         s = self.settings
         z0 = float(initial.acc[2])
         params = DecouplingParams(s.alpha_x, s.alpha_z, self._default_zdd_min(z0))
         if warm_start is not None and warm_start.params.zdd_min <= z0:
             params = warm_start.params
         jerks = np.full(3, self._base_jerk(params.zdd_min))
-        frame = self._frame_problem(initial, target, yaw)
-        return _Candidate(yaw, params, jerks, self._evaluate(frame, params, jerks), 1)
+        index, duration, frame = _first_pass(
+            self.limits.a_max, self.limits.g, np.asarray(initial.pos, dtype=float), target,
+            np.asarray(initial.vel, dtype=float), np.asarray(initial.acc, dtype=float),
+            np.array(yaws, dtype=float), params.alpha_x, params.alpha_z, params.zdd_min, jerks)
+        return _Candidate(yaws[index], params, jerks, float(duration), 1), frame
 
-    def _optimize(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
+    def _optimize(self, frame: np.ndarray, best: "_Candidate", budget: "_Budget") -> "_Candidate":
+        """Sec. 6's search in ``best``'s frame, compiled (:func:`_candidates`, :func:`_search`);
+        with a deadline, the clock is read after each optimised candidate."""
         s, lim = self.settings, self.limits
-        frame = self._frame_problem(initial, target, best.frame_yaw)
         rel, vel, acc = frame
-        z0 = float(acc[2])
-        grid = self._zdd_min_grid(z0) if s.optimize == "full" else np.array([best.params.zdd_min])
-        # (zdd_min, jerks, alpha_z floor, lower bound), the most promising first; a point whose
-        # bound could not be computed (-1) before all
-        jerk_per_z = self._base_jerk(grid)  # linear in zdd_min: the whole grid at once
-        shares_caps = split_allocations(s.jerk_bound)
-        if shares_caps:  # every allocation at every zdd_min, each with its own bound
-            shares, caps = np.array(shares_caps).T.copy()
-            size = grid.size * (shares.size + 1)
-            zs, jerks, floors, bounds = np.empty(size), np.empty((size, 3)), np.empty(size), np.empty(size)
-            n = _split_candidates(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, jerk_per_z,
-                                  shares, caps, rel, vel, acc, zs, jerks, floors, bounds)
-            zs, jerks, floors, bounds = zs[:n], jerks[:n], floors[:n], bounds[:n]
-        else:
-            zs, floors = grid, np.zeros(grid.size)
-            jerks = np.repeat(jerk_per_z[:, None], 3, axis=1)
-            bounds = _lower_bounds(lim.a_max, lim.g, grid, jerk_per_z, rel, vel, acc)
-        order = np.argsort(np.where(bounds < 0, -np.inf, bounds), kind="stable")
-        candidates = ((float(zs[i]), jerks[i], float(floors[i]), bounds[i]) for i in order.tolist())
-        evals = best.evaluations
-        for z, axis_jerks, alpha_z_lo, bound in candidates:
-            if budget.spent(evals):
-                break
-            if 0 <= bound >= best.duration:
-                continue
-            slot = np.array([math.inf, 0.5, 0.5, 0.0])
-            evals += _optimize_alpha(lim.a_max, lim.g, z, rel, vel, acc, axis_jerks, s.eps, slot, alpha_z_lo)
-            if slot[0] < best.duration:
-                best = _Candidate(best.frame_yaw, DecouplingParams(float(slot[1]), float(slot[2]), z),
-                                  axis_jerks.copy(), float(slot[0]), evals)
+        grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
+        divisor = math.sqrt(12.0) if s.jerk_bound is JerkBound.PAPER else math.sqrt(3.0)
+        zs, jerks, floors, bounds, order = _candidates(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max,
+                                                       divisor, grid, *_allocation_arrays(s.jerk_bound), rel, vel, acc)
+        found = np.array([best.duration, best.params.alpha_x, best.params.alpha_z, best.params.zdd_min, -1.0])
+        max_evaluations = budget.evaluations if budget.evaluations is not None else np.iinfo(np.int64).max
+        cursor, evals = 0, best.evaluations
+        while cursor < order.size and not budget.spent(evals):
+            cursor, evals = _search(lim.a_max, lim.g, rel, vel, acc, s.eps, zs, jerks, floors, bounds, order,
+                                    cursor, evals, max_evaluations, budget.stop_at is not None, found)
+        if found[4] >= 0:
+            best = _Candidate(best.frame_yaw, DecouplingParams(float(found[1]), float(found[2]), float(found[3])),
+                              jerks[int(found[4])].copy(), float(found[0]), evals)
         return replace(best, evaluations=evals)
 
     def _raise_jerk(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
@@ -433,8 +461,10 @@ class Generator:
                     k_bad = k
         return replace(best, evaluations=evals)
 
-    def _build(self, initial: InitialState, target: np.ndarray, cand: "_Candidate") -> Plan:
-        rel, vel, acc = self._frame_problem(initial, target, cand.frame_yaw)
+    def _build(self, initial: InitialState, target: np.ndarray, cand: "_Candidate",
+               frame: np.ndarray | None = None, compute_s: float = 0.0) -> Plan:
+        """The plan of ``cand``; ``frame`` is the problem in its frame, if already at hand."""
+        rel, vel, acc = self._frame_problem(initial, target, cand.frame_yaw) if frame is None else frame
         lim, p = self.limits, cand.params
         table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
         jerks = np.asarray(cand.jerks, dtype=float)
@@ -442,7 +472,16 @@ class Generator:
                       table, dur, jrk, tf) != 0:
             decouple(lim, p, acc, jerks)  # raises the error that names the violated bound
         return Plan(target, cand.frame_yaw, np.column_stack((rel, vel, acc)), dur, jrk, table,
-                    jerks.copy(), p, lim, self.settings.jerk_bound)
+                    jerks.copy(), p, lim, self.settings.jerk_bound, compute_s, cand.evaluations)
+
+
+@functools.lru_cache(maxsize=None)
+def _allocation_arrays(mode: JerkBound) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`.decoupling.split_allocations` as the (shares, caps) arrays of :func:`_candidates`."""
+    pairs = split_allocations(mode)
+    shares, caps = (np.array([pair[k] for pair in pairs], dtype=float) for k in (0, 1))
+    shares.flags.writeable = caps.flags.writeable = False
+    return shares, caps
 
 
 def warm_up() -> None:
