@@ -134,11 +134,12 @@ def _durations(a_max, g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, table,
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _lower_bound(a_max, g, zdd_min, rel, vel, acc, jerks, horizontal_cap):
+def _lower_bound(a_max, g, zdd_min, rel, vel, acc, jerks, horizontal_cap, enough):
     """Largest per-axis duration with each axis given the whole thrust budget (x, y: alpha_z -> 0,
     within the allocation's cap on the horizontal thrust; z: alpha_z -> 1), or -1 where that needs
     an initial ramp or violates condition (35): then it is no valid bound and the point is not
-    pruned."""
+    pruned. The axes stop at the first that needs ``enough`` or more (a bound that prunes the
+    point against a best plan so far of ``enough``: then it is the bound of that axis alone)."""
     h = min(np.sqrt(a_max * a_max - g * g), horizontal_cap)
     z_top = a_max - g
     if acc[2] < zdd_min or acc[2] > z_top or abs(acc[0]) > h or abs(acc[1]) > h:
@@ -146,10 +147,12 @@ def _lower_bound(a_max, g, zdd_min, rel, vel, acc, jerks, horizontal_cap):
     dur = np.empty(7)
     jrk = np.empty(7)
     longest = 0.0
-    for i in range(3):
+    for i in (2, 0, 1):
         lo, hi = (-h, h) if i < 2 else (zdd_min, z_top)
         _solve_one(rel[i], vel[i], acc[i], jerks[i], lo, lo, 0.0, hi, hi, 0.0, _RTOL, dur, jrk)
         longest = max(longest, dur.sum())
+        if longest >= enough:
+            break
     return longest
 
 
@@ -164,13 +167,15 @@ def _zdd_min_grid(lo, hi, z0, step):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _candidates(a_max, g, omega, thrust_rate_max, jerk_divisor, grid, shares, caps, rel, vel, acc):
+def _candidates(a_max, g, omega, thrust_rate_max, jerk_divisor, grid, shares, caps, rel, vel, acc, best):
     """The search's candidates at every zdd_min of ``grid``: the equal bound of
     :func:`.decoupling.jerk_limit` (``(zdd_min + g) omega / jerk_divisor`` within the thrust rate)
     and each allocation (``shares``, ``caps``) of :func:`.decoupling.jerk_allocations` whose cap
     the initial horizontal acceleration is within. Returns their zdd_min, jerks, alpha_z floor and
     lower bound (:func:`_lower_bound`), and the order to try them in: the most promising first,
-    a candidate whose bound could not be computed (-1) before all."""
+    a candidate whose bound could not be computed (-1) before all. A bound is computed only as far
+    as it prunes the candidate against ``best``, the duration of the best plan so far: the search
+    only ever lowers that, so such a candidate is never tried, wherever it is in the order."""
     size = grid.size * (shares.size + 1)
     zs, jerks, floors, bounds = np.empty(size), np.empty((size, 3)), np.empty(size), np.empty(size)
     horizontal0 = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1])
@@ -189,7 +194,7 @@ def _candidates(a_max, g, omega, thrust_rate_max, jerk_divisor, grid, shares, ca
                 jerks[n, 0], jerks[n, 1], jerks[n, 2] = horizontal, horizontal, vertical
             zs[n] = grid[k]
             floors[n] = alpha_z_floor(a_max, g, cap)
-            bounds[n] = _lower_bound(a_max, g, grid[k], rel, vel, acc, jerks[n], cap)
+            bounds[n] = _lower_bound(a_max, g, grid[k], rel, vel, acc, jerks[n], cap, best)
             n += 1
     order = np.argsort(np.where(bounds[:n] < 0, -np.inf, bounds[:n]), kind="mergesort")  # stable
     return zs[:n], jerks[:n], floors[:n], bounds[:n], order
@@ -403,7 +408,8 @@ class Generator:
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
         divisor = math.sqrt(12.0) if s.jerk_bound is JerkBound.PAPER else math.sqrt(3.0)
         zs, jerks, floors, bounds, order = _candidates(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max,
-                                                       divisor, grid, *_allocation_arrays(s.jerk_bound), rel, vel, acc)
+                                                       divisor, grid, *_allocation_arrays(s.jerk_bound), rel, vel, acc,
+                                                       best.duration)
         found = np.array([best.duration, best.params.alpha_x, best.params.alpha_z, best.params.zdd_min, -1.0])
         max_evaluations = budget.evaluations if budget.evaluations is not None else np.iinfo(np.int64).max
         cursor, evals = 0, best.evaluations
@@ -427,7 +433,8 @@ class Generator:
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
         bases = [(float(z), a.jerks) for z in grid.tolist()
                  for a in jerk_allocations(lim, float(z), JerkBound.SPLIT)]
-        bounds = [_lower_bound(lim.a_max, lim.g, z, rel, vel, acc, jerks * RAISE_MAX, np.inf) for z, jerks in bases]
+        bounds = [_lower_bound(lim.a_max, lim.g, z, rel, vel, acc, jerks * RAISE_MAX, np.inf, best.duration)
+                  for z, jerks in bases]
         evals = best.evaluations
         for index in np.argsort(np.where(np.array(bounds) < 0, -np.inf, bounds), kind="stable").tolist():
             z, base = bases[index]
