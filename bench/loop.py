@@ -32,8 +32,8 @@ TARGETS = {"period_jitter_p99_ms": 2.0, "compute_p50_ms": 0.25, "compute_p99_ms"
            "missed_pct": 0.5, "arrival_ratio": 1.15}
 
 
-async def flight(connect: str, rate_hz: float, hold: float, jerk_bound: str = "tight") -> dict:
-    core = CoreConfig(planner=PlannerSettings(jerk_bound=jerk_bound))
+async def flight(connect: str, rate_hz: float, hold: float, jerk_bound: str | None = None) -> dict:
+    core = CoreConfig() if jerk_bound is None else CoreConfig(planner=PlannerSettings(jerk_bound=jerk_bound))
     service = Service(ServiceConfig(connect=connect, rate_hz=rate_hz, zenoh=False, log_dir=None, core=core))
     await service.start()
     try:
@@ -58,8 +58,9 @@ def main() -> None:
     parser.add_argument("--load", type=int, default=0, help="busy processes beside the flight")
     parser.add_argument("--realtime", action="store_true")
     parser.add_argument("--runs", type=int, default=1)
-    parser.add_argument("--jerk-bound", default="tight", choices=("tight", "paper", "verified", "split", "capped"),
-                        help="the planner's jerk bound (issue 11's split, for its real-time cost)")
+    parser.add_argument("--jerk-bound", default=CoreConfig().planner.jerk_bound.value,
+                        choices=("tight", "paper", "verified", "split", "capped"),
+                        help="the planner's jerk bound (default: the daemon's)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     if args.realtime:

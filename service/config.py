@@ -20,6 +20,7 @@ from sitl.vehicle import VehicleConfig
 from .core import CoreConfig
 from .daemon import ServiceConfig
 from .planning.decoupling import VehicleLimits
+from .planning.generator import PlannerSettings
 
 
 class ConfigError(ValueError):
@@ -70,10 +71,11 @@ def build(cls, name: str, values: dict, **nested):
 
 def service_config(path: str | None, overrides: dict) -> ServiceConfig:
     """The daemon's configuration: the file's tables, then ``overrides`` of ``[service]`` keys."""
-    tables = load_toml(path, ("service", "core", "limits"))
-    limits = build(VehicleLimits, "limits", {**dataclasses.asdict(CoreConfig().limits),
-                                             **tables["limits"]})
-    core = build(CoreConfig, "core", tables["core"], limits=limits)
+    tables = load_toml(path, ("service", "core", "limits", "planner"))
+    defaults = CoreConfig()
+    limits = build(VehicleLimits, "limits", {**dataclasses.asdict(defaults.limits), **tables["limits"]})
+    planner = build(PlannerSettings, "planner", {**dataclasses.asdict(defaults.planner), **tables["planner"]})
+    core = build(CoreConfig, "core", tables["core"], limits=limits, planner=planner)
     return build(ServiceConfig, "service", {**tables["service"], **overrides}, core=core)
 
 

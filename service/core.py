@@ -54,7 +54,7 @@ from .control.feedback import drag_acceleration, look_ahead_command, project, te
 from .control.guard import GuardSettings, LimitCycleGuard, Verdict
 from .control.position import heading_of, heading_rate
 from .control.setpoint import SetpointSettings
-from .planning.decoupling import InitialStateError, VehicleLimits
+from .planning.decoupling import InitialStateError, JerkBound, VehicleLimits
 from .planning.generator import Generator, InitialState, PlannerSettings, all_finite, warm_up
 from .planning.plan import Plan, sample_world
 from .planning.inputs import verify
@@ -124,7 +124,8 @@ class CoreConfig:
 
     limits: VehicleLimits = field(default_factory=lambda: VehicleLimits(
         a_min=1.5, a_max=18.0, omega_xy_max=8.0, omega_z_max=3.0))  #: margins below the airframe's
-    planner: PlannerSettings = field(default_factory=PlannerSettings)
+    #: ``split`` (issue 11): proven like ``tight``, and faster wherever a move has a vertical part
+    planner: PlannerSettings = field(default_factory=lambda: PlannerSettings(jerk_bound=JerkBound.SPLIT))
     #: anytime optimisation budget per tick: wall-clock seconds and/or plan evaluations (None: no
     #: limit of that kind). A budget in evaluations alone makes fast-time flights reproducible.
     plan_deadline: float | None = 0.001

@@ -81,6 +81,8 @@ def test_sitl_rejects_a_bad_config_file(tmp_path, toml, said):
     ("[limits]\nthrust_rate_max = -300\n", "thrust_rate_max must be > 0"),
     ("[limits]\nthrust_rate_max = nan\n", "thrust_rate_max must be > 0"),
     ("[servce]\n", "unknown tables"),
+    ("[planner]\njerk_bound = \"loose\"\n", "loose"),
+    ("[planner]\nzmin_step = 0\n", "zmin_step"),
     ("[service]\ngeofence_lower_ned = [0, 0, 0]\n", "or neither"),
     ("[service]\ngeofence_lower_ned = [0, 0, 0]\ngeofence_upper_ned = [10, 10, 0]\n", "lower < upper"),
     ("[service]\nprofile = \"vehicle\"\n", "a real vehicle needs a geofence"),
@@ -252,3 +254,13 @@ def test_the_executable_exits_cleanly_while_zenoh_is_busy_on_another_thread():
                            timeout=60)
         assert r.returncode == 0, r.stderr[-2000:]
         assert json.loads(r.stdout.strip().splitlines()[-1])["feasible"] is True
+
+
+def test_the_planner_table_chooses_the_daemons_jerk_bound(tmp_path):
+    from service.config import service_config
+    from service.planning.decoupling import JerkBound
+
+    assert service_config(None, {}).core.planner.jerk_bound is JerkBound.SPLIT
+    chosen = tmp_path / "service.toml"
+    chosen.write_text('[planner]\njerk_bound = "tight"\n')
+    assert service_config(str(chosen), {}).core.planner.jerk_bound is JerkBound.TIGHT
