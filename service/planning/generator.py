@@ -167,10 +167,9 @@ def _zdd_min_grid(lo, hi, z0, step):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _candidates(a_max, g, omega, thrust_rate_max, jerk_divisor, grid, shares, caps, rel, vel, acc, best):
+def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps, rel, vel, acc, best):
     """The search's candidates at every zdd_min of ``grid``: the equal bound of
-    :func:`.decoupling.jerk_limit` (``(zdd_min + g) omega / jerk_divisor`` within the thrust rate)
-    and each allocation (``shares``, ``caps``) of :func:`.decoupling.jerk_allocations` whose cap
+    :func:`.decoupling.jerk_limit` (``jerk_per_z``) and each allocation (``shares``, ``caps``) of :func:`.decoupling.jerk_allocations` whose cap
     the initial horizontal acceleration is within. Returns their zdd_min, jerks, alpha_z floor and
     lower bound (:func:`_lower_bound`), and the order to try them in: the most promising first,
     a candidate whose bound could not be computed (-1) before all. A bound is computed only as far
@@ -179,12 +178,11 @@ def _candidates(a_max, g, omega, thrust_rate_max, jerk_divisor, grid, shares, ca
     size = grid.size * (shares.size + 1)
     zs, jerks, floors, bounds = np.empty(size), np.empty((size, 3)), np.empty(size), np.empty(size)
     horizontal0 = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1])
-    jerk_cap = thrust_rate_max / np.sqrt(3.0)
     n = 0
     for k in range(grid.size):
         for m in range(shares.size + 1):
             if m == 0:  # the equal bound
-                jerks[n, :] = min((grid[k] + g) * omega / jerk_divisor, jerk_cap)
+                jerks[n, :] = jerk_per_z[k]
                 cap = np.inf
             else:
                 cap = caps[m - 1]
@@ -406,10 +404,9 @@ class Generator:
         s, lim = self.settings, self.limits
         rel, vel, acc = frame
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
-        divisor = math.sqrt(12.0) if s.jerk_bound is JerkBound.PAPER else math.sqrt(3.0)
-        zs, jerks, floors, bounds, order = _candidates(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max,
-                                                       divisor, grid, *_allocation_arrays(s.jerk_bound), rel, vel, acc,
-                                                       best.duration)
+        zs, jerks, floors, bounds, order = _candidates(
+            lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, self._base_jerk(grid),
+            *_allocation_arrays(s.jerk_bound), rel, vel, acc, best.duration)
         found = np.array([best.duration, best.params.alpha_x, best.params.alpha_z, best.params.zdd_min, -1.0])
         max_evaluations = budget.evaluations if budget.evaluations is not None else np.iinfo(np.int64).max
         cursor, evals = 0, best.evaluations

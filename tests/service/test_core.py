@@ -55,8 +55,8 @@ def test_the_plain_replanning_law_never_settles():
     """The issue's observation, reproduced: the plan's inputs at t = 0+ (no projection, no
     look-ahead, no terminal controller) never settle under this SITL's latency and lags. (The
     limit-cycle guard, which now sees this cycle too, is off: this is the law alone.)"""
-    naive = CoreConfig(latency=0.0, rate_lag=0.0, thrust_lag=0.0, horizon=0.01, capture_radius=1e-9, capture_speed=1e-9,
-                       guard=GuardSettings(rates_rms=1e9))
+    naive = CoreConfig(plan_deadline=None, latency=0.0, rate_lag=0.0, thrust_lag=0.0, horizon=0.01,
+                       capture_radius=1e-9, capture_speed=1e-9, guard=GuardSettings(rates_rms=1e9))
     _, a, err, speed, arrival = _goto(0, config=naive, duration=6.0)
     late = a["t"] > 3.0
     assert arrival == np.inf and speed[late].max() > 0.5
@@ -64,7 +64,7 @@ def test_the_plain_replanning_law_never_settles():
 
 
 def test_waypoints_switch_within_radius_and_the_last_is_reached():
-    core = FlightCore()
+    core = FlightCore(CoreConfig(plan_deadline=None))
     waypoints = [ned_to_zup(np.array(w, float)) for w in ((6, 0, -5), (6, 6, -5))]
     core.set_mission(waypoints, switch_radius=1.0)
     switched = []
@@ -79,7 +79,7 @@ def test_waypoints_switch_within_radius_and_the_last_is_reached():
 
 
 def test_heading_is_held_at_the_commanded_value():
-    core = FlightCore()
+    core = FlightCore(CoreConfig(plan_deadline=None))
     core.set_target(ned_to_zup(np.array([3.0, 0.0, -5.0])), heading=np.radians(60))
     vehicle = _vehicle(4)
     fly(core, vehicle, 4.0)
@@ -141,7 +141,7 @@ def test_bad_config_is_rejected(bad):
 
 
 def _peak_speed_and_arrival(target_ned, max_speed, duration=25.0):
-    core = FlightCore(CoreConfig(max_speed=max_speed))
+    core = FlightCore(CoreConfig(max_speed=max_speed, plan_deadline=None))
     core.set_target(ned_to_zup(target_ned))
     a = fly(core, _vehicle(0), duration).arrays()
     err = np.linalg.norm(a["pos_ned"] - np.asarray(target_ned), axis=1)
@@ -172,7 +172,7 @@ def test_a_move_the_speed_limit_does_not_bind_is_planned_to_the_target_itself():
     have cut the vertical part at 2.3 m, and the first plan would not have been the move's."""
     firsts = {}
     for max_speed in (15.0, 5.0):
-        core = FlightCore(CoreConfig(max_speed=max_speed))
+        core = FlightCore(CoreConfig(max_speed=max_speed, plan_deadline=None))
         core.set_target(np.array([10.0, 0.0, 8.0]))
         out = core.step(Estimate(0.0, np.array([0.0, 0.0, 5.0]), np.zeros(3), np.eye(3)), 0.0)
         firsts[max_speed] = out.plan

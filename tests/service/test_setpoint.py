@@ -8,7 +8,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from protocol.frames import flu_to_frd, ned_to_zup, quat_to_rot, rot_ned_to_zup, rot_to_quat
 from service.control.setpoint import SetpointKind, SetpointSettings, attitude_setpoint
-from service.core import FlightCore
+from service.core import CoreConfig, FlightCore
 from service.fasttime import fly
 from sitl.ratecontrol import attitude_loop
 from sitl.vehicle import SimVehicle, VehicleConfig
@@ -36,7 +36,7 @@ def _stall(kind: SetpointKind, at: float, stall: float) -> tuple[float, float]:
     vehicle flies the last setpoint: its tilt [deg] then and its worst tilt during the stall."""
     cfg = VehicleConfig(offboard_loss_timeout=10.0)  # keep OFFBOARD: measure the held setpoint only
     vehicle = SimVehicle.hovering(cfg, (0.0, 0.0, -5.0))
-    core = FlightCore()
+    core = FlightCore(CoreConfig(plan_deadline=None))  # no wall clock: the same flight on a busy machine
     core.set_target(ned_to_zup([10.0, 0.0, -5.0]))
     fly(core, vehicle, at, setpoint=SetpointSettings(kind))
     start, worst = _tilt(vehicle), 0.0
