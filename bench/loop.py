@@ -11,7 +11,6 @@ machines are noisy.
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
 import os
 import subprocess
@@ -25,6 +24,7 @@ from service.core import CoreConfig  # noqa: E402
 from service.daemon import Service, ServiceConfig  # noqa: E402
 from service.fly import FlySettings, fly_waypoints  # noqa: E402
 from service.harness import running_sitl  # noqa: E402
+from service.loop import run as run_loop  # noqa: E402
 from service.planning.generator import PlannerSettings  # noqa: E402
 from service.realtime import request_realtime  # noqa: E402
 
@@ -73,7 +73,7 @@ def main() -> None:
             print(f"run {run + 1}/{args.runs}: {args.rate:.0f} Hz, load {args.load}, {args.jerk_bound}: take-off, "
                   f"10 m north + 3 m up, {args.hold:.0f} s hold", file=sys.stderr)
             with running_sitl() as sitl:
-                results.append(asyncio.run(flight(sitl.connect, args.rate, args.hold, args.jerk_bound)))
+                results.append(run_loop(flight(sitl.connect, args.rate, args.hold, args.jerk_bound)))
     finally:
         for proc in busy:
             proc.kill()

@@ -4,13 +4,19 @@ Ticks sit on a grid of the monotonic clock; a tick that wakes more than a period
 lost slots (counted as missed deadlines) rather than bunching up. Statistics are kept in
 fixed-size ring buffers, so a daemon that runs for days uses the same memory as one that runs
 for a minute; percentiles are over the last ``capacity`` samples.
+
+The processes that own a loop (``skylap serve``, ``fly``, ``sitl``) run it with :func:`run`, on
+an event loop whose timers wake to the microsecond (:func:`precise_event_loop`).
 """
 
 from __future__ import annotations
 
 import asyncio
+import selectors
 import time
-from typing import AsyncIterator
+from typing import AsyncIterator, Awaitable, TypeVar
+
+T = TypeVar("T")
 
 import numpy as np
 
@@ -73,3 +79,19 @@ async def fixed_rate(rate_hz: float, stats: LoopStats) -> AsyncIterator[tuple[fl
             stats.periods.append(now - last)
         last = now
         yield now, missed * period
+
+
+def precise_event_loop() -> asyncio.AbstractEventLoop:
+    """An asyncio loop on select(2), whose timeout is in microseconds. asyncio's default selector,
+    epoll, rounds every timeout up to a whole millisecond (``selectors.EpollSelector.select``),
+    so each tick woke 0-1 ms late, a different amount each time: on this machine a 10 ms grid's
+    lateness read 1.29 ms p50 and 2.22 ms p99 on epoll, 0.30 and 0.35 ms on select. A daemon
+    watches a few sockets, where select's cost per call is nothing; it takes descriptors below
+    FD_SETSIZE (1024), which a process of a few sockets has."""
+    return asyncio.SelectorEventLoop(selectors.SelectSelector())
+
+
+def run(main: Awaitable[T]) -> T:
+    """``asyncio.run(main)`` on :func:`precise_event_loop`."""
+    with asyncio.Runner(loop_factory=precise_event_loop) as runner:
+        return runner.run(main)

@@ -154,6 +154,7 @@ def run_service(config, body, realtime: bool = False):
     import asyncio
 
     from service.daemon import Service
+    from service.loop import run as run_loop
     from service.realtime import request_realtime
 
     if realtime:
@@ -179,6 +180,6 @@ def run_service(config, body, realtime: bool = False):
                       file=sys.stderr)
 
     try:
-        return asyncio.run(main())
+        return run_loop(main())
     except RuntimeError as exc:  # the daemon's refusals: no vehicle, arming or the offboard mode refused
         raise CliError(str(exc)) from None

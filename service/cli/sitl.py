@@ -29,6 +29,7 @@ def run(args) -> int:
     from protocol.autopilots import GUID_OPTIONS_THRUST
     from protocol.frames import GRAVITY
     from service.config import vehicle_config
+    from service.loop import run as run_loop
     from sitl.airframes import PROFILES
     from sitl.endpoint import VehicleEndpoint
 
@@ -60,6 +61,6 @@ def run(args) -> int:
             loop.add_signal_handler(sig, endpoint.stop)
         await endpoint.run()
 
-    asyncio.run(main())
+    run_loop(main())
     print(endpoint.vehicle.report())
     return 0

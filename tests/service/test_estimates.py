@@ -116,3 +116,23 @@ def test_loop_statistics_keep_a_fixed_window():
     for v in (1.0, 2.0, 3.0, 4.0):
         ring.append(v)
     assert sorted(ring.values()) == [2.0, 3.0, 4.0]
+
+
+def test_the_daemons_loop_waits_with_sub_millisecond_timeouts(monkeypatch):
+    """asyncio's default selector (epoll) rounds every timeout up to a whole millisecond; the
+    loop the daemon and the SITL run on hands select(2) the timeout itself."""
+    import asyncio
+    import selectors
+
+    from service import loop
+
+    timeouts = []
+    select = selectors.SelectSelector.select
+
+    def recording(self, timeout=None):
+        timeouts.append(timeout)
+        return select(self, timeout)
+
+    monkeypatch.setattr(selectors.SelectSelector, "select", recording)
+    loop.run(asyncio.sleep(0.0004))
+    assert any(t is not None and 0 < t < 0.0004 for t in timeouts), timeouts
