@@ -18,14 +18,32 @@ from .position import heading_rate
 
 @njit(cache=True)
 def _rotation(wx: float, wy: float, wz: float, dt: float) -> np.ndarray:
-    """exp(hat(w) dt): the body-frame rotation over dt at constant body rates (Rodrigues)."""
+    """exp(hat(w) dt): the body-frame rotation over dt at constant body rates (Rodrigues),
+    written out: numba's 3x3 ``@`` goes through BLAS, whose call costs more than the product."""
     norm = math.sqrt(wx * wx + wy * wy + wz * wz)
     angle = norm * dt
+    out = np.eye(3)
     if angle < 1e-12:
-        return np.eye(3)
+        return out
     kx, ky, kz = wx / norm, wy / norm, wz / norm
-    K = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
+    s, c1 = math.sin(angle), 1 - math.cos(angle)
+    out[0, 0] = 1 - c1 * (ky * ky + kz * kz)
+    out[1, 1] = 1 - c1 * (kx * kx + kz * kz)
+    out[2, 2] = 1 - c1 * (kx * kx + ky * ky)
+    out[0, 1], out[1, 0] = -s * kz + c1 * kx * ky, s * kz + c1 * kx * ky
+    out[0, 2], out[2, 0] = s * ky + c1 * kx * kz, -s * ky + c1 * kx * kz
+    out[1, 2], out[2, 1] = -s * kx + c1 * ky * kz, s * kx + c1 * ky * kz
+    return out
+
+
+@njit(cache=True)
+def _times(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A @ B for 3x3 matrices, without BLAS."""
+    out = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+    return out
 
 
 @njit(cache=True)
@@ -44,7 +62,9 @@ def project(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: 
     kr = np.searchsorted(history[:, 0], start - rate_lag, side="right") - 1  # rates in force
     kt = np.searchsorted(history[:, 0], start - thrust_lag, side="right") - 1  # thrust in force
     checkpoint = min(max(checkpoint, start), end)
+    pos, vel, R = pos.copy(), vel.copy(), R.copy()
     R_checkpoint = R
+    axis, acc, midpoint_vel, deceleration = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     u = start
     while u < end - 1e-12:
         piece_end = end
@@ -60,14 +80,19 @@ def project(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: 
             h = (piece_end - u) / steps
             half, full = _rotation(wx, wy, wz, h / 2), _rotation(wx, wy, wz, h)
             for _ in range(steps):
-                axis = (R @ half)[:, 2]  # at the step's midpoint
-                acc = axis * thrust
+                for i in range(3):  # the thrust axis at the step's midpoint: (R @ half)[:, 2]
+                    axis[i] = R[i, 0] * half[0, 2] + R[i, 1] * half[1, 2] + R[i, 2] * half[2, 2]
+                    acc[i] = axis[i] * thrust
                 acc[2] -= g
-                midpoint_vel = vel + 0.5 * h * (acc - drag_acceleration(vel, axis, drag))
-                acc = acc - drag_acceleration(midpoint_vel, axis, drag)
-                pos = pos + vel * h + 0.5 * acc * h * h
-                vel = vel + acc * h
-                R = R @ full
+                _drag_into(vel, axis, drag, deceleration)
+                for i in range(3):
+                    midpoint_vel[i] = vel[i] + 0.5 * h * (acc[i] - deceleration[i])
+                _drag_into(midpoint_vel, axis, drag, deceleration)
+                for i in range(3):
+                    a = acc[i] - deceleration[i]
+                    pos[i] += vel[i] * h + 0.5 * a * h * h
+                    vel[i] += a * h
+                R = _times(R, full)
         u = piece_end
         if u == checkpoint:
             R_checkpoint = R
@@ -86,8 +111,18 @@ def drag_acceleration(vel: np.ndarray, axis: np.ndarray, drag: np.ndarray) -> np
     """The drag's deceleration at ``vel`` (still air) with thrust axis ``axis``: rotor drag
     drag[0] [1/s] across the axis plus body drag drag[1] [1/m] quadratic in the speed, as the
     SITL's plant and :mod:`service.identify.fit` model it."""
-    across = vel - np.dot(vel, axis) * axis
-    return drag[0] * across + drag[1] * math.sqrt(np.dot(vel, vel)) * vel
+    out = np.empty(3)
+    _drag_into(vel, axis, drag, out)
+    return out
+
+
+@njit(cache=True)
+def _drag_into(vel: np.ndarray, axis: np.ndarray, drag: np.ndarray, out: np.ndarray) -> None:
+    """:func:`drag_acceleration` written into ``out``."""
+    along = vel[0] * axis[0] + vel[1] * axis[1] + vel[2] * axis[2]
+    body = drag[1] * math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+    for i in range(3):
+        out[i] = drag[0] * (vel[i] - along * axis[i]) + body * vel[i]
 
 
 @njit(cache=True)
