@@ -16,9 +16,9 @@ import selectors
 import time
 from typing import AsyncIterator, Awaitable, TypeVar
 
-T = TypeVar("T")
-
 import numpy as np
+
+T = TypeVar("T")
 
 
 class Ring:
