@@ -70,6 +70,22 @@ def test_anytime_returns_a_feasible_plan_even_with_no_time():
     assert full.duration <= rushed.duration
 
 
+@pytest.mark.parametrize("mode", ["tight", "split", "capped"])
+def test_a_deadline_that_never_comes_finds_the_plan_of_no_deadline(mode):
+    """With a deadline the compiled search returns after each optimised candidate for the clock
+    to be read, and resumes where it stopped: the same candidates, in the same order, to the bit."""
+    gen = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode))
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        state = InitialState(rng.uniform(-8, 8, 3), rng.uniform(-3, 3, 3), np.array([*rng.uniform(-2, 2, 2), 0.0]))
+        for budget in (None, 40):
+            free = gen.plan(state, np.zeros(3), max_evaluations=budget)
+            timed = gen.plan(state, np.zeros(3), deadline_s=60.0, max_evaluations=budget)
+            assert timed.evaluations == free.evaluations
+            np.testing.assert_array_equal(timed.durations, free.durations)
+            np.testing.assert_array_equal(timed.jerk_bounds, free.jerk_bounds)
+
+
 def test_optimisation_beats_fixed_parameters():
     fixed = plan(MANEUVERS["8N8U"], optimize="none")
     alpha = plan(MANEUVERS["8N8U"], optimize="alpha")
