@@ -15,6 +15,7 @@ import json
 import os
 import subprocess
 import sys
+from dataclasses import replace
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -25,15 +26,15 @@ from service.daemon import Service, ServiceConfig  # noqa: E402
 from service.fly import FlySettings, fly_waypoints  # noqa: E402
 from service.harness import running_sitl  # noqa: E402
 from service.loop import run as run_loop  # noqa: E402
-from service.planning.generator import PlannerSettings  # noqa: E402
 from service.realtime import request_realtime  # noqa: E402
 
 TARGETS = {"period_jitter_p99_ms": 2.0, "compute_p50_ms": 0.25, "compute_p99_ms": 1.5,
            "missed_pct": 0.5, "arrival_ratio": 1.15}
 
 
-async def flight(connect: str, rate_hz: float, hold: float, jerk_bound: str | None = None) -> dict:
-    core = CoreConfig() if jerk_bound is None else CoreConfig(planner=PlannerSettings(jerk_bound=jerk_bound))
+async def flight(connect: str, rate_hz: float, hold: float, jerk_bound: str) -> dict:
+    defaults = CoreConfig()
+    core = replace(defaults, planner=replace(defaults.planner, jerk_bound=jerk_bound))
     service = Service(ServiceConfig(connect=connect, rate_hz=rate_hz, zenoh=False, log_dir=None, core=core))
     await service.start()
     try:
