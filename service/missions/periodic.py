@@ -13,7 +13,7 @@ constant heading the per-axis rates are at most this norm, so the check is conse
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,9 +48,25 @@ class Periodic:
     center: np.ndarray = field(default_factory=lambda: np.zeros(3))
     speed: float = 1.0  #: lambda
 
-    @property
+    @cached_property
     def nominal_period(self) -> float:
         return float(sum(d for d, _ in self.pieces))
+
+    @cached_property
+    def _starts(self) -> tuple[float, ...]:
+        """Each piece's start in the nominal period, summed in the order :meth:`sample` tests them."""
+        starts, start = [], 0.0
+        for d, _ in self.pieces:
+            starts.append(start)
+            start += d
+        return tuple(starts)
+
+    def _piece_at(self, phase: float) -> int:
+        """The piece a phase in [0, T) falls in: the last whose start it has reached."""
+        for k in range(len(self.pieces) - 1, 0, -1):
+            if phase >= self._starts[k]:
+                return k
+        return 0
 
     @property
     def period(self) -> float:
@@ -70,15 +86,18 @@ class Periodic:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         lam = self.speed
         phase = np.mod(t * lam, self.nominal_period)
-        out = [np.empty((t.size, 3)) for _ in range(4)]
-        start = 0.0
-        for k, (d, sample) in enumerate(self.pieces):
-            last = k == len(self.pieces) - 1
-            here = (phase >= start) & ((phase < start + d) | last)
-            if np.any(here):
-                for arr, part, power in zip(out, sample(np.minimum(phase[here] - start, d)), range(4)):
-                    arr[here] = part * lam**power
-            start += d
+        if t.size == 1:  # a tracker's tick: the one piece it is in, sampled alone
+            k = self._piece_at(float(phase[0]))
+            d, sample = self.pieces[k]
+            out = [part * lam**power for power, part in enumerate(sample(np.minimum(phase - self._starts[k], d)))]
+        else:
+            out = [np.empty((t.size, 3)) for _ in range(4)]
+            for k, ((d, sample), start) in enumerate(zip(self.pieces, self._starts)):
+                last = k == len(self.pieces) - 1
+                here = (phase >= start) & ((phase < start + d) | last)
+                if np.any(here):
+                    for arr, part, power in zip(out, sample(np.minimum(phase[here] - start, d)), range(4)):
+                        arr[here] = part * lam**power
         out[0] = out[0] + self.center
         return tuple(out)
 
@@ -101,14 +120,13 @@ def _arc(center_xy, radius: float, angle0: float, turn: float, duration: float):
     cx, cy = center_xy
 
     def sample(tau):
+        radial, tangent = np.zeros((tau.size, 3)), np.zeros((tau.size, 3))  # (c, s, 0), (-s, c, 0)
         th = angle0 + w * tau
-        c, s = np.cos(th), np.sin(th)
-        z = np.zeros_like(tau)
-        pos = np.stack([cx + radius * c, cy + radius * s, z], axis=1)
-        vel = np.stack([-radius * w * s, radius * w * c, z], axis=1)
-        acc = np.stack([-radius * w**2 * c, -radius * w**2 * s, z], axis=1)
-        jerk = np.stack([radius * w**3 * s, -radius * w**3 * c, z], axis=1)
-        return pos, vel, acc, jerk
+        radial[:, 0] = tangent[:, 1] = np.cos(th)
+        radial[:, 1] = np.sin(th)
+        tangent[:, 0] = -radial[:, 1]
+        return (radius * radial + (cx, cy, 0.0), radius * w * tangent, -radius * w**2 * radial,
+                -radius * w**3 * tangent)
 
     return duration, sample
 
@@ -124,14 +142,13 @@ def _spline(start, end, duration: float):
         for n in range(d, 8):
             A[4 + d, n] = math.factorial(n) / math.factorial(n - d) * T ** (n - d)
     coeffs = np.linalg.solve(A, np.vstack([start, end]))  # (8, 3)
+    # Row n - d of derivative d's coefficients: c_n n! / (n - d)!, the factor of tau^(n - d).
+    derivatives = [coeffs[d:] * np.array([math.factorial(n) / math.factorial(n - d) for n in range(d, 8)])[:, None]
+                   for d in range(4)]
 
     def sample(tau):
-        out = []
-        for d in range(4):
-            powers = np.stack([(math.factorial(n) / math.factorial(n - d) if n >= d else 0.0)
-                               * tau ** max(n - d, 0) for n in range(8)], axis=1)
-            out.append(powers @ coeffs)
-        return tuple(out)
+        powers = tau[:, None] ** np.arange(8.0)
+        return tuple(powers[:, :8 - d] @ derivatives[d] for d in range(4))
 
     return duration, sample
 
@@ -232,9 +249,10 @@ def sinusoid(a1: float = 1.5, a2: float = 1.0, period: float = 5.0) -> Periodic:
     def sample(tau):
         out = []
         for d in range(4):
-            x = a1 * w**d * np.sin(w * tau + d * math.pi / 2)
-            y = a2 * (2 * w) ** d * np.sin(2 * w * tau + d * math.pi / 2)
-            out.append(np.stack([x, y, np.zeros_like(tau)], axis=1))
+            part = np.zeros((tau.size, 3))
+            part[:, 0] = a1 * w**d * np.sin(w * tau + d * math.pi / 2)
+            part[:, 1] = a2 * (2 * w) ** d * np.sin(2 * w * tau + d * math.pi / 2)
+            out.append(part)
         return tuple(out)
 
     return Periodic("sinusoid", ((period, sample),))
