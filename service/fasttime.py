@@ -79,7 +79,9 @@ def fly(controller: Controller, vehicle: SimVehicle, duration: float, rate_hz: f
     estimate_every = max(1, round(1.0 / (cfg.telemetry_hz * dt)))
     estimate: Estimate | None = None
     steps = int(round(duration / dt))
-    for k in range(steps):
+    every_step = on_sighting is not None or on_pendulum is not None  # sightings come due at any step
+    k = 0
+    while k < steps:
         now = vehicle.sim_time
         if on_sighting is not None:
             for sighting in vehicle.due_sightings():
@@ -105,7 +107,10 @@ def fly(controller: Controller, vehicle: SimVehicle, duration: float, rate_hz: f
             log.mode.append(out.mode.value)
             if on_tick is not None and on_tick(now, out):
                 break
-        vehicle.step(dt)
+        # Up to the next estimate or tick: the vehicle integrates what it can in one call.
+        step = 1 if every_step else min(estimate_every - k % estimate_every, tick_every - k % tick_every, steps - k)
+        vehicle.advance(step)
+        k += step
     return log
 
 

@@ -170,10 +170,13 @@ class Commander:
             start = t
         return now - start > STREAM_MIN_DURATION
 
+    def last_setpoint(self) -> float:
+        """From when the setpoint loss rule counts: the last setpoint, or entering the mode."""
+        return max(self._setpoint_times[-1] if self._setpoint_times else -np.inf, self._entered)
+
     def update(self, now: float, position: np.ndarray, landed: bool) -> Event | None:
         """Apply the time-driven rules; what happened, if anything."""
-        last = max(self._setpoint_times[-1] if self._setpoint_times else -np.inf, self._entered)
-        if self.offboard and not self.setpoints_lost and now - last > self.offboard_loss_timeout:
+        if self.offboard and not self.setpoints_lost and now - self.last_setpoint() > self.offboard_loss_timeout:
             self.offboard_losses += 1
             if self.rules.loss_mode is None:
                 self.setpoints_lost = True

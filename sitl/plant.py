@@ -101,28 +101,41 @@ class Plant:
 
     def step(self, duration: float, rates_cmd, accel_cmd: float, motors_on: bool = True) -> None:
         """Advance ``duration`` seconds holding body-rate (FRD) and thrust (m/s^2) commands."""
+        self._integrate(max(1, int(round(duration / self.config.dt))), rates_cmd, accel_cmd, motors_on, _NO_RECORD)
+
+    def stretch(self, steps: int, rates_cmd, accel_cmd: float, motors_on: bool = True) -> np.ndarray:
+        """:meth:`step` over ``steps`` integration steps, the same to the bit as as many calls of
+        one step each, and the state after each step: rows [x (17, as in the kernel), time,
+        landed]."""
+        trajectory = np.empty((steps, TRAJECTORY_COLUMNS))
+        self._integrate(steps, rates_cmd, accel_cmd, motors_on, trajectory)
+        return trajectory
+
+    def _integrate(self, steps: int, rates_cmd, accel_cmd: float, motors_on: bool, trajectory: np.ndarray) -> None:
         c, s = self.config, self.state
-        steps = max(1, int(round(duration / c.dt)))
         noise = self._rng.standard_normal((steps, 3)) if c.gust_std > 0 else np.zeros((steps, 3))
-        x = np.concatenate([s.pos, s.vel, s.quat, s.rates, s.rotor_thrust])
-        landed = _integrate(x, self._gust, np.asarray(rates_cmd, dtype=float), float(accel_cmd),
-                            motors_on, noise, self._params, self._inertia, self._alloc, self._mix)
+        x = np.concatenate((s.pos, s.vel, s.quat, s.rates, s.rotor_thrust))
+        landed, s.time = _integrate(x, self._gust, np.asarray(rates_cmd, dtype=float), float(accel_cmd),
+                                    motors_on, noise, self._params, self._inertia, self._alloc, self._mix,
+                                    s.time, trajectory)
         s.pos, s.vel, s.quat, s.rates, s.rotor_thrust = x[0:3], x[3:6], x[6:10], x[10:13], x[13:17]
         s.landed = bool(landed)
-        s.time += steps * c.dt
 
 
 # Indices into the kernel's parameter vector.
 (_MASS, _A_MIN, _A_MAX, _LO, _HI, _RATE_TAU, _MOTOR_TAU, _ROTOR_DRAG, _BODY_DRAG, _WIND_N, _WIND_E,
  _WIND_D, _GUST_STD, _GUST_TAU, _GROUND, _DT, _AIRMODE) = range(17)
 _FRICTION_TAU, _SPIN_DOWN_TAU = 0.05, 0.02  #: [s] ground contact: sliding and rotation decay
+TRAJECTORY_COLUMNS = 19  #: :meth:`Plant.stretch`'s rows: the kernel's x, time, landed
+_NO_RECORD = np.empty((0, TRAJECTORY_COLUMNS))
 
 
 @njit(cache=True)
-def _integrate(x, gust, rates_cmd, accel_cmd, motors_on, noise, p, inertia, alloc, mix) -> bool:
+def _integrate(x, gust, rates_cmd, accel_cmd, motors_on, noise, p, inertia, alloc, mix, time, trajectory):
     """``len(noise)`` explicit-Euler steps of the rigid body in place; x = [pos, vel, quat (w, x,
-    y, z), body rates, rotor thrusts] (NED, FRD), ``gust`` the wind gust state. Whether it ends
-    resting on the ground."""
+    y, z), body rates, rotor thrusts] (NED, FRD), ``gust`` the wind gust state, from ``time``.
+    Whether it ends resting on the ground, and the time then; each step's state into the rows of
+    ``trajectory`` if it has any."""
     mass, dt = p[_MASS], p[_DT]
     g_force = mass * GRAVITY
     motor_gain = 1.0 - np.exp(-dt / p[_MOTOR_TAU]) if p[_MOTOR_TAU] > 0 else 1.0
@@ -170,4 +183,9 @@ def _integrate(x, gust, rates_cmd, accel_cmd, motors_on, noise, p, inertia, allo
                 vel[:2] *= np.exp(-dt / _FRICTION_TAU)
                 w *= np.exp(-dt / _SPIN_DOWN_TAU)
                 landed = True
-    return landed
+        time += dt
+        if trajectory.shape[0]:
+            trajectory[k, :17] = x
+            trajectory[k, 17] = time
+            trajectory[k, 18] = landed
+    return landed, time

@@ -417,6 +417,46 @@ class SimVehicle:
         if self.pendulum is not None:
             self._step_pendulum(now, dt)
 
+    def advance(self, steps: int) -> None:
+        """``steps`` integration steps, to the bit as as many ``step(dt)`` calls would make them.
+        A stretch in which only the plant moves (:meth:`_quiet_steps`) is integrated in one
+        compiled call: the fast-time harness's flights between ticks."""
+        dt = self.plant.config.dt
+        while steps > 0:
+            quiet = self._quiet_steps(steps)
+            if quiet > 1:
+                sp = self._setpoint
+                rates, thrust, motors_on = (sp.rates, sp.thrust, True) if self.commander.armed \
+                    else (np.zeros(3), 0.0, False)
+                self.link.record_stretch(self.plant.stretch(quiet, rates, thrust, motors_on))
+                steps -= quiet
+            else:
+                self.step(dt)
+                steps -= 1
+
+    def _quiet_steps(self, steps: int) -> int:
+        """How many of the next ``steps`` steps would, in :meth:`step`, do nothing but integrate
+        the plant under the same command: disarmed, or flying a rate setpoint, with no setpoint
+        arriving, no commander rule firing, no ball thrown or in flight and no pendulum."""
+        commander, ball, dt = self.commander, self.ball, self.plant.config.dt
+        if self.pendulum is not None or (ball.current is not None and ball.current.flying) \
+                or (commander.landing and commander.armed):
+            return 0
+        sp = self._setpoint
+        if commander.armed and (commander.behaviour is not Behaviour.SETPOINTS or sp is None
+                                or sp.attitude is not None or sp.climb_rate is not None):
+            return 0
+        arrival = self.link.next_arrival()
+        last = commander.last_setpoint() if commander.offboard and not commander.setpoints_lost else None
+        throw = ball.config.first_throw + len(ball.throws) * ball.config.interval \
+            if len(ball.throws) < ball.config.throws else math.inf
+        now, quiet = self.sim_time, 0  # each step's time, and the tests of step(), as they are there
+        while quiet < steps and not (arrival <= now or now >= throw
+                                     or (last is not None and now - last > commander.offboard_loss_timeout)):
+            quiet += 1
+            now += dt
+        return quiet
+
     def _step_pendulum(self, now: float, dt: float) -> None:
         s = self.plant.state
         event = self.pendulum.step(now, dt, self.pendulum.base_velocity(s.vel, s.quat, s.rates),
