@@ -134,16 +134,28 @@ def _durations(a_max, g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, table,
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _lower_bound(a_max, g, zdd_min, rel, vel, acc, jerks, horizontal_cap, enough):
+def _lower_bound(a_max, g, zdd_min, rel, vel, acc, jerks, horizontal_cap, enough,
+                 vertical_prunes=-np.inf, horizontal_prunes=-np.inf):
     """Largest per-axis duration with each axis given the whole thrust budget (x, y: alpha_z -> 0,
     within the allocation's cap on the horizontal thrust; z: alpha_z -> 1), or -1 where that needs
     an initial ramp or violates condition (35): then it is no valid bound and the point is not
     pruned. The axes stop at the first that needs ``enough`` or more (a bound that prunes the
-    point against a best plan so far of ``enough``: then it is the bound of that axis alone)."""
+    point against a best plan so far of ``enough``: then it is the bound of that axis alone).
+
+    An axis' duration depends only on its own jerk bound, and never rises with it (a plan under
+    a smaller jerk bound is feasible under a larger one). So where a vertical jerk of
+    ``vertical_prunes`` already needed ``enough`` on the vertical axis at this zdd_min, any
+    smaller one does too, and likewise a horizontal jerk up to ``horizontal_prunes`` with the
+    same box: such a point gets inf without a solve. Returns (the bound, the axis that reached
+    ``enough``, or -1)."""
     h = min(np.sqrt(a_max * a_max - g * g), horizontal_cap)
     z_top = a_max - g
     if acc[2] < zdd_min or acc[2] > z_top or abs(acc[0]) > h or abs(acc[1]) > h:
-        return -1.0
+        return -1.0, -1
+    if jerks[2] <= vertical_prunes:
+        return np.inf, 2
+    if jerks[0] <= horizontal_prunes:
+        return np.inf, 0
     dur = np.empty(7)
     jrk = np.empty(7)
     longest = 0.0
@@ -152,8 +164,8 @@ def _lower_bound(a_max, g, zdd_min, rel, vel, acc, jerks, horizontal_cap, enough
         _solve_one(rel[i], vel[i], acc[i], jerks[i], lo, lo, 0.0, hi, hi, 0.0, _RTOL, dur, jrk)
         longest = max(longest, dur.sum())
         if longest >= enough:
-            break
-    return longest
+            return longest, i
+    return longest, -1
 
 
 @njit(cache=True, nogil=True)
@@ -177,9 +189,11 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
     only ever lowers that, so such a candidate is never tried, wherever it is in the order."""
     size = grid.size * (shares.size + 1)
     zs, jerks, floors, bounds = np.empty(size), np.empty((size, 3)), np.empty(size), np.empty(size)
+    caps_of, rows = np.empty(size), np.empty(grid.size + 1, dtype=np.int64)
     horizontal0 = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1])
     n = 0
     for k in range(grid.size):
+        rows[k] = n
         for m in range(shares.size + 1):
             if m == 0:  # the equal bound
                 jerks[n, :] = jerk_per_z[k]
@@ -190,10 +204,24 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
                     continue
                 horizontal, vertical = split_jerks(g, omega, thrust_rate_max, grid[k], shares[m - 1], cap)
                 jerks[n, 0], jerks[n, 1], jerks[n, 2] = horizontal, horizontal, vertical
-            zs[n] = grid[k]
+            zs[n], caps_of[n] = grid[k], cap
             floors[n] = alpha_z_floor(a_max, g, cap)
-            bounds[n] = _lower_bound(a_max, g, grid[k], rel, vel, acc, jerks[n], cap, best)
             n += 1
+    rows[grid.size] = n
+    # The bounds, from the top of the grid down: the horizontal axes' box is the same at every
+    # zdd_min and their jerk falls with it, so what prunes there prunes below too.
+    whole = np.sqrt(a_max * a_max - g * g)  # a cap at or above it leaves the box uncapped
+    horizontal_prunes = -np.inf
+    for k in range(grid.size - 1, -1, -1):
+        vertical_prunes = -np.inf  # the vertical box changes with zdd_min
+        for i in range(rows[k], rows[k + 1]):
+            uncapped = caps_of[i] >= whole
+            bounds[i], axis = _lower_bound(a_max, g, zs[i], rel, vel, acc, jerks[i], caps_of[i], best,
+                                           vertical_prunes, horizontal_prunes if uncapped else -np.inf)
+            if axis == 2:
+                vertical_prunes = max(vertical_prunes, jerks[i, 2])
+            elif axis >= 0 and uncapped:
+                horizontal_prunes = max(horizontal_prunes, jerks[i, 0])
     order = np.argsort(np.where(bounds[:n] < 0, -np.inf, bounds[:n]), kind="mergesort")  # stable
     return zs[:n], jerks[:n], floors[:n], bounds[:n], order
 
@@ -430,7 +458,7 @@ class Generator:
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
         bases = [(float(z), a.jerks) for z in grid.tolist()
                  for a in jerk_allocations(lim, float(z), JerkBound.SPLIT)]
-        bounds = [_lower_bound(lim.a_max, lim.g, z, rel, vel, acc, jerks * RAISE_MAX, np.inf, best.duration)
+        bounds = [_lower_bound(lim.a_max, lim.g, z, rel, vel, acc, jerks * RAISE_MAX, np.inf, best.duration)[0]
                   for z, jerks in bases]
         evals = best.evaluations
         for index in np.argsort(np.where(np.array(bounds) < 0, -np.inf, bounds), kind="stable").tolist():

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from service.planning.decoupling import (CAPPED_ALLOCATIONS, InitialStateError, VehicleLimits, alpha_z_floor,
-                                         split_jerks, steady_bounds)
-from service.planning.generator import Generator, InitialState, PlannerSettings, plan_batch
+from service.planning.decoupling import (CAPPED_ALLOCATIONS, DecouplingParams, InitialStateError, VehicleLimits,
+                                         alpha_z_floor, jerk_allocations, split_jerks, steady_bounds)
+from service.planning.generator import (Generator, InitialState, PlannerSettings, _allocation_arrays, _candidates,
+                                        _lower_bound, plan_batch)
 from service.planning.inputs import verify
 
 REST = InitialState(np.zeros(3))
@@ -154,6 +155,33 @@ def has_vertical_margin(state, limits=VehicleLimits()):
     acceleration above sqrt(a_max^2 - g^2), where the vertical bound cannot start at >= 0."""
     horizontal = math.hypot(state.acc[0], state.acc[1])
     return state.acc[2] >= 0 or horizontal**2 + limits.g**2 <= limits.a_max**2
+
+
+@settings(max_examples=150, deadline=None)
+@given(state=initial_states(), mode=st.sampled_from(["tight", "split", "capped"]),
+       best_scale=st.sampled_from([0.6, 0.9, 1.0, 1.5]))
+def test_a_candidate_skipped_by_monotone_jerk_is_one_its_own_bound_prunes(state, mode, best_scale):
+    """The candidates' lower bounds skip the solves of a point whose vertical (or horizontal)
+    jerk is no larger than one that already pruned on that axis. Every point skipped so must
+    have a bound of its own that prunes it, and every other bound is the one computed alone."""
+    assume(has_vertical_margin(state))
+    gen = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode))
+    lim = gen.limits
+    rel, vel, acc = gen._frame_problem(state, np.zeros(3), 0.0)
+    grid = gen._zdd_min_grid(float(acc[2]))
+    best = gen._evaluate((rel, vel, acc), DecouplingParams(0.7, 0.5, float(grid[-1])),
+                         np.full(3, gen._base_jerk(float(grid[-1])))) * best_scale
+    assume(math.isfinite(best))
+    zs, jerks, _, bounds, _ = _candidates(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid,
+                                         gen._base_jerk(grid), *_allocation_arrays(gen.settings.jerk_bound),
+                                         rel, vel, acc, best)
+    horizontal0 = math.hypot(acc[0], acc[1])
+    expected = [(z, a) for z in grid.tolist() for a in jerk_allocations(lim, z, mode) if horizontal0 <= a.horizontal_cap]
+    assert len(expected) == len(bounds)
+    for (z, allocation), zdd_min, jerk, bound in zip(expected, zs, jerks, bounds):
+        assert (z, *allocation.jerks) == (zdd_min, *jerk)
+        alone, _ = _lower_bound(lim.a_max, lim.g, z, rel, vel, acc, allocation.jerks, allocation.horizontal_cap, best)
+        assert (alone >= best) if math.isinf(bound) else (bound == alone)
 
 
 @settings(max_examples=400, deadline=None)
