@@ -214,7 +214,7 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
     horizontal_prunes = -np.inf
     for k in range(grid.size - 1, -1, -1):
         vertical_prunes = -np.inf  # the vertical box changes with zdd_min
-        for i in range(rows[k], rows[k + 1]):
+        for i in rows[k] + np.argsort(-jerks[rows[k]:rows[k + 1], 2]):  # the largest vertical jerk first
             uncapped = caps_of[i] >= whole
             bounds[i], axis = _lower_bound(a_max, g, zs[i], rel, vel, acc, jerks[i], caps_of[i], best,
                                            vertical_prunes, horizontal_prunes if uncapped else -np.inf)
