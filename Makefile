@@ -14,8 +14,9 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # Compile the numba kernels once (cached in __pycache__), so the two test workers of a fresh
-# checkout do not both compile them, and skylap plan's ahead-of-time build (service/planning/aot.py).
-KERNELS := from service.core import FlightCore; from sitl.vehicle import SimVehicle; from sitl.pendulum import warm_up; FlightCore(); SimVehicle().step(0.002); warm_up()
+# checkout do not both compile them (the daemon's, the SITL's, the pendulum's, `verified`'s search),
+# and skylap plan's ahead-of-time build (service/planning/aot.py).
+KERNELS := from service.core import FlightCore; from sitl.vehicle import SimVehicle; from sitl.pendulum import warm_up; from service.planning.generator import Generator, InitialState, PlannerSettings; FlightCore(); SimVehicle().step(0.002); warm_up(); Generator(settings=PlannerSettings(jerk_bound='verified')).plan(InitialState([0.0, 0.0, 0.0]), [1.0, 0.0, 1.0])
 
 # Two phases: everything that runs in fast time on both cores, then the real-time flights
 # (the SITL and the daemon against the wall clock), two at a time: they mostly wait on the wall

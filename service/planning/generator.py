@@ -37,8 +37,9 @@ from .jit import njit
 
 from .axis import _solve_one
 from .decoupling import (DecouplingParams, JerkBound, VehicleLimits, alpha_z_floor, axis_bound_table,
-                         check_initial_state, decouple, jerk_allocations, jerk_limit, split_allocations,
+                         check_initial_state, decouple, jerk_limit, split_allocations,
                          split_jerks)
+from .inputs import END_TOL, RTOL, _verify_pieces, violations
 from .plan import Plan
 
 _RTOL = 1e-14
@@ -179,14 +180,15 @@ def _zdd_min_grid(lo, hi, z0, step):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps, rel, vel, acc, best):
+def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps, rel, vel, acc, best, jerk_scale):
     """The search's candidates at every zdd_min of ``grid``: the equal bound of
     :func:`.decoupling.jerk_limit` (``jerk_per_z``) and each allocation (``shares``, ``caps``) of :func:`.decoupling.jerk_allocations` whose cap
     the initial horizontal acceleration is within. Returns their zdd_min, jerks, alpha_z floor and
     lower bound (:func:`_lower_bound`), and the order to try them in: the most promising first,
     a candidate whose bound could not be computed (-1) before all. A bound is computed only as far
     as it prunes the candidate against ``best``, the duration of the best plan so far: the search
-    only ever lowers that, so such a candidate is never tried, wherever it is in the order."""
+    only ever lowers that, so such a candidate is never tried, wherever it is in the order. The
+    bounds are those of the jerks times ``jerk_scale`` (``verified``: the largest it tries)."""
     size = grid.size * (shares.size + 1)
     zs, jerks, floors, bounds = np.empty(size), np.empty((size, 3)), np.empty(size), np.empty(size)
     caps_of, rows = np.empty(size), np.empty(grid.size + 1, dtype=np.int64)
@@ -216,12 +218,13 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
         vertical_prunes = -np.inf  # the vertical box changes with zdd_min
         for i in rows[k] + np.argsort(-jerks[rows[k]:rows[k + 1], 2]):  # the largest vertical jerk first
             uncapped = caps_of[i] >= whole
-            bounds[i], axis = _lower_bound(a_max, g, zs[i], rel, vel, acc, jerks[i], caps_of[i], best,
+            scaled = jerks[i] * jerk_scale
+            bounds[i], axis = _lower_bound(a_max, g, zs[i], rel, vel, acc, scaled, caps_of[i], best,
                                            vertical_prunes, horizontal_prunes if uncapped else -np.inf)
             if axis == 2:
-                vertical_prunes = max(vertical_prunes, jerks[i, 2])
+                vertical_prunes = max(vertical_prunes, scaled[2])
             elif axis >= 0 and uncapped:
-                horizontal_prunes = max(horizontal_prunes, jerks[i, 0])
+                horizontal_prunes = max(horizontal_prunes, scaled[0])
     order = np.argsort(np.where(bounds[:n] < 0, -np.inf, bounds[:n]), kind="mergesort")  # stable
     return zs[:n], jerks[:n], floors[:n], bounds[:n], order
 
@@ -314,6 +317,61 @@ def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best, alpha_z_
         else:
             z_lo = az
     return evals
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _raise(a_max, g, a_min, omega, thrust_rate_max, rel, vel, acc, eps, optimize_alpha, zs, bases, bounds,
+           order, progress, evaluations, max_evaluations, one, best, best_jerks):
+    """``verified``'s bisections (:meth:`Generator._raise_jerk`) over the candidates of
+    :func:`_candidates` (``bases``: their unscaled jerks), from ``progress`` = [position in
+    ``order``, bisection step, k_ok, k_bad], which is updated in place; ``best`` = [duration,
+    alpha_x, alpha_z, zdd_min, candidate index] and ``best_jerks`` likewise, the index -1 until a
+    candidate beats the plan it starts from. Each plan is judged by the rigorous verifier's
+    closed forms (:func:`.inputs._verify_pieces`, :func:`.inputs.violations`). Without
+    ``optimize_alpha`` the plans keep the best plan's alpha. With ``one``, returns after one
+    bisection step, so the caller can check its deadline. Returns the evaluations."""
+    table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
+    initial = np.empty((3, 3))
+    initial[:, 0], initial[:, 1], initial[:, 2] = rel, vel, acc
+    slot, jerks = np.empty(4), np.empty(3)
+    while progress[0] < order.size:
+        if evaluations >= max_evaluations:
+            progress[0] = order.size
+            break
+        i = order[int(progress[0])]
+        if progress[1] == 0:
+            if 0 <= bounds[i] >= best[0]:
+                progress[0] += 1
+                continue
+            progress[2], progress[3] = 1.0, RAISE_MAX
+        k = 0.5 * (progress[2] + progress[3])
+        for m in range(3):
+            jerks[m] = bases[i, m] * k
+        slot[0], slot[1], slot[2], slot[3] = np.inf, best[1], best[2], 0.0
+        if optimize_alpha:
+            evaluations += _optimize_alpha(a_max, g, zs[i], rel, vel, acc, jerks, eps, slot, 0.0)
+        else:
+            if _durations(a_max, g, slot[1], slot[2], zs[i], rel, vel, acc, jerks, table, dur, jrk, tf) == 0:
+                slot[0] = tf.max()
+            evaluations += 1
+        feasible = False
+        if np.isfinite(slot[0]) and _durations(a_max, g, slot[1], slot[2], zs[i], rel, vel, acc, jerks,
+                                               table, dur, jrk, tf) == 0:
+            feasible = violations(_verify_pieces(initial, dur, jrk, g), a_min, a_max, omega, thrust_rate_max,
+                                  RTOL, END_TOL) == 0
+        if feasible:
+            progress[2] = k
+            if slot[0] < best[0]:
+                best[0], best[1], best[2], best[3], best[4] = slot[0], slot[1], slot[2], zs[i], i
+                best_jerks[:] = jerks
+        else:
+            progress[3] = k
+        progress[1] += 1
+        if progress[1] == RAISE_STEPS:
+            progress[0], progress[1] = progress[0] + 1, 0
+        if one:
+            break
+    return evaluations
 
 
 @dataclass(frozen=True)
@@ -434,7 +492,7 @@ class Generator:
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
         zs, jerks, floors, bounds, order = _candidates(
             lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, self._base_jerk(grid),
-            *_allocation_arrays(s.jerk_bound), rel, vel, acc, best.duration)
+            *_allocation_arrays(s.jerk_bound), rel, vel, acc, best.duration, 1.0)
         found = np.array([best.duration, best.params.alpha_x, best.params.alpha_z, best.params.zdd_min, -1.0])
         max_evaluations = budget.evaluations if budget.evaluations is not None else np.iinfo(np.int64).max
         cursor, evals = 0, best.evaluations
@@ -450,47 +508,26 @@ class Generator:
         """``verified``'s refinement: at every zdd_min of the grid, the equal bound and each share
         of ``split``, scaled by k in [1, RAISE_MAX] by bisection while the verifier proves the plan
         feasible (alpha re-optimised at each k). A candidate is tried in the order of its lower
-        bound at the largest k, and skipped when that bound cannot beat the best so far."""
-        from .inputs import verify
-
+        bound at the largest k, and skipped when that bound cannot beat the best so far. Compiled
+        (:func:`_raise`); with a deadline, the clock is read after each bisection step."""
         lim, s = self.limits, self.settings
         rel, vel, acc = self._frame_problem(initial, target, best.frame_yaw)
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
-        bases = [(float(z), a.jerks) for z in grid.tolist()
-                 for a in jerk_allocations(lim, float(z), JerkBound.SPLIT)]
-        bounds = [_lower_bound(lim.a_max, lim.g, z, rel, vel, acc, jerks * RAISE_MAX, np.inf, best.duration)[0]
-                  for z, jerks in bases]
+        zs, bases, _, bounds, order = _candidates(
+            lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, self._base_jerk(grid),
+            *_allocation_arrays(JerkBound.SPLIT), rel, vel, acc, best.duration, RAISE_MAX)
+        found = np.array([best.duration, best.params.alpha_x, best.params.alpha_z, best.params.zdd_min, -1.0])
+        found_jerks = np.empty(3)
+        progress = np.array([0.0, 0.0, 1.0, RAISE_MAX])  # position in the order, step, k_ok, k_bad
+        max_evaluations = budget.evaluations if budget.evaluations is not None else np.iinfo(np.int64).max
         evals = best.evaluations
-        for index in np.argsort(np.where(np.array(bounds) < 0, -np.inf, bounds), kind="stable").tolist():
-            z, base = bases[index]
-            if budget.spent(evals):
-                break
-            if 0 <= bounds[index] >= best.duration:
-                continue
-            k_ok, k_bad = 1.0, RAISE_MAX
-            for _ in range(RAISE_STEPS):
-                if budget.spent(evals):
-                    break
-                k = 0.5 * (k_ok + k_bad)
-                jerks = base * k
-                slot = np.array([math.inf, best.params.alpha_x, best.params.alpha_z, 0.0])
-                if s.optimize == "none":
-                    slot[0] = self._evaluate((rel, vel, acc), DecouplingParams(best.params.alpha_x,
-                                                                               best.params.alpha_z, z), jerks)
-                    evals += 1
-                else:
-                    evals += _optimize_alpha(lim.a_max, lim.g, z, rel, vel, acc, jerks, s.eps, slot, 0.0)
-                if not math.isfinite(slot[0]):
-                    k_bad = k
-                    continue
-                cand = _Candidate(best.frame_yaw, DecouplingParams(float(slot[1]), float(slot[2]), z),
-                                  jerks, float(slot[0]), evals)
-                if verify(self._build(initial, target, cand)).feasible:
-                    k_ok = k
-                    if cand.duration < best.duration:
-                        best = cand
-                else:
-                    k_bad = k
+        while progress[0] < order.size and not budget.spent(evals):
+            evals = _raise(lim.a_max, lim.g, lim.a_min, lim.omega_xy_max, lim.thrust_rate_max, rel, vel, acc,
+                           s.eps, s.optimize != "none", zs, bases, bounds, order, progress, evals,
+                           max_evaluations, budget.stop_at is not None, found, found_jerks)
+        if found[4] >= 0:
+            best = _Candidate(best.frame_yaw, DecouplingParams(float(found[1]), float(found[2]), float(found[3])),
+                              found_jerks, float(found[0]), evals)
         return replace(best, evaluations=evals)
 
     def _build(self, initial: InitialState, target: np.ndarray, cand: "_Candidate",

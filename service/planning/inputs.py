@@ -46,26 +46,52 @@ class Verdict:
     reasons: tuple[str, ...]
 
 
-def verify(plan: Plan, rtol: float = 1e-9, end_tol: float = 1e-6) -> Verdict:
+RTOL = 1e-9  #: relative slack on the input limits, for rounding
+END_TOL = 1e-6  #: [m, m/s, m/s^2] how close to rest on the target a plan must end
+#: :func:`violations`' bits
+THRUST_LOW, THRUST_HIGH, BODY_RATE, THRUST_RATE, NOT_AT_REST = 1, 2, 4, 8, 16
+
+
+def verify(plan: Plan, rtol: float = RTOL, end_tol: float = END_TOL) -> Verdict:
     """Check thrust in [a_min, a_max], body rate <= omega_xy_max and thrust rate <= thrust_rate_max
     on every piece, and rest at the end."""
     lim = plan.limits
-    (thrust_min, thrust_max, rate_max, thrust_rate, end_pos, end_speed,
-     end_acc) = _verify_pieces(*plan.pieces, lim.g)
+    figures = _verify_pieces(*plan.pieces, lim.g)
+    thrust_min, thrust_max, rate_max, thrust_rate, end_pos, end_speed, _ = figures
+    failed = violations(figures, lim.a_min, lim.a_max, lim.omega_xy_max, lim.thrust_rate_max, rtol, end_tol)
     reasons = []
-    if thrust_min < lim.a_min * (1 - rtol):
+    if failed & THRUST_LOW:
         reasons.append(f"thrust {thrust_min:.6g} below a_min={lim.a_min}")
-    if thrust_max > lim.a_max * (1 + rtol):
+    if failed & THRUST_HIGH:
         reasons.append(f"thrust {thrust_max:.6g} above a_max={lim.a_max}")
-    if rate_max > lim.omega_xy_max * (1 + rtol):
+    if failed & BODY_RATE:
         reasons.append(f"body rate {rate_max:.6g} above omega_xy_max={lim.omega_xy_max}")
-    if thrust_rate > lim.thrust_rate_max * (1 + rtol):
+    if failed & THRUST_RATE:
         reasons.append(f"thrust rate {thrust_rate:.6g} above thrust_rate_max={lim.thrust_rate_max}")
-    if end_pos > end_tol or end_speed > end_tol or end_acc > end_tol:
+    if failed & NOT_AT_REST:
         reasons.append(f"does not end at rest on target (position error {end_pos:.3g} m, "
                        f"speed {end_speed:.3g} m/s)")
     return Verdict(not reasons, thrust_min, thrust_max, rate_max, thrust_rate, end_pos, end_speed,
                    tuple(reasons))
+
+
+@njit(cache=True, nogil=True)
+def violations(figures, a_min, a_max, omega_xy_max, thrust_rate_max, rtol, end_tol):
+    """The limits :func:`_verify_pieces`' figures break, as bits (0: feasible); compiled, so
+    that ``verified``'s search (:mod:`.generator`) judges its plans as :func:`verify` does."""
+    thrust_min, thrust_max, rate_max, thrust_rate, end_pos, end_speed, end_acc = figures
+    failed = 0
+    if thrust_min < a_min * (1 - rtol):
+        failed |= THRUST_LOW
+    if thrust_max > a_max * (1 + rtol):
+        failed |= THRUST_HIGH
+    if rate_max > omega_xy_max * (1 + rtol):
+        failed |= BODY_RATE
+    if thrust_rate > thrust_rate_max * (1 + rtol):
+        failed |= THRUST_RATE
+    if end_pos > end_tol or end_speed > end_tol or end_acc > end_tol:
+        failed |= NOT_AT_REST
+    return failed
 
 
 @njit(cache=True, nogil=True)

@@ -71,13 +71,14 @@ def test_anytime_returns_a_feasible_plan_even_with_no_time():
     assert full.duration <= rushed.duration
 
 
-@pytest.mark.parametrize("mode", ["tight", "split", "capped"])
-def test_a_deadline_that_never_comes_finds_the_plan_of_no_deadline(mode):
-    """With a deadline the compiled search returns after each optimised candidate for the clock
-    to be read, and resumes where it stopped: the same candidates, in the same order, to the bit."""
+@pytest.mark.parametrize("mode, states", [("tight", 20), ("split", 20), ("capped", 20), ("verified", 4)])
+def test_a_deadline_that_never_comes_finds_the_plan_of_no_deadline(mode, states):
+    """With a deadline the compiled search returns after each optimised candidate (``verified``'s
+    after each bisection step) for the clock to be read, and resumes where it stopped: the same
+    candidates, in the same order, to the bit."""
     gen = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode))
     rng = np.random.default_rng(7)
-    for _ in range(20):
+    for _ in range(states):
         state = InitialState(rng.uniform(-8, 8, 3), rng.uniform(-3, 3, 3), np.array([*rng.uniform(-2, 2, 2), 0.0]))
         for budget in (None, 40):
             free = gen.plan(state, np.zeros(3), max_evaluations=budget)
@@ -174,7 +175,7 @@ def test_a_candidate_skipped_by_monotone_jerk_is_one_its_own_bound_prunes(state,
     assume(math.isfinite(best))
     zs, jerks, _, bounds, _ = _candidates(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid,
                                          gen._base_jerk(grid), *_allocation_arrays(gen.settings.jerk_bound),
-                                         rel, vel, acc, best)
+                                         rel, vel, acc, best, 1.0)
     horizontal0 = math.hypot(acc[0], acc[1])
     expected = [(z, a) for z in grid.tolist() for a in jerk_allocations(lim, z, mode) if horizontal0 <= a.horizontal_cap]
     assert len(expected) == len(bounds)
