@@ -128,9 +128,36 @@ def _durations(a_max, g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, table,
     if code != 0:
         return code
     for i in range(3):
-        _solve_one(rel[i], vel[i], acc[i], jerks[i], table[i, 0], table[i, 1], table[i, 2],
-                   table[i, 3], table[i, 4], table[i, 5], _RTOL, dur[i], jrk[i])
-        tf[i] = dur[i].sum()
+        _solve_axis(i, rel, vel, acc, jerks, table, dur, jrk, tf)
+    return 0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _solve_axis(i, rel, vel, acc, jerks, table, dur, jrk, tf):
+    """Axis ``i``'s plan under its row of the bound table, into ``dur[i]``, ``jrk[i]``, ``tf[i]``."""
+    _solve_one(rel[i], vel[i], acc[i], jerks[i], table[i, 0], table[i, 1], table[i, 2],
+               table[i, 3], table[i, 4], table[i, 5], _RTOL, dur[i], jrk[i])
+    tf[i] = dur[i].sum()
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _durations_keeping_z(a_max, g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf,
+                         z_bounds):
+    """:func:`_durations` where the vertical axis is solved again only if its bounds differ from
+    ``z_bounds``, the row it was last solved for (updated): alpha_x moves the horizontal bounds
+    alone, unless the initial ramp it shortens or lengthens is the vertical axis' too. The same
+    arrays, to the bit, as :func:`_durations`."""
+    code = axis_bound_table(a_max, g, alpha_x, alpha_z, zdd_min, acc, jerks, table)
+    if code != 0:
+        return code
+    _solve_axis(0, rel, vel, acc, jerks, table, dur, jrk, tf)
+    _solve_axis(1, rel, vel, acc, jerks, table, dur, jrk, tf)
+    same = True
+    for k in range(6):
+        same = same and table[2, k] == z_bounds[k]
+    if not same:
+        _solve_axis(2, rel, vel, acc, jerks, table, dur, jrk, tf)
+        z_bounds[:] = table[2]
     return 0
 
 
@@ -287,6 +314,7 @@ def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best, alpha_z_
     dur = np.empty((3, 7))
     jrk = np.empty((3, 7))
     tf = np.empty(3)
+    z_bounds = np.full(6, np.nan)  # the vertical axis' bounds when last solved: none yet
     evals = 0
     z_lo, z_hi = alpha_z_lo, 1.0
     while True:
@@ -297,7 +325,8 @@ def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best, alpha_z_
         tx = ty = tz = np.inf
         while x_hi - x_lo > eps:
             ax = 0.5 * (x_lo + x_hi)
-            if _durations(a_max, g, ax, az, zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf) != 0:
+            if _durations_keeping_z(a_max, g, ax, az, zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf,
+                                    z_bounds) != 0:
                 break
             evals += 1
             tx, ty, tz = tf[0], tf[1], tf[2]

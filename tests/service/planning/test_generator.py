@@ -8,9 +8,9 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 from service.planning.decoupling import (CAPPED_ALLOCATIONS, DecouplingParams, InitialStateError, VehicleLimits,
-                                         alpha_z_floor, jerk_allocations, split_jerks, steady_bounds)
+                                         alpha_z_floor, jerk_allocations, jerk_limit, split_jerks, steady_bounds)
 from service.planning.generator import (Generator, InitialState, PlannerSettings, _allocation_arrays, _candidates,
-                                        _lower_bound, plan_batch)
+                                        _durations, _durations_keeping_z, _lower_bound, plan_batch)
 from service.planning.inputs import verify
 
 REST = InitialState(np.zeros(3))
@@ -183,6 +183,29 @@ def test_a_candidate_skipped_by_monotone_jerk_is_one_its_own_bound_prunes(state,
         assert (z, *allocation.jerks) == (zdd_min, *jerk)
         alone, _ = _lower_bound(lim.a_max, lim.g, z, rel, vel, acc, allocation.jerks, allocation.horizontal_cap, best)
         assert (alone >= best) if math.isinf(bound) else (bound == alone)
+
+
+@settings(max_examples=100, deadline=None)
+@given(ax0=st.floats(8.0, 13.0), az0=st.floats(2.0, 5.0), below=st.floats(2.0, 8.0), alpha_z=st.floats(0.05, 0.3),
+       alphas_x=st.lists(st.floats(0.01, 0.99), min_size=2, max_size=8))
+def test_the_alpha_search_solves_the_vertical_axis_again_exactly_when_its_bounds_move(ax0, az0, below, alpha_z,
+                                                                                     alphas_x):
+    """Within alpha_x's bisection the vertical axis keeps its duration unless alpha_x moves its
+    bounds, which it does through the initial ramp: here a strong initial horizontal acceleration
+    ramps down with the vertical one, above its steady bound, as the vertical axis climbs on it.
+    The kept duration is the one solving it again gives, to the bit."""
+    lim = VehicleLimits()
+    rel, vel, acc = np.array([0.0, 0.0, -below]), np.zeros(3), np.array([ax0, 0.0, az0])
+    zdd_min = lim.zdd_min_range[0] / 2
+    jerks = np.full(3, jerk_limit(lim, zdd_min, "tight"))
+    arrays = [np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)]
+    kept, z_bounds = [np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)], np.full(6, np.nan)
+    for alpha_x in alphas_x:
+        code = _durations(lim.a_max, lim.g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, *arrays)
+        assert _durations_keeping_z(lim.a_max, lim.g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, *kept,
+                                    z_bounds) == code
+        if code == 0:
+            np.testing.assert_array_equal(kept[3], arrays[3])
 
 
 @settings(max_examples=400, deadline=None)
