@@ -101,17 +101,19 @@ class Plant:
 
     def step(self, duration: float, rates_cmd, accel_cmd: float, motors_on: bool = True) -> None:
         """Advance ``duration`` seconds holding body-rate (FRD) and thrust (m/s^2) commands."""
-        self._integrate(max(1, int(round(duration / self.config.dt))), rates_cmd, accel_cmd, motors_on, _NO_RECORD)
+        self._run(max(1, int(round(duration / self.config.dt))), rates_cmd, accel_cmd, motors_on, _NO_RECORD)
 
     def stretch(self, steps: int, rates_cmd, accel_cmd: float, motors_on: bool = True) -> np.ndarray:
         """:meth:`step` over ``steps`` integration steps, the same to the bit as as many calls of
         one step each, and the state after each step: rows [x (17, as in the kernel), time,
         landed]."""
         trajectory = np.empty((steps, TRAJECTORY_COLUMNS))
-        self._integrate(steps, rates_cmd, accel_cmd, motors_on, trajectory)
+        self._run(steps, rates_cmd, accel_cmd, motors_on, trajectory)
         return trajectory
 
-    def _integrate(self, steps: int, rates_cmd, accel_cmd: float, motors_on: bool, trajectory: np.ndarray) -> None:
+    def _run(self, steps: int, rates_cmd, accel_cmd: float, motors_on: bool, trajectory: np.ndarray) -> None:
+        """``steps`` steps of the kernel from the state, which it updates; the time by repeated
+        addition of the step, as one step at a time."""
         c, s = self.config, self.state
         noise = self._rng.standard_normal((steps, 3)) if c.gust_std > 0 else np.zeros((steps, 3))
         x = np.concatenate((s.pos, s.vel, s.quat, s.rates, s.rotor_thrust))
