@@ -26,7 +26,8 @@ from numba import njit
 
 from protocol.frames import GRAVITY, quat_to_rot
 
-from .ratecontrol import AIRMODE_DISABLED, AIRMODE_ROLL_PITCH, AIRMODE_ROLL_PITCH_YAW, Airframe, rate_loop
+from .ratecontrol import (AIRMODE_DISABLED, AIRMODE_ROLL_PITCH, AIRMODE_ROLL_PITCH_YAW, Airframe, attitude_loop,
+                          rate_loop)
 
 
 @dataclass(frozen=True)
@@ -101,17 +102,23 @@ class Plant:
 
     def step(self, duration: float, rates_cmd, accel_cmd: float, motors_on: bool = True) -> None:
         """Advance ``duration`` seconds holding body-rate (FRD) and thrust (m/s^2) commands."""
-        self._run(max(1, int(round(duration / self.config.dt))), rates_cmd, accel_cmd, motors_on, _NO_RECORD)
+        self._run(max(1, int(round(duration / self.config.dt))), rates_cmd, accel_cmd, motors_on, _NO_RECORD,
+                  _NO_ATTITUDE, _NO_ATTITUDE)
 
-    def stretch(self, steps: int, rates_cmd, accel_cmd: float, motors_on: bool = True) -> np.ndarray:
+    def stretch(self, steps: int, rates_cmd, accel_cmd: float, motors_on: bool = True,
+                attitude: np.ndarray | None = None, attitude_gains: np.ndarray | None = None) -> np.ndarray:
         """:meth:`step` over ``steps`` integration steps, the same to the bit as as many calls of
         one step each, and the state after each step: rows [x (17, as in the kernel), time,
-        landed]."""
+        landed]. With an ``attitude``, each step's rates are the attitude loop's with
+        ``attitude_gains``, as the autopilot would command them before the step."""
         trajectory = np.empty((steps, TRAJECTORY_COLUMNS))
-        self._run(steps, rates_cmd, accel_cmd, motors_on, trajectory)
+        if attitude is None:
+            attitude = attitude_gains = _NO_ATTITUDE
+        self._run(steps, rates_cmd, accel_cmd, motors_on, trajectory, attitude, attitude_gains)
         return trajectory
 
-    def _run(self, steps: int, rates_cmd, accel_cmd: float, motors_on: bool, trajectory: np.ndarray) -> None:
+    def _run(self, steps: int, rates_cmd, accel_cmd: float, motors_on: bool, trajectory: np.ndarray,
+             attitude: np.ndarray, attitude_gains: np.ndarray) -> None:
         """``steps`` steps of the kernel from the state, which it updates; the time by repeated
         addition of the step, as one step at a time."""
         c, s = self.config, self.state
@@ -119,7 +126,7 @@ class Plant:
         x = np.concatenate((s.pos, s.vel, s.quat, s.rates, s.rotor_thrust))
         landed, s.time = _integrate(x, self._gust, np.asarray(rates_cmd, dtype=float), float(accel_cmd),
                                     motors_on, noise, self._params, self._inertia, self._alloc, self._mix,
-                                    s.time, trajectory)
+                                    s.time, trajectory, attitude, attitude_gains)
         s.pos, s.vel, s.quat, s.rates, s.rotor_thrust = x[0:3], x[3:6], x[6:10], x[10:13], x[13:17]
         s.landed = bool(landed)
 
@@ -130,23 +137,29 @@ class Plant:
 _FRICTION_TAU, _SPIN_DOWN_TAU = 0.05, 0.02  #: [s] ground contact: sliding and rotation decay
 TRAJECTORY_COLUMNS = 19  #: :meth:`Plant.stretch`'s rows: the kernel's x, time, landed
 _NO_RECORD = np.empty((0, TRAJECTORY_COLUMNS))
+_NO_ATTITUDE = np.empty(0)  #: the kernel's "rates, not an attitude" (and no gains)
 
 
 @njit(cache=True)
-def _integrate(x, gust, rates_cmd, accel_cmd, motors_on, noise, p, inertia, alloc, mix, time, trajectory):
+def _integrate(x, gust, rates_cmd, accel_cmd, motors_on, noise, p, inertia, alloc, mix, time, trajectory,
+               attitude, attitude_gains):
     """``len(noise)`` explicit-Euler steps of the rigid body in place; x = [pos, vel, quat (w, x,
     y, z), body rates, rotor thrusts] (NED, FRD), ``gust`` the wind gust state, from ``time``.
     Whether it ends resting on the ground, and the time then; each step's state into the rows of
-    ``trajectory`` if it has any."""
+    ``trajectory`` if it has any. With an ``attitude`` (NED -> FRD, w first), the rates are the
+    autopilot's attitude loop's towards it (:func:`.ratecontrol.attitude_loop`), at each step."""
     mass, dt = p[_MASS], p[_DT]
     g_force = mass * GRAVITY
     motor_gain = 1.0 - np.exp(-dt / p[_MOTOR_TAU]) if p[_MOTOR_TAU] > 0 else 1.0
     gust_a = np.exp(-dt / p[_GUST_TAU]) if p[_GUST_TAU] > 0 else 0.0
     landed = False
+    command = rates_cmd.copy()
     for k in range(noise.shape[0]):
         pos, vel, q, w, rotor = x[0:3], x[3:6], x[6:10], x[10:13], x[13:17]
+        if attitude.shape[0]:
+            command[:] = attitude_loop(q, attitude, attitude_gains)
         if motors_on:
-            target = rate_loop(w, rates_cmd, accel_cmd, inertia, mix, mass, p[_A_MIN], p[_A_MAX],
+            target = rate_loop(w, command, accel_cmd, inertia, mix, mass, p[_A_MIN], p[_A_MAX],
                                p[_LO], p[_HI], p[_RATE_TAU], int(p[_AIRMODE]))
         else:
             target = np.zeros(4)

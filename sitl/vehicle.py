@@ -419,16 +419,19 @@ class SimVehicle:
 
     def advance(self, steps: int) -> None:
         """``steps`` integration steps, to the bit as as many ``step(dt)`` calls would make them.
-        A stretch in which only the plant moves (:meth:`_quiet_steps`) is integrated in one
-        compiled call: the fast-time harness's flights between ticks."""
+        A stretch in which only the plant (and the autopilot's attitude loop) moves
+        (:meth:`_quiet_steps`) is integrated in one compiled call: the fast-time harness's
+        flights between ticks."""
         dt = self.plant.config.dt
         while steps > 0:
             quiet = self._quiet_steps(steps)
             if quiet > 1:
                 sp = self._setpoint
-                rates, thrust, motors_on = (sp.rates, sp.thrust, True) if self.commander.armed \
-                    else (np.zeros(3), 0.0, False)
-                self.link.record_stretch(self.plant.stretch(quiet, rates, thrust, motors_on))
+                if self.commander.armed:
+                    trajectory = self.plant.stretch(quiet, sp.rates, sp.thrust, True, sp.attitude, self._attitude_gains)
+                else:
+                    trajectory = self.plant.stretch(quiet, np.zeros(3), 0.0, False)
+                self.link.record_stretch(trajectory)
                 steps -= quiet
             else:
                 self.step(dt)
@@ -436,15 +439,15 @@ class SimVehicle:
 
     def _quiet_steps(self, steps: int) -> int:
         """How many of the next ``steps`` steps would, in :meth:`step`, do nothing but integrate
-        the plant under the same command: disarmed, or flying a rate setpoint, with no setpoint
-        arriving, no commander rule firing, no ball thrown or in flight and no pendulum."""
+        the plant under the same setpoint: disarmed, or flying a rate or attitude setpoint, with no
+        setpoint arriving, no commander rule firing, no ball thrown or in flight and no pendulum."""
         commander, ball, dt = self.commander, self.ball, self.plant.config.dt
         if self.pendulum is not None or (ball.current is not None and ball.current.flying) \
                 or (commander.landing and commander.armed):
             return 0
         sp = self._setpoint
         if commander.armed and (commander.behaviour is not Behaviour.SETPOINTS or sp is None
-                                or sp.attitude is not None or sp.climb_rate is not None):
+                                or sp.climb_rate is not None):
             return 0
         arrival = self.link.next_arrival()
         last = commander.last_setpoint() if commander.offboard and not commander.setpoints_lost else None

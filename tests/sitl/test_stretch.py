@@ -18,14 +18,16 @@ def fingerprint(vehicle: SimVehicle) -> tuple:
             vehicle.reports, [t for t, *_ in vehicle.due_sightings()])
 
 
-def flight(config: VehicleConfig, chunk: int, stepwise: bool, disarm: bool = False) -> tuple:
-    """Setpoints every 10 ms for 0.4 s, then none: PX4's offboard loss fires 1 s later, inside
-    a stretch; then HOLD, which is never one."""
+def flight(config: VehicleConfig, chunk: int, stepwise: bool, disarm: bool = False, attitude: bool = False) -> tuple:
+    """Setpoints every 10 ms for 0.4 s, rates or attitudes (the autopilot's attitude loop then
+    runs in the stretch), then none: PX4's offboard loss fires 1 s later, inside a stretch; then
+    HOLD, which is never one."""
     vehicle = SimVehicle.hovering(config)
     vehicle.commander.armed = not disarm
     rng = np.random.default_rng(5)
     for _ in range(40):
-        vehicle.accept_setpoint(rng.uniform(-0.5, 0.5, 3), rng.uniform(0.4, 0.6))
+        tilt = np.array([1.0, *rng.uniform(-0.1, 0.1, 3)])
+        vehicle.accept_setpoint(rng.uniform(-0.5, 0.5, 3), rng.uniform(0.4, 0.6), tilt if attitude else None)
         for _ in range(10 // chunk):
             if stepwise:
                 for _ in range(chunk):
@@ -41,12 +43,12 @@ def flight(config: VehicleConfig, chunk: int, stepwise: bool, disarm: bool = Fal
 
 
 @pytest.mark.parametrize("chunk", [1, 5, 10])
-@pytest.mark.parametrize("disarm", [False, True])
-def test_advance_is_stepping_to_the_bit(chunk, disarm):
+@pytest.mark.parametrize("disarm, attitude", [(False, False), (False, True), (True, False)])
+def test_advance_is_stepping_to_the_bit(chunk, disarm, attitude):
     config = VehicleConfig(seed=3)
-    stepped = flight(config, chunk, stepwise=True, disarm=disarm)
+    stepped = flight(config, chunk, stepwise=True, disarm=disarm, attitude=attitude)
     assert stepped[1] == "HOLD" or disarm  # the loss happened
-    assert flight(config, chunk, stepwise=False, disarm=disarm) == stepped
+    assert flight(config, chunk, stepwise=False, disarm=disarm, attitude=attitude) == stepped
 
 
 def test_a_throw_released_inside_a_stretch_is_flown_as_stepping_flies_it():
