@@ -108,7 +108,8 @@ def fly(controller: Controller, vehicle: SimVehicle, duration: float, rate_hz: f
             if on_tick is not None and on_tick(now, out):
                 break
         # Up to the next estimate or tick: the vehicle integrates what it can in one call.
-        step = 1 if every_step else min(estimate_every - k % estimate_every, tick_every - k % tick_every, steps - k)
+        step = 1 if every_step else min(estimate_every - k % estimate_every, tick_every - k % tick_every,
+                                        steps - k)
         vehicle.advance(step)
         k += step
     return log

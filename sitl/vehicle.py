@@ -428,7 +428,8 @@ class SimVehicle:
             if quiet > 1:
                 sp = self._setpoint
                 if self.commander.armed:
-                    trajectory = self.plant.stretch(quiet, sp.rates, sp.thrust, True, sp.attitude, self._attitude_gains)
+                    trajectory = self.plant.stretch(quiet, sp.rates, sp.thrust, True, sp.attitude,
+                                                    self._attitude_gains)
                 else:
                     trajectory = self.plant.stretch(quiet, np.zeros(3), 0.0, False)
                 self.link.record_stretch(trajectory)

@@ -45,6 +45,7 @@ from .plan import Plan
 _RTOL = 1e-14
 RAISE_MAX = 4.0  #: ``verified``: the largest jerk scale tried over a proven allocation
 RAISE_STEPS = 10  #: ``verified``: bisection steps on the scale (to 0.3 % of it)
+_NO_CAP = np.iinfo(np.int64).max
 
 
 def all_finite(*arrays: np.ndarray) -> bool:
@@ -209,10 +210,11 @@ def _zdd_min_grid(lo, hi, z0, step):
 @njit(cache=True, nogil=True, error_model="numpy")
 def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps, rel, vel, acc, best, jerk_scale):
     """The search's candidates at every zdd_min of ``grid``: the equal bound of
-    :func:`.decoupling.jerk_limit` (``jerk_per_z``) and each allocation (``shares``, ``caps``) of :func:`.decoupling.jerk_allocations` whose cap
-    the initial horizontal acceleration is within. Returns their zdd_min, jerks, alpha_z floor and
-    lower bound (:func:`_lower_bound`), and the order to try them in: the most promising first,
-    a candidate whose bound could not be computed (-1) before all. A bound is computed only as far
+    :func:`.decoupling.jerk_limit` (``jerk_per_z``) and each allocation (``shares``, ``caps``) of
+    :func:`.decoupling.jerk_allocations` whose cap the initial horizontal acceleration is within.
+    Returns their zdd_min, jerks, alpha_z floor and lower bound (:func:`_lower_bound`), and the
+    order to try them in: the most promising first, a candidate whose bound could not be
+    computed (-1) before all. A bound is computed only as far
     as it prunes the candidate against ``best``, the duration of the best plan so far: the search
     only ever lowers that, so such a candidate is never tried, wherever it is in the order. The
     bounds are those of the jerks times ``jerk_scale`` (``verified``: the largest it tries)."""
@@ -377,18 +379,17 @@ def _raise(a_max, g, a_min, omega, thrust_rate_max, rel, vel, acc, eps, optimize
         for m in range(3):
             jerks[m] = bases[i, m] * k
         slot[0], slot[1], slot[2], slot[3] = np.inf, best[1], best[2], 0.0
-        if optimize_alpha:
+        if optimize_alpha:  # then the plan of the alpha it found, for the verifier
             evaluations += _optimize_alpha(a_max, g, zs[i], rel, vel, acc, jerks, eps, slot, 0.0)
+            built = np.isfinite(slot[0]) and _durations(a_max, g, slot[1], slot[2], zs[i], rel, vel, acc, jerks,
+                                                        table, dur, jrk, tf) == 0
         else:
-            if _durations(a_max, g, slot[1], slot[2], zs[i], rel, vel, acc, jerks, table, dur, jrk, tf) == 0:
-                slot[0] = tf.max()
+            built = _durations(a_max, g, slot[1], slot[2], zs[i], rel, vel, acc, jerks, table, dur, jrk, tf) == 0
             evaluations += 1
-        feasible = False
-        if np.isfinite(slot[0]) and _durations(a_max, g, slot[1], slot[2], zs[i], rel, vel, acc, jerks,
-                                               table, dur, jrk, tf) == 0:
-            feasible = violations(_verify_pieces(initial, dur, jrk, g), a_min, a_max, omega, thrust_rate_max,
-                                  RTOL, END_TOL) == 0
-        if feasible:
+            if built:
+                slot[0] = tf.max()
+        if built and violations(_verify_pieces(initial, dur, jrk, g), a_min, a_max, omega, thrust_rate_max,
+                                RTOL, END_TOL) == 0:
             progress[2] = k
             if slot[0] < best[0]:
                 best[0], best[1], best[2], best[3], best[4] = slot[0], slot[1], slot[2], zs[i], i
@@ -413,6 +414,11 @@ class _Budget:
     def spent(self, evaluations: int) -> bool:
         return ((self.evaluations is not None and evaluations >= self.evaluations)
                 or (self.stop_at is not None and time.perf_counter() >= self.stop_at))
+
+    @property
+    def evaluation_cap(self) -> int:
+        """The evaluations the compiled searches may reach (they cannot take None)."""
+        return self.evaluations if self.evaluations is not None else _NO_CAP
 
 
 class Generator:
@@ -522,16 +528,12 @@ class Generator:
         zs, jerks, floors, bounds, order = _candidates(
             lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, self._base_jerk(grid),
             *_allocation_arrays(s.jerk_bound), rel, vel, acc, best.duration, 1.0)
-        found = np.array([best.duration, best.params.alpha_x, best.params.alpha_z, best.params.zdd_min, -1.0])
-        max_evaluations = budget.evaluations if budget.evaluations is not None else np.iinfo(np.int64).max
+        found = best.found()
         cursor, evals = 0, best.evaluations
         while cursor < order.size and not budget.spent(evals):
             cursor, evals = _search(lim.a_max, lim.g, rel, vel, acc, s.eps, zs, jerks, floors, bounds, order,
-                                    cursor, evals, max_evaluations, budget.stop_at is not None, found)
-        if found[4] >= 0:
-            best = _Candidate(best.frame_yaw, DecouplingParams(float(found[1]), float(found[2]), float(found[3])),
-                              jerks[int(found[4])].copy(), float(found[0]), evals)
-        return replace(best, evaluations=evals)
+                                    cursor, evals, budget.evaluation_cap, budget.stop_at is not None, found)
+        return best.improved(found, jerks[int(found[4])] if found[4] >= 0 else None, evals)
 
     def _raise_jerk(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
         """``verified``'s refinement: at every zdd_min of the grid, the equal bound and each share
@@ -545,19 +547,14 @@ class Generator:
         zs, bases, _, bounds, order = _candidates(
             lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, self._base_jerk(grid),
             *_allocation_arrays(JerkBound.SPLIT), rel, vel, acc, best.duration, RAISE_MAX)
-        found = np.array([best.duration, best.params.alpha_x, best.params.alpha_z, best.params.zdd_min, -1.0])
-        found_jerks = np.empty(3)
+        found, found_jerks = best.found(), np.empty(3)
         progress = np.array([0.0, 0.0, 1.0, RAISE_MAX])  # position in the order, step, k_ok, k_bad
-        max_evaluations = budget.evaluations if budget.evaluations is not None else np.iinfo(np.int64).max
         evals = best.evaluations
         while progress[0] < order.size and not budget.spent(evals):
             evals = _raise(lim.a_max, lim.g, lim.a_min, lim.omega_xy_max, lim.thrust_rate_max, rel, vel, acc,
                            s.eps, s.optimize != "none", zs, bases, bounds, order, progress, evals,
-                           max_evaluations, budget.stop_at is not None, found, found_jerks)
-        if found[4] >= 0:
-            best = _Candidate(best.frame_yaw, DecouplingParams(float(found[1]), float(found[2]), float(found[3])),
-                              found_jerks, float(found[0]), evals)
-        return replace(best, evaluations=evals)
+                           budget.evaluation_cap, budget.stop_at is not None, found, found_jerks)
+        return best.improved(found, found_jerks if found[4] >= 0 else None, evals)
 
     def _build(self, initial: InitialState, target: np.ndarray, cand: "_Candidate",
                frame: np.ndarray | None = None, compute_s: float = 0.0) -> Plan:
@@ -641,3 +638,16 @@ class _Candidate:
     jerks: np.ndarray
     duration: float
     evaluations: int
+
+    def found(self) -> np.ndarray:
+        """The compiled searches' best so far: [duration, alpha_x, alpha_z, zdd_min, candidate
+        index], the index -1 while none has beaten this one."""
+        return np.array([self.duration, self.params.alpha_x, self.params.alpha_z, self.params.zdd_min, -1.0])
+
+    def improved(self, found: np.ndarray, jerks: np.ndarray | None, evaluations: int) -> "_Candidate":
+        """This one, or the search's ``found`` with its ``jerks`` (None: it found nothing
+        better), after ``evaluations`` in all."""
+        if jerks is None:
+            return replace(self, evaluations=evaluations)
+        return _Candidate(self.frame_yaw, DecouplingParams(float(found[1]), float(found[2]), float(found[3])),
+                          jerks.copy(), float(found[0]), evaluations)
