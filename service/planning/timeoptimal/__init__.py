@@ -118,13 +118,17 @@ def _refined(vehicle: Vehicle2D, boundary: Boundary, flips: int, direct: DirectS
         if not tried:
             break
         certificate, switching, c = min(tried, key=lambda entry: (not entry[0].certified, entry[0].total))
-    simplified = certificate.certified
-    while simplified:
+    while True:  # drop dispensable arcs: from a certified maneuver, or towards one
         simpler = (attempt(s, c) for s in pmp.simplifications(switching))
-        found = next((entry for entry in simpler if entry[0].certified), None)
-        simplified = found is not None
-        if simplified:
-            certificate, switching, c = found
+        if certificate.certified:
+            found = next((entry for entry in simpler if entry[0].certified), None)
+        else:  # the read structure can hold arcs of no length (near a merge of two arcs)
+            found = min(simpler, key=lambda entry: (not entry[0].certified, entry[0].total), default=None)
+            if found is not None and not found[0].certified and found[0].total >= certificate.total:
+                found = None
+        if found is None:
+            break
+        certificate, switching, c = found
     phi0 = pmp.phi_r_start(switching.arcs, pmp.propagate(switching, c, start, vehicle).view, c)
     return Maneuver(vehicle, boundary, flips, switching.duration * vehicle.time_unit, certificate.certified,
                     certificate, switching, c, float(phi0), direct.duration * vehicle.time_unit, 0.0, ())
