@@ -21,6 +21,13 @@ def ned_to_zup(vec) -> np.ndarray:
     return np.asarray(vec, dtype=float) * np.array([1.0, -1.0, -1.0])
 
 
+def flip_vector(vec) -> np.ndarray:
+    """:func:`ned_to_zup` (or FRD <-> FLU) of one 3-vector, in scalar arithmetic: half its time,
+    for the estimate every tick builds."""
+    x, y, z = vec
+    return np.array([float(x), -float(y), -float(z)])
+
+
 zup_to_ned = ned_to_zup  # the flip is its own inverse
 frd_to_flu = ned_to_zup
 flu_to_frd = ned_to_zup
@@ -41,6 +48,22 @@ def quat_to_rot(q) -> np.ndarray:
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def quat_ned_to_rot_zup(q) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) body FRD -> NED, to the rotation body FLU -> z-up:
+    ``rot_ned_to_zup(quat_to_rot(q))`` in scalar arithmetic, a quarter of its time, for the
+    estimate every tick builds. Non-finite where the quaternion is non-finite or zero."""
+    w, x, y, z = (float(v) for v in q)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not n > 0 or not math.isfinite(n):
+        return np.full((3, 3), math.nan)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), -2 * (x * y - w * z), -2 * (x * z + w * y)],
+        [-2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [-2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
     ])
 
 

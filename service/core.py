@@ -48,9 +48,10 @@ from enum import StrEnum
 
 import numpy as np
 
-from protocol.frames import frd_to_flu, ned_to_zup, quat_to_rot, rot_ned_to_zup
+from protocol.frames import flip_vector, quat_ned_to_rot_zup
 
-from .control.feedback import drag_acceleration, look_ahead_command, project, terminal_command, turn
+from .control.feedback import (TICK_ACC0, TICK_POS, TICK_R, TICK_R_ARRIVAL, TICK_RATES, TICK_THRUST, TICK_VEL,
+                               law_tick, look_ahead_command, turn)
 from .control.guard import GuardSettings, LimitCycleGuard, Verdict
 from .control.position import heading_of, heading_rate
 from .control.setpoint import SetpointSettings
@@ -63,6 +64,8 @@ from .planning.speedlimit import StoppingDistances
 log = logging.getLogger("skylap.core")
 
 _E3 = np.array([0.0, 0.0, 1.0])
+_EMPTY = np.empty(0)
+_NO_PLAN = (np.empty((0, 3)), np.empty((0, 7)), np.empty((0, 7)))  #: :func:`law_tick`'s plan pieces when none
 HISTORY_ROWS = 512  #: commands kept for the projection (5 s at 100 Hz; it needs stale_after + 75 ms)
 
 
@@ -85,11 +88,8 @@ class Estimate:
     def from_ned(cls, time: float, pos_ned, vel_ned, quat_ned_frd, rates_frd=None) -> "Estimate":
         """From MAVLink's frames: local NED position/velocity, quaternion body FRD -> NED, body
         rates FRD."""
-        q = np.asarray(quat_ned_frd, dtype=float)
-        R = rot_ned_to_zup(quat_to_rot(q)) if np.all(np.isfinite(q)) and np.any(q) \
-            else np.full((3, 3), np.nan)
-        rates = None if rates_frd is None else frd_to_flu(np.asarray(rates_frd, dtype=float))
-        return cls(time, ned_to_zup(pos_ned), ned_to_zup(vel_ned), R, rates)
+        rates = None if rates_frd is None else flip_vector(rates_frd)
+        return cls(time, flip_vector(pos_ned), flip_vector(vel_ned), quat_ned_to_rot_zup(quat_ned_frd), rates)
 
     def finite(self) -> bool:
         return all_finite(self.pos, self.vel, self.attitude)
@@ -135,7 +135,7 @@ class CoreConfig:
     thrust_lag: float = 0.045  #: the thrust path's lag, modelled as a delay [s] (the motors')
     horizon: float = 0.08  #: look-ahead over which a command is built [s]
     #: the drag the projection and the plan's initial acceleration account for (``control.
-    #: feedback.drag_acceleration``; the plans themselves are drag-free): rotor drag [1/s] across
+    #: feedback._drag_into``; the plans themselves are drag-free): rotor drag [1/s] across
     #: the thrust axis, body drag [1/m]. 0: the thesis' model; ``skylap identify`` measures both
     rotor_drag: float = 0.0
     body_drag: float = 0.0
@@ -249,6 +249,8 @@ class FlightCore:
         self._drag = np.array([self.config.rotor_drag, self.config.body_drag])
         limits = self.config.limits
         self._rate_limits = np.array([limits.omega_xy_max, limits.omega_xy_max, limits.omega_z_max])
+        self._thrust_limits = np.array([limits.a_min, limits.a_max])
+        self._capture = np.array([self.config.capture_radius, self.config.capture_speed])
         self._last_time: float | None = None
         self._last_attitude: np.ndarray | None = None
         self.guard = LimitCycleGuard(self.config.guard, self.config.horizon)
@@ -317,28 +319,28 @@ class FlightCore:
         if self.heading is None:
             self.heading = heading_of(estimate.attitude)
         self._advance_mission(estimate.pos)
-        pos, vel, R, R_arrival, thrust = self._carried(estimate, t)
-        err = pos - self.target
-        if self._terminal:
-            if _norm(err) > 2 * cfg.capture_radius or _norm(vel) > 2 * cfg.capture_speed:
-                self._terminal = False
-        elif (_norm(err) < cfg.capture_radius and _norm(vel) < cfg.capture_speed
-              and self._plan is not None):
-            self._terminal, self._integral = True, np.zeros(3)
         dt = 0.0 if self._last_time is None else min(t - self._last_time, 0.1)
         self._last_time = t
-        if self._terminal:
-            out = Output(self._terminal_command(pos, vel, t, R, dt), CoreMode.TERMINAL, attitude=R_arrival)
+        self._terminal, tick = self._law_tick(estimate, t, dt, capture=True)
+        R_arrival = tick[TICK_R_ARRIVAL].reshape(3, 3)
+        if self._terminal:  # the command comes limited from the kernel
+            out = Output(RateThrustCommand(tick[TICK_RATES], float(tick[TICK_THRUST])), CoreMode.TERMINAL,
+                         attitude=R_arrival)
         else:
             try:
-                plan = self._replan(self._initial_state(pos, vel, R, thrust), t)
+                plan = self._replan(InitialState(tick[TICK_POS], tick[TICK_VEL], tick[TICK_ACC0]), t)
             except (InitialStateError, ValueError) as exc:
                 log.warning("replanning failed: %s", exc)
                 return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.REPLAN_FAILED, str(exc))))
             if plan is None:
                 return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.UNVERIFIED)))
-            out = Output(self._plan_command(plan, R), CoreMode.PLAN, plan=plan, attitude=R_arrival)
-        return self._record(t, self._guarded(t, estimate, out))
+            out = Output(self.limited(self._plan_command(plan, tick[TICK_R].reshape(3, 3))), CoreMode.PLAN,
+                         plan=plan, attitude=R_arrival)
+        guarded = self._guarded(t, estimate, out)
+        if guarded is not out:
+            return self._record(t, guarded)
+        self.remember(t, out.command)
+        return out
 
     def _guarded(self, t: float, estimate: Estimate, out: Output) -> Output:
         """The output, unless the limit-cycle guard gives up (then the failsafe's)."""
@@ -397,27 +399,30 @@ class FlightCore:
         On a time axis shifted by the command delay, a command sent at s arrives at s, its rates
         act from s + rate_lag and its thrust from s + thrust_lag, until the next one's; the
         estimate describes time ``est.time - latency``. Before the first command the vehicle is
-        taken to be at rest.
+        taken to be at rest; a0 is the thrust in force, less gravity and the drag (Eq. (35)).
         """
-        pos, vel, R, R_arrival, thrust = self._carried(est, t)
-        return self._initial_state(pos, vel, R, thrust), R, R_arrival
+        _, tick = self._law_tick(est, t, 0.0, capture=False)
+        return (InitialState(tick[TICK_POS], tick[TICK_VEL], tick[TICK_ACC0]), tick[TICK_R].reshape(3, 3),
+                tick[TICK_R_ARRIVAL].reshape(3, 3))
 
-    def _carried(self, est: Estimate, t: float):
-        """:meth:`project`'s position, velocity, attitude, arrival attitude and thrust in force,
-        without the plan's initial state, which a terminal tick does not need."""
-        cfg = self.config
-        return project(
+    def _law_tick(self, est: Estimate, t: float, dt: float, capture: bool) -> tuple[bool, np.ndarray]:
+        """:func:`~service.control.feedback.law_tick` at ``t``: the projection, and with
+        ``capture`` the terminal controller's switch and command, on the frozen plan."""
+        cfg, plan = self.config, self._plan
+        if plan is None:
+            (initial, durations, jerks), frame_yaw, plan_target, duration = _NO_PLAN, 0.0, _EMPTY, 0.0
+        else:
+            (initial, durations, jerks), frame_yaw, plan_target, duration = \
+                plan.pieces, plan.frame_yaw, plan.target, plan.duration
+        return law_tick(
             np.asarray(est.pos, dtype=float), np.asarray(est.vel, dtype=float),
-            np.ascontiguousarray(est.attitude, dtype=float), est.time - cfg.latency, t + cfg.rate_lag,
-            t, self._history[:self._sent], cfg.rate_lag, cfg.thrust_lag, cfg.projection_step, cfg.limits.g,
-            self._drag)
-
-    def _initial_state(self, pos: np.ndarray, vel: np.ndarray, R: np.ndarray, thrust: float) -> InitialState:
-        """The plan's initial state: a0 is the thrust in force, less gravity and the drag
-        (Eq. (35)); at rest before the first command."""
-        g = self.config.limits.g
-        acc0 = R[:, 2] * thrust - g * _E3 - drag_acceleration(vel, R[:, 2], self._drag) if self._sent else np.zeros(3)
-        return InitialState(pos, vel, acc0)
+            np.ascontiguousarray(est.attitude, dtype=float), est.time - cfg.latency, t + cfg.rate_lag, t,
+            self._history[:self._sent], cfg.rate_lag, cfg.thrust_lag, cfg.projection_step, cfg.limits.g,
+            self._drag, _EMPTY if self.target is None else self.target, self._capture if capture else _EMPTY,
+            self._terminal, initial, durations, jerks, frame_yaw, plan_target, duration,
+            t + cfg.rate_lag - self._plan_start, dt, self._integral, self._terminal_gains, self.guard.horizon,
+            self._thrust_at(), cfg.heading_gain, 0.0 if self.heading is None else self.heading,
+            self._rate_limits, self._thrust_limits)
 
     def _advance_mission(self, measured: np.ndarray) -> None:
         """Switch on the measured position, so the radius means what a user expects."""
@@ -473,18 +478,6 @@ class FlightCore:
                            np.array([self._thrust_at(), horizon]))[2]
         rates, thrust = look_ahead_command(R, acc[0], acc[1], cfg.limits.g, horizon,
                                            cfg.heading_gain, self.heading)
-        return RateThrustCommand(rates, thrust)
-
-    def _terminal_command(self, pos: np.ndarray, vel: np.ndarray, t: float, R: np.ndarray,
-                          dt: float) -> RateThrustCommand:
-        """Track the frozen plan (rest at the target once it ends): PID on the projected state
-        plus the plan's acceleration over the look-ahead horizon as feed-forward, then the
-        look-ahead command as in :meth:`_plan_command`."""
-        cfg, plan = self.config, self._plan
-        rates, thrust = terminal_command(
-            pos, vel, R, *plan.pieces, plan.frame_yaw, plan.target, plan.duration,
-            t + cfg.rate_lag - self._plan_start, dt, self._integral, self._terminal_gains, cfg.limits.g,
-            self.guard.horizon, self._thrust_at(), cfg.heading_gain, self.heading)
         return RateThrustCommand(rates, thrust)
 
 

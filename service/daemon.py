@@ -528,7 +528,7 @@ class Service:
             self._publish_periodic(now, None, None)
             return
         out = self.controller.step(est, now)
-        thrust = float(np.clip(out.command.thrust / self.config.thrust_at_full, 0.0, 1.0))
+        thrust = min(max(out.command.thrust / self.config.thrust_at_full, 0.0), 1.0)
         attitude = self.setpoint.attitude(out.attitude, out.command.rates)
         if attitude is None:
             self.link.send(self.codec.rate_setpoint(self.target_system, flu_to_frd(out.command.rates), thrust))

@@ -53,7 +53,7 @@ def project(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: 
     """The projection of :meth:`service.core.FlightCore._project`: ``history`` rows are (send
     time, wx, wy, wz, thrust), ascending; a command's rates act from its send time + ``rate_lag``
     and its thrust from its send time + ``thrust_lag``, each until the next command's do. Exact
-    rotation per step, the thrust direction and the drag (:func:`drag_acceleration`, ``drag`` its
+    rotation per step, the thrust direction and the drag (:func:`_drag_into`, ``drag`` its
     rotor and body coefficients) taken at each step's midpoint. Returns the position, velocity
     and attitude at ``end``, the attitude at ``checkpoint`` (clipped into [start, end]) and the
     thrust in force at ``end`` (the earliest command's while none is yet). Until both paths have a
@@ -107,18 +107,10 @@ def project(pos: np.ndarray, vel: np.ndarray, R: np.ndarray, start: float, end: 
 
 
 @njit(cache=True)
-def drag_acceleration(vel: np.ndarray, axis: np.ndarray, drag: np.ndarray) -> np.ndarray:
-    """The drag's deceleration at ``vel`` (still air) with thrust axis ``axis``: rotor drag
-    drag[0] [1/s] across the axis plus body drag drag[1] [1/m] quadratic in the speed, as the
-    SITL's plant and :mod:`service.identify.fit` model it."""
-    out = np.empty(3)
-    _drag_into(vel, axis, drag, out)
-    return out
-
-
-@njit(cache=True)
 def _drag_into(vel: np.ndarray, axis: np.ndarray, drag: np.ndarray, out: np.ndarray) -> None:
-    """:func:`drag_acceleration` written into ``out``."""
+    """The drag's deceleration at ``vel`` (still air) with thrust axis ``axis``, into ``out``:
+    rotor drag drag[0] [1/s] across the axis plus body drag drag[1] [1/m] quadratic in the
+    speed, as the SITL's plant and :mod:`service.identify.fit` model it."""
     along = vel[0] * axis[0] + vel[1] * axis[1] + vel[2] * axis[2]
     body = drag[1] * math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
     for i in range(3):
@@ -163,3 +155,62 @@ def terminal_command(pos, vel, R, initial, durations, jerks, frame_yaw, target, 
     feedback = -wn * wn * err - 2 * zeta * wn * verr - integral
     return look_ahead_command(R, ref[2, 1] + feedback, ref[2, 2] + feedback, g, horizon,
                               heading_gain, heading)
+
+
+@njit(cache=True)
+def _clip(value: float, low: float, high: float) -> float:
+    """``value`` within [low, high]; nan stays nan, as np.clip."""
+    return low if value < low else high if value > high else value
+
+
+#: :func:`law_tick`'s output array: where each part of the tick lies
+TICK_POS, TICK_VEL, TICK_R, TICK_R_ARRIVAL = slice(0, 3), slice(3, 6), slice(6, 15), slice(15, 24)
+TICK_ACC0, TICK_RATES, TICK_THRUST = slice(24, 27), slice(27, 30), 30
+TICK_SIZE = 31
+
+
+@njit(cache=True)
+def law_tick(pos, vel, R, start, end, checkpoint, history, rate_lag, thrust_lag, step, g, drag,
+             target, capture, terminal, initial, durations, jerks, frame_yaw, plan_target, duration, tau, dt,
+             integral, gains, horizon, thrust_at, heading_gain, heading, rate_limits, thrust_limits):
+    """A tick of :class:`service.core.FlightCore` up to its plan, in one call: the projection
+    (:func:`project`), the plan's initial acceleration (Paper II Eq. (35): the thrust in force
+    less gravity and the drag; zero before the first command), the terminal controller's capture
+    and release, and, when terminal, its command (:func:`terminal_command`) within the
+    ``rate_limits`` and ``thrust_limits`` (min, max).
+
+    ``capture`` = (radius, speed), or empty for no capture logic (the state only). The terminal
+    controller engages within both of ``target`` and releases beyond twice either;
+    ``initial, durations, jerks, frame_yaw, plan_target, duration`` are the frozen plan's, empty
+    arrays when there is none (no capture then), ``tau`` the time into it. ``integral`` is zeroed at a capture and
+    updated in place. Returns (terminal, the ``TICK_*`` parts in one new array): the projected
+    position, velocity, attitude and arrival attitude, the plan's initial acceleration and, when
+    terminal, the command's rates and thrust."""
+    out = np.zeros(TICK_SIZE)
+    p, v, Rp, R_arrival, thrust = project(pos, vel, R, start, end, checkpoint, history, rate_lag,
+                                          thrust_lag, step, g, drag)
+    out[0:3], out[3:6] = p, v
+    out[6:15], out[15:24] = Rp.ravel(), R_arrival.ravel()
+    if history.shape[0] > 0:
+        axis = Rp[:, 2].copy()
+        deceleration = np.empty(3)
+        _drag_into(v, axis, drag, deceleration)
+        for i in range(3):
+            out[24 + i] = axis[i] * thrust - (g if i == 2 else 0.0) - deceleration[i]
+    if capture.shape[0] == 0:
+        return False, out
+    distance = math.sqrt((p[0] - target[0]) ** 2 + (p[1] - target[1]) ** 2 + (p[2] - target[2]) ** 2)
+    speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if terminal:
+        terminal = distance <= 2 * capture[0] and speed <= 2 * capture[1]
+    elif durations.shape[0] > 0 and distance < capture[0] and speed < capture[1]:
+        terminal = True
+        integral[:] = 0.0
+    if terminal:
+        rates, command_thrust = terminal_command(p, v, Rp, initial, durations, jerks, frame_yaw, plan_target,
+                                                 duration, tau, dt, integral, gains, g, horizon, thrust_at,
+                                                 heading_gain, heading)
+        for i in range(3):
+            out[27 + i] = _clip(rates[i], -rate_limits[i], rate_limits[i])
+        out[30] = _clip(command_thrust, thrust_limits[0], thrust_limits[1])
+    return terminal, out

@@ -1,8 +1,8 @@
 import numpy as np
 from hypothesis import given, strategies as st
 
-from protocol.frames import (flu_to_frd, ned_to_zup, quat_to_rot, rot_ned_to_zup, rot_to_quat,
-                             rot_zup_to_ned, zup_to_ned)
+from protocol.frames import (flip_vector, flu_to_frd, ned_to_zup, quat_ned_to_rot_zup, quat_to_rot,
+                             rot_ned_to_zup, rot_to_quat, rot_zup_to_ned, zup_to_ned)
 
 floats = st.floats(-100, 100)
 
@@ -26,6 +26,19 @@ def test_quaternion_round_trip(q):
     back = rot_to_quat(R)
     assert np.allclose(back, q, atol=1e-9) or np.allclose(back, -q, atol=1e-9)
     assert np.allclose(rot_ned_to_zup(rot_zup_to_ned(R)), R)
+
+
+@given(st.lists(st.floats(-1e3, 1e3), min_size=4, max_size=4), st.lists(floats, min_size=3, max_size=3))
+def test_scalar_conversions_equal_the_matrix_ones(q, v):
+    """The estimate's scalar shortcuts give the general conversions' results to the bit."""
+    assert np.array_equal(flip_vector(v), ned_to_zup(v))
+    if np.linalg.norm(q) > 0:
+        assert np.array_equal(quat_ned_to_rot_zup(q), rot_ned_to_zup(quat_to_rot(q)))
+
+
+def test_degenerate_quaternion_gives_a_non_finite_attitude():
+    for q in ([0.0, 0.0, 0.0, 0.0], [float("nan"), 0.0, 0.0, 1.0], [float("inf"), 0.0, 0.0, 0.0]):
+        assert np.isnan(quat_ned_to_rot_zup(q)).all()
 
 
 def test_level_attitude_maps_body_z_down_in_ned():
