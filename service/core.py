@@ -51,13 +51,13 @@ import numpy as np
 from protocol.frames import flip_vector, quat_ned_to_rot_zup
 
 from .control.feedback import (TICK_ACC0, TICK_POS, TICK_R, TICK_R_ARRIVAL, TICK_RATES, TICK_THRUST, TICK_VEL,
-                               law_tick, look_ahead_command, turn)
+                               law_tick, plan_command, turn)
 from .control.guard import GuardSettings, LimitCycleGuard, Verdict
 from .control.position import heading_of, heading_rate
 from .control.setpoint import SetpointSettings
 from .planning.decoupling import InitialStateError, JerkBound, VehicleLimits
 from .planning.generator import Generator, InitialState, PlannerSettings, all_finite, warm_up
-from .planning.plan import Plan, sample_world
+from .planning.plan import Plan
 from .planning.inputs import verify
 from .planning.speedlimit import StoppingDistances
 
@@ -323,7 +323,7 @@ class FlightCore:
         self._last_time = t
         self._terminal, tick = self._law_tick(estimate, t, dt, capture=True)
         R_arrival = tick[TICK_R_ARRIVAL].reshape(3, 3)
-        if self._terminal:  # the command comes limited from the kernel
+        if self._terminal:  # commands come within the limits from the kernels
             out = Output(RateThrustCommand(tick[TICK_RATES], float(tick[TICK_THRUST])), CoreMode.TERMINAL,
                          attitude=R_arrival)
         else:
@@ -334,8 +334,8 @@ class FlightCore:
                 return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.REPLAN_FAILED, str(exc))))
             if plan is None:
                 return self._record(t, self.failsafe_output(Failsafe(FailsafeReason.UNVERIFIED)))
-            out = Output(self.limited(self._plan_command(plan, tick[TICK_R].reshape(3, 3))), CoreMode.PLAN,
-                         plan=plan, attitude=R_arrival)
+            out = Output(self._plan_command(plan, tick[TICK_R].reshape(3, 3)), CoreMode.PLAN, plan=plan,
+                         attitude=R_arrival)
         guarded = self._guarded(t, estimate, out)
         if guarded is not out:
             return self._record(t, guarded)
@@ -359,8 +359,9 @@ class FlightCore:
         :meth:`project`'s state, attitude ``R`` and arrival attitude: the core's look-ahead
         command, recorded for the projection like its own."""
         self._last_time = t
-        return self._record(t, Output(self._plan_command(plan, R), CoreMode.PLAN, plan=plan,
-                                      attitude=R_arrival))
+        out = Output(self._plan_command(plan, R), CoreMode.PLAN, plan=plan, attitude=R_arrival)
+        self.remember(t, out.command)
+        return out
 
     def failsafe_output(self, failsafe: Failsafe) -> Output:
         return Output(self.hover_command(), CoreMode.FAILSAFE, failsafe=failsafe,
@@ -441,7 +442,8 @@ class FlightCore:
             if not np.array_equal(goal, self.target):
                 plan = self._plan_to(state, goal)
         if self.config.verify_plans:
-            verdict = verify(replace(plan, limits=self.config.limits))  # against *our* limits
+            ours = plan if plan.limits is self.config.limits else replace(plan, limits=self.config.limits)
+            verdict = verify(ours)  # against *our* limits
             if not verdict.feasible:
                 log.error("plan failed verification: %s", "; ".join(verdict.reasons))
                 return None
@@ -471,13 +473,12 @@ class FlightCore:
 
     def _plan_command(self, plan: Plan, R: np.ndarray) -> RateThrustCommand:
         """Thrust at :meth:`_thrust_at`; body rates turning the thrust axis onto the thrust
-        direction at the horizon's end within the horizon; wz holds the heading."""
+        direction at the horizon's end within the horizon; wz holds the heading. Within the
+        limits."""
         cfg = self.config
-        horizon = self.guard.horizon
-        acc = sample_world(*plan.pieces, plan.frame_yaw, plan.target,
-                           np.array([self._thrust_at(), horizon]))[2]
-        rates, thrust = look_ahead_command(R, acc[0], acc[1], cfg.limits.g, horizon,
-                                           cfg.heading_gain, self.heading)
+        rates, thrust = plan_command(*plan.pieces, plan.frame_yaw, plan.target, self._thrust_at(), R,
+                                     cfg.limits.g, self.guard.horizon, cfg.heading_gain, self.heading,
+                                     self._rate_limits, self._thrust_limits)
         return RateThrustCommand(rates, thrust)
 
 

@@ -163,6 +163,25 @@ def _clip(value: float, low: float, high: float) -> float:
     return low if value < low else high if value > high else value
 
 
+@njit(cache=True)
+def _within(rates, thrust, rate_limits, thrust_limits):
+    """A command's rates within +-``rate_limits`` and its thrust within ``thrust_limits`` (min, max)."""
+    limited = np.empty(3)
+    for i in range(3):
+        limited[i] = _clip(rates[i], -rate_limits[i], rate_limits[i])
+    return limited, _clip(thrust, thrust_limits[0], thrust_limits[1])
+
+
+@njit(cache=True)
+def plan_command(initial, durations, jerks, frame_yaw, target, thrust_at, R, g, horizon, heading_gain,
+                 heading, rate_limits, thrust_limits):
+    """The look-ahead command on a plan from its start (:func:`look_ahead_command`: the thrust
+    at ``thrust_at``, the thrust direction at ``horizon``), within the limits (:func:`_within`)."""
+    acc = sample_world(initial, durations, jerks, frame_yaw, target, np.array([thrust_at, horizon]))[2]
+    rates, thrust = look_ahead_command(R, acc[0], acc[1], g, horizon, heading_gain, heading)
+    return _within(rates, thrust, rate_limits, thrust_limits)
+
+
 #: :func:`law_tick`'s output array: where each part of the tick lies
 TICK_POS, TICK_VEL, TICK_R, TICK_R_ARRIVAL = slice(0, 3), slice(3, 6), slice(6, 15), slice(15, 24)
 TICK_ACC0, TICK_RATES, TICK_THRUST = slice(24, 27), slice(27, 30), 30
@@ -210,7 +229,6 @@ def law_tick(pos, vel, R, start, end, checkpoint, history, rate_lag, thrust_lag,
         rates, command_thrust = terminal_command(p, v, Rp, initial, durations, jerks, frame_yaw, plan_target,
                                                  duration, tau, dt, integral, gains, g, horizon, thrust_at,
                                                  heading_gain, heading)
-        for i in range(3):
-            out[27 + i] = _clip(rates[i], -rate_limits[i], rate_limits[i])
-        out[30] = _clip(command_thrust, thrust_limits[0], thrust_limits[1])
+        rates, out[30] = _within(rates, command_thrust, rate_limits, thrust_limits)
+        out[27:30] = rates
     return terminal, out
