@@ -69,11 +69,6 @@ _NO_PLAN = (np.empty((0, 3)), np.empty((0, 7)), np.empty((0, 7)))  #: :func:`law
 HISTORY_ROWS = 512  #: commands kept for the projection (5 s at 100 Hz; it needs stale_after + 75 ms)
 
 
-def _norm(vector: np.ndarray) -> float:
-    """np.linalg.norm of a 3-vector, to the same bit (its sqrt of the dot), in 60 % of the time."""
-    return math.sqrt(float(vector @ vector))
-
-
 @dataclass(frozen=True)
 class Estimate:
     """A state estimate, z-up world / FLU body, stamped with the local receive time [s]."""
@@ -91,7 +86,10 @@ class Estimate:
         rates = None if rates_frd is None else flip_vector(rates_frd)
         return cls(time, flip_vector(pos_ned), flip_vector(vel_ned), quat_ned_to_rot_zup(quat_ned_frd), rates)
 
+    @functools.cached_property
     def finite(self) -> bool:
+        """Position, velocity and attitude all finite; found once per estimate, which the ticks
+        until the next one reuse."""
         return all_finite(self.pos, self.vel, self.attitude)
 
 
@@ -307,7 +305,7 @@ class FlightCore:
         failsafe = None
         if estimate is None:
             failsafe = Failsafe(FailsafeReason.NO_ESTIMATE)
-        elif not estimate.finite():
+        elif not estimate.finite:
             failsafe = Failsafe(FailsafeReason.NONFINITE)
         elif t - estimate.time > cfg.stale_after:
             failsafe = Failsafe(FailsafeReason.STALE, f"{t - estimate.time:.3f} s old")
@@ -344,7 +342,7 @@ class FlightCore:
 
     def _guarded(self, t: float, estimate: Estimate, out: Output) -> Output:
         """The output, unless the limit-cycle guard gives up (then the failsafe's)."""
-        verdict = self.guard.update(t, _norm(estimate.pos - self.target), estimate.vel,
+        verdict = self.guard.update(t, math.dist(estimate.pos, self.target), estimate.vel,
                                     out.command.rates)
         if verdict is Verdict.SOFTENED:
             log.warning("limit cycle in the hold (RMS commanded rates %.1f rad/s): look-ahead "
@@ -427,7 +425,7 @@ class FlightCore:
 
     def _advance_mission(self, measured: np.ndarray) -> None:
         """Switch on the measured position, so the radius means what a user expects."""
-        if self.mission and _norm(measured - self.target) < self.switch_radius:
+        if self.mission and math.dist(measured, self.target) < self.switch_radius:
             log.info("waypoint %s reached within %.2f m: next", self.target.round(2).tolist(),
                      self.switch_radius)
             self._retarget(self.mission.pop(0))

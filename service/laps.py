@@ -187,8 +187,8 @@ class LapRunner:
     def step(self, estimate: Estimate | None, t: float) -> Output:
         if self._pending is not None:
             self._land_pending()
-        if self.phase is not Phase.TRACK or estimate is None or not estimate.finite():
-            if self.phase is Phase.TRACK and (estimate is None or not estimate.finite()):
+        if self.phase is not Phase.TRACK or estimate is None or not estimate.finite:
+            if self.phase is Phase.TRACK and (estimate is None or not estimate.finite):
                 self._stop("estimate lost during laps")
             out = self.hover.step(estimate, t)
             if self.phase is Phase.APPROACH and out.mode is CoreMode.TERMINAL and estimate is not None:

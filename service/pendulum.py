@@ -166,9 +166,9 @@ class PendulumRunner:
         cfg = self.core.config
         if math.isnan(self.record.started_at):
             self.record.started_at = t
-        if estimate is None or not estimate.finite() or t - estimate.time > cfg.stale_after \
+        if estimate is None or not estimate.finite or t - estimate.time > cfg.stale_after \
                 or self.phase in (Phase.WAITING, Phase.FALLEN):
-            if self.phase is Phase.WAITING and estimate is not None and estimate.finite():
+            if self.phase is Phase.WAITING and estimate is not None and estimate.finite:
                 self._watch(estimate, t)
             return self.core.step(estimate, t)
         return self._balance(estimate, t)

@@ -58,12 +58,17 @@ class Verdict(Enum):
 
 
 class LimitCycleGuard:
+    """Watches the hold for a limit cycle (see the module's docstring). The window's sums are
+    Python floats: on the daemon's tick, after 9 ms asleep, a numpy call on a 3-vector costs
+    several microseconds."""
+
     def __init__(self, settings: GuardSettings, horizon: float):
         self.settings = settings
         self.horizon = horizon  #: the look-ahead horizon [s] the law is to use now
-        self._ticks: deque[tuple[float, float, np.ndarray]] = deque()  #: (time, |rates|^2, velocity) while near
+        #: (time, |rates|^2, velocity x, y, z) of each tick while near
+        self._ticks: deque[tuple[float, float, float, float, float]] = deque()
         self._sum = 0.0  #: of the rates' squares in ``_ticks``
-        self._velocity = np.zeros(3)  #: sum of the velocities in ``_ticks``
+        self._velocity = [0.0, 0.0, 0.0]  #: sum of the velocities in ``_ticks``
         self._speed_squares = 0.0  #: sum of their squares
         self.rms = 0.0  #: RMS commanded rates [rad/s] over the window, as of the last update
 
@@ -76,22 +81,28 @@ class LimitCycleGuard:
         if distance > s.radius:
             self.restart()
             return None
-        velocity = np.asarray(velocity, dtype=float)
-        square = float(np.dot(rates, rates))
-        self._ticks.append((t, square, velocity))
+        vx, vy, vz = (float(v) for v in velocity)
+        wx, wy, wz = (float(w) for w in rates)
+        square = wx * wx + wy * wy + wz * wz
+        self._ticks.append((t, square, vx, vy, vz))
         self._sum += square
-        self._velocity += velocity
-        self._speed_squares += float(velocity @ velocity)
+        total = self._velocity
+        total[0] += vx
+        total[1] += vy
+        total[2] += vz
+        self._speed_squares += vx * vx + vy * vy + vz * vz
         while self._ticks[0][0] < t - s.window:
-            _, old_square, old_velocity = self._ticks.popleft()
+            _, old_square, ox, oy, oz = self._ticks.popleft()
             self._sum -= old_square
-            self._velocity -= old_velocity
-            self._speed_squares -= float(old_velocity @ old_velocity)
+            total[0] -= ox
+            total[1] -= oy
+            total[2] -= oz
+            self._speed_squares -= ox * ox + oy * oy + oz * oz
         n = len(self._ticks)
         self.rms = math.sqrt(max(self._sum, 0.0) / n)
         if t - self._ticks[0][0] < 0.9 * s.window or self.rms <= s.rates_rms:
             return None  # not a full window yet, or calm
-        mean_speed = float(np.linalg.norm(self._velocity)) / n
+        mean_speed = math.hypot(*total) / n
         if mean_speed >= s.progress * math.sqrt(max(self._speed_squares, 0.0) / n):
             return None  # getting somewhere: an arrival
         if self.horizon < s.horizon_max:
@@ -105,5 +116,5 @@ class LimitCycleGuard:
         so far were a deliberate disturbance (an identification experiment), not the hold's."""
         self._ticks.clear()
         self._sum = 0.0
-        self._velocity = np.zeros(3)
+        self._velocity = [0.0, 0.0, 0.0]
         self._speed_squares = 0.0

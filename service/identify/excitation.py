@@ -189,7 +189,7 @@ class Excitation:
         s = self.settings
         if self._phase_start is None:
             self._enter(Phase.SETTLE, t)
-        if estimate is not None and estimate.finite():
+        if estimate is not None and estimate.finite:
             if self._start is None:
                 self._start = estimate.pos.copy()
                 self.core.set_target(self._start)
@@ -225,7 +225,7 @@ class Excitation:
             self._next(t)
         elif self._phase is Phase.RECOVER and tau >= s.recover * (2 if self._tilted else 1):
             self._next(t)
-        if self._experiment is None or estimate is None or not estimate.finite():
+        if self._experiment is None or estimate is None or not estimate.finite:
             return None
         cmd = self._experiment.command(s, t - self._phase_start, self.hover, estimate.attitude)
         if cmd is None:

@@ -253,7 +253,7 @@ async def test_daemon_ignores_every_other_sender_once_bound(sitl, tmp_path):
         alive = all(not task.done() for task in service._tasks)
     finally:
         await service.stop()
-    assert alive and est is not None and est.finite()
+    assert alive and est is not None and est.finite
     assert refused >= 1 and "other_addresses" not in service.counters
     assert "estimates_rejected_nonfinite" not in service.counters
     assert service.target_system == 1
