@@ -87,9 +87,7 @@ class EstimateAssembler:
         self._attitude: tuple[float, np.ndarray] | None = None
         self._rates: np.ndarray | None = None  #: FRD, from the message of ``_attitude``
         self._odometry_time = -np.inf
-        #: built when a part arrives, on the receive path: not on the tick's, between its wake-up
-        #: and its command
-        self._estimate: Estimate | None = None
+        self._estimate: Estimate | None = None  #: built on demand, until a part changes
 
     def update(self, msg, now: float) -> Rejection | None:
         """Take one estimate message received at ``now``; why it was rejected, or None."""
@@ -116,9 +114,7 @@ class EstimateAssembler:
             self._attitude = (now, att)
             rates = body_rates_of(msg)
             self._rates = rates if rates is not None and np.all(np.isfinite(rates)) else None
-        if self._position is not None and self._attitude is not None:
-            (tp, pos), (ta, q) = self._position, self._attitude
-            self._estimate = Estimate.from_ned(min(tp, ta), pos.pos, pos.vel, q, self._rates)
+        self._estimate = None
         return None
 
     def _gated(self, last: tuple[float, object] | None, now: float) -> bool:
@@ -126,4 +122,7 @@ class EstimateAssembler:
 
     def estimate(self) -> Estimate | None:
         """The newest complete estimate, stamped with the older part's receive time."""
+        if self._estimate is None and self._position is not None and self._attitude is not None:
+            (tp, pos), (ta, q) = self._position, self._attitude
+            self._estimate = Estimate.from_ned(min(tp, ta), pos.pos, pos.vel, q, self._rates)
         return self._estimate
