@@ -51,7 +51,7 @@ import numpy as np
 from protocol.frames import flip_vector, quat_ned_to_rot_zup
 
 from .control.feedback import (TICK_ACC0, TICK_POS, TICK_R, TICK_R_ARRIVAL, TICK_RATES, TICK_THRUST, TICK_VEL,
-                               law_tick, plan_command, turn)
+                               law_tick, plan_command, turn, within_limits)
 from .control.guard import GuardSettings, LimitCycleGuard, Verdict
 from .control.position import heading_of, heading_rate
 from .control.setpoint import SetpointSettings
@@ -374,9 +374,9 @@ class FlightCore:
 
     def limited(self, cmd: RateThrustCommand) -> RateThrustCommand:
         """The command within the configured body-rate and thrust limits."""
-        limits = self.config.limits
-        thrust = min(max(float(cmd.thrust), limits.a_min), limits.a_max)  # nan stays nan, as np.clip
-        return RateThrustCommand(np.minimum(np.maximum(cmd.rates, -self._rate_limits), self._rate_limits), thrust)
+        rates, thrust = within_limits(np.ascontiguousarray(cmd.rates, dtype=float), float(cmd.thrust),
+                                      self._rate_limits, self._thrust_limits)
+        return RateThrustCommand(rates, thrust)
 
     def remember(self, t: float, cmd: RateThrustCommand) -> None:
         """Add a command sent at ``t`` to the history the projection integrates (also for
@@ -505,6 +505,7 @@ def _warm_up() -> None:
     for k in range(3):
         core.step(replace(at_rest, time=0.01 * k), 0.01 * k)  # plan mode
     core.step(Estimate(0.03, np.array([1.0, 0.0, 5.0]), np.zeros(3), np.eye(3)), 0.03)  # terminal
+    core.step(None, 0.04)  # a failsafe, whose command is limited from Python
     heading_rate(1.0, 0.0, np.eye(3))  # called from Python by the tracking controller
     SetpointSettings().attitude(np.eye(3), np.zeros(3))  # what the shells send each command as
 

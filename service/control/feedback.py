@@ -164,7 +164,7 @@ def _clip(value: float, low: float, high: float) -> float:
 
 
 @njit(cache=True)
-def _within(rates, thrust, rate_limits, thrust_limits):
+def within_limits(rates, thrust, rate_limits, thrust_limits):
     """A command's rates within +-``rate_limits`` and its thrust within ``thrust_limits`` (min, max)."""
     limited = np.empty(3)
     for i in range(3):
@@ -176,10 +176,10 @@ def _within(rates, thrust, rate_limits, thrust_limits):
 def plan_command(initial, durations, jerks, frame_yaw, target, thrust_at, R, g, horizon, heading_gain,
                  heading, rate_limits, thrust_limits):
     """The look-ahead command on a plan from its start (:func:`look_ahead_command`: the thrust
-    at ``thrust_at``, the thrust direction at ``horizon``), within the limits (:func:`_within`)."""
+    at ``thrust_at``, the thrust direction at ``horizon``), within the limits (:func:`within_limits`)."""
     acc = sample_world(initial, durations, jerks, frame_yaw, target, np.array([thrust_at, horizon]))[2]
     rates, thrust = look_ahead_command(R, acc[0], acc[1], g, horizon, heading_gain, heading)
-    return _within(rates, thrust, rate_limits, thrust_limits)
+    return within_limits(rates, thrust, rate_limits, thrust_limits)
 
 
 #: :func:`law_tick`'s output array: where each part of the tick lies
@@ -208,14 +208,14 @@ def law_tick(pos, vel, R, start, end, checkpoint, history, rate_lag, thrust_lag,
     out = np.zeros(TICK_SIZE)
     p, v, Rp, R_arrival, thrust = project(pos, vel, R, start, end, checkpoint, history, rate_lag,
                                           thrust_lag, step, g, drag)
-    out[0:3], out[3:6] = p, v
-    out[6:15], out[15:24] = Rp.ravel(), R_arrival.ravel()
+    out[TICK_POS], out[TICK_VEL] = p, v
+    out[TICK_R], out[TICK_R_ARRIVAL] = Rp.ravel(), R_arrival.ravel()
     if history.shape[0] > 0:
         axis = Rp[:, 2].copy()
-        deceleration = np.empty(3)
+        deceleration, acc0 = np.empty(3), out[TICK_ACC0]
         _drag_into(v, axis, drag, deceleration)
         for i in range(3):
-            out[24 + i] = axis[i] * thrust - (g if i == 2 else 0.0) - deceleration[i]
+            acc0[i] = axis[i] * thrust - (g if i == 2 else 0.0) - deceleration[i]
     if capture.shape[0] == 0:
         return False, out
     distance = math.sqrt((p[0] - target[0]) ** 2 + (p[1] - target[1]) ** 2 + (p[2] - target[2]) ** 2)
@@ -229,6 +229,6 @@ def law_tick(pos, vel, R, start, end, checkpoint, history, rate_lag, thrust_lag,
         rates, command_thrust = terminal_command(p, v, Rp, initial, durations, jerks, frame_yaw, plan_target,
                                                  duration, tau, dt, integral, gains, g, horizon, thrust_at,
                                                  heading_gain, heading)
-        rates, out[30] = _within(rates, command_thrust, rate_limits, thrust_limits)
-        out[27:30] = rates
+        rates, out[TICK_THRUST] = within_limits(rates, command_thrust, rate_limits, thrust_limits)
+        out[TICK_RATES] = rates
     return terminal, out
