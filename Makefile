@@ -14,20 +14,21 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # Compile the numba kernels once (cached in __pycache__), so the two test workers of a fresh
-# checkout do not both compile them (the daemon's, the SITL's, the pendulum's, `verified`'s search),
-# and skylap plan's ahead-of-time build (service/planning/aot.py).
-KERNELS := from service.core import FlightCore; from sitl.vehicle import SimVehicle; from sitl.pendulum import warm_up; from service.planning.generator import Generator, InitialState, PlannerSettings; FlightCore(); SimVehicle().step(0.002); warm_up(); Generator(settings=PlannerSettings(jerk_bound='verified')).plan(InitialState([0.0, 0.0, 0.0]), [1.0, 0.0, 1.0])
+# checkout do not both compile them: the daemon's (the longest, about 30 s) in one process, and
+# beside it the SITL's, the pendulum's and `verified`'s search, then skylap plan's ahead-of-time
+# build (service/planning/aot.py). On two cores the two take 25 s where one after the other took 38 s.
+CORE_KERNELS := from service.core import FlightCore; FlightCore()
+OTHER_KERNELS := from sitl.vehicle import SimVehicle; from sitl.pendulum import warm_up; from service.planning.generator import Generator, InitialState, PlannerSettings; SimVehicle().step(0.002); warm_up(); Generator(settings=PlannerSettings(jerk_bound='verified')).plan(InitialState([0.0, 0.0, 0.0]), [1.0, 0.0, 1.0])
 
 # Two phases: everything that runs in fast time on both cores, then the real-time flights
-# (the SITL and the daemon against the wall clock), two at a time: they mostly wait on the wall
-# clock, but three at a time beside one busy process left too little CPU for their margins
-# (2026-12-19: the UDP lap and interception tests failed once so), and they never share the
-# cores with the CPU-heavy fast-time tests.
+# (the SITL and the daemon against the wall clock), three at a time, the longest first and one
+# test at a time to each worker (tests/conftest.py): they mostly wait on the wall clock (the three
+# used 0.7 of a core beside one busy process, 2026-12-24), and they never share the cores with the CPU-heavy fast-time tests.
 test: $(STAMP)
-	$(PY) -c "$(KERNELS)"
-	$(PY) -m service.planning.aot --if-missing
+	$(PY) -c "$(CORE_KERNELS)" & core=$$!; \
+	  $(PY) -c "$(OTHER_KERNELS)" && $(PY) -m service.planning.aot --if-missing && wait $$core
 	$(PY) -m pytest -n 2 -q -m "not realtime"
-	$(PY) -m pytest -n 2 -q -m realtime
+	$(PY) -m pytest -n 3 --maxschedchunk 1 -q -m realtime
 
 demo: $(STAMP)
 	$(VENV)/bin/skylap demo

@@ -1,8 +1,10 @@
 """Fixtures shared by the tests: the SITL in a thread or in its own process, free ports, the CLI.
 
 Tests marked ``realtime`` fly against the wall clock (the SITL and the daemon in real time); the
-Makefile runs them in a phase of their own, two at a time, after the fast-time phase, so they
-never share the two cores with CPU-heavy tests.
+Makefile runs them in a phase of their own, three at a time, after the fast-time phase, so they
+never share the two cores with CPU-heavy tests. Tests marked ``long(seconds)`` start first, the
+longest first, and the Makefile hands out one test at a time (``--maxschedchunk 1``): the workers
+then finish together instead of one flying the 56 s lap test alone at the end.
 """
 
 import asyncio
@@ -30,6 +32,16 @@ settings.load_profile("skylap")
 def pytest_configure(config):
     config.addinivalue_line("markers", "realtime: flies in real time against the wall clock "
                                        "(run in a serial phase: make test)")
+    config.addinivalue_line("markers", "long(seconds): flies about that long; started first, longest "
+                                       "first (scheduling only)")
+
+
+def pytest_collection_modifyitems(items):
+    def flight_s(item):
+        marker = item.get_closest_marker("long")
+        return marker.args[0] if marker is not None else 0.0
+
+    items.sort(key=flight_s, reverse=True)  # stable: the rest keep their order
 
 
 @pytest.fixture

@@ -39,6 +39,7 @@ def _subscriber(endpoint, topic, sink):
     return session, sub
 
 
+@pytest.mark.long(14)
 async def test_goto_from_hover_arrives_holds_and_publishes_plans(any_autopilot_sitl, tmp_path):
     """The same goto on both autopilots, each known from its heartbeat. ArduPilot is refused
     until a ground station sets GUID_OPTIONS bit 3 (its default reads the thrust as a climb
@@ -196,6 +197,7 @@ def test_stopping_the_daemon_hands_back(sitl, tmp_path, sig):
         assert elapsed >= 0.9  # only the loss rule (COM_OF_LOSS_T = 1 s) switched it
 
 
+@pytest.mark.long(56)
 def test_fly_lap_over_udp_with_the_daemon_learns(sitl, tmp_path, skylap):
     """The real daemon flies laps against the SITL process; learning messages arrive on zenoh,
     and every update, made and saved on the learning worker, is in the store."""
@@ -402,6 +404,7 @@ async def test_a_vehicle_announcing_another_autopilot_than_configured_is_not_flo
     assert service.autopilot is None and mode == "STABILIZE" and not armed
 
 
+@pytest.mark.long(12)
 def test_fly_goto_cli_json_summary_and_its_logs_cover_the_landing(sitl, tmp_path, skylap):
     """``fly goto --json``'s summary; it says where its logs went; the CSV has the wall clock
     the tlog has, the target, the autopilot's mode and the attitude, and goes on after the

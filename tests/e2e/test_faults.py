@@ -19,6 +19,7 @@ def _holding(sitl):
     return watch
 
 
+@pytest.mark.long(12)
 def test_short_dropouts_flapping_estimates_and_a_flood_are_ridden_through_on_a_lossy_link():
     with running_sitl(vehicle={"packet_loss": 0.2}) as sitl, serving(sitl, HOLD_NED) as daemon:
         watch = _holding(sitl)

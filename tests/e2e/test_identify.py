@@ -15,6 +15,7 @@ pytestmark = pytest.mark.realtime
 WELL_IDENTIFIED = ("delay", "natural_freq", "damping", "thrust_at_full", "motor_tau")
 
 
+@pytest.mark.long(36)
 def test_identify_over_udp_finds_the_micro_airframe(micro_sitl, tmp_path, skylap):
     base, out = tmp_path / "base.toml", tmp_path / "identified.toml"
     base.write_text(f"[service]\nthrust_at_full = {PROFILES['micro'].airframe.a_max:.3f}\n")

@@ -15,6 +15,7 @@ from service.harness import free_tcp_port, running_sitl
 pytestmark = pytest.mark.realtime
 
 
+@pytest.mark.long(22)
 def test_thrown_balls_are_tracked_chosen_and_flown_over_udp(tmp_path, skylap):
     """And zenoh ``plan`` shows, for each throw, the feasible candidates, the chosen one and the
     replans flown, each saying what it meets (an independent zenoh session listens)."""

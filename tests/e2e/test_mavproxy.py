@@ -51,6 +51,7 @@ class GroundStation:
         self.child.terminate(force=True)
 
 
+@pytest.mark.long(19)
 def test_mavproxy_lists_and_sets_parameters_arms_switches_modes_and_lands_in_place(tmp_path):
     with running_sitl() as sitl:
         port = sitl.ports["gcs_remote_port"]

@@ -13,6 +13,7 @@ from service.harness import running_sitl
 pytestmark = pytest.mark.realtime
 
 
+@pytest.mark.long(19)
 def test_the_daemon_balances_the_pendulum_over_udp(tmp_path, skylap):
     """Placed 10 s after take-off (after ``fly pendulum`` has taken over), held, released:
     balanced to the end, the pendulum well inside its 50 deg fall-off angle."""

@@ -33,6 +33,7 @@ def ack_for(sock: socket.socket, codec: Codec, command: int, timeout: float = 1.
     return None
 
 
+@pytest.mark.long(11)
 async def test_signed_goto_and_unsigned_or_replayed_commands_are_ignored(signed_sitl, key_file, tmp_path):
     config = ServiceConfig(connect=signed_sitl.connect, zenoh=False, log_dir=str(tmp_path / "logs"),
                            signing="require", signing_key_file=key_file)
