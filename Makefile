@@ -22,8 +22,9 @@ OTHER_KERNELS := from sitl.vehicle import SimVehicle; from sitl.pendulum import 
 
 # Two phases: everything that runs in fast time on both cores, then the real-time flights
 # (the SITL and the daemon against the wall clock), three at a time, the longest first and one
-# test at a time to each worker (tests/conftest.py): they mostly wait on the wall clock (the three
-# used 0.7 of a core beside one busy process, 2026-12-24), and they never share the cores with the CPU-heavy fast-time tests.
+# test at a time to each worker (tests/conftest.py). They mostly wait on the wall clock (the
+# three used 0.7 of a core beside one busy process, 2026-12-24), and they never share the cores
+# with the CPU-heavy fast-time tests.
 test: $(STAMP)
 	$(PY) -c "$(CORE_KERNELS)" & core=$$!; \
 	  $(PY) -c "$(OTHER_KERNELS)" && $(PY) -m service.planning.aot --if-missing && wait $$core
