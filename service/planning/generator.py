@@ -46,6 +46,8 @@ _RTOL = 1e-14
 RAISE_MAX = 4.0  #: ``verified``: the largest jerk scale tried over a proven allocation
 RAISE_STEPS = 10  #: ``verified``: bisection steps on the scale (to 0.3 % of it)
 _NO_CAP = np.iinfo(np.int64).max
+#: modes whose every allocation is proven from zdd_min alone (:meth:`Generator._first_pass`)
+_STATE_FREE_PROOFS = (JerkBound.PAPER, JerkBound.TIGHT, JerkBound.SPLIT)
 
 
 def all_finite(*arrays: np.ndarray) -> bool:
@@ -506,13 +508,25 @@ class Generator:
 
     def _first_pass(self, initial, target, yaws: list[float], warm_start) -> tuple["_Candidate", np.ndarray]:
         """A feasible plan per candidate frame (the warm start's parameters, if it has any that
-        still satisfy condition (35)); the fastest frame's, and the problem in that frame."""
+        still satisfy condition (35), and its jerks where their proof holds whatever the initial
+        state); the fastest frame's, and the problem in that frame.
+
+        ``split``'s allocations are uncapped, so each is proven from zdd_min alone: a warm start
+        of this generator's limits and mode keeps its jerks, and its plan, nearly the best, prunes
+        the search's candidates from the start. ``capped``'s proofs need the initial
+        horizontal acceleration within a cap, and ``verified``'s jerks were proven for another
+        state, so theirs start from the equal bound."""
         s = self.settings
         z0 = float(initial.acc[2])
         params = DecouplingParams(s.alpha_x, s.alpha_z, self._default_zdd_min(z0))
-        if warm_start is not None and warm_start.params.zdd_min <= z0:
+        warm = warm_start is not None and warm_start.params.zdd_min <= z0
+        if warm:
             params = warm_start.params
-        jerks = np.full(3, self._base_jerk(params.zdd_min))
+        if warm and s.jerk_bound in _STATE_FREE_PROOFS and warm_start.jerk_bound is s.jerk_bound \
+                and warm_start.limits is self.limits:
+            jerks = np.array(warm_start.jerk_bounds, dtype=float)
+        else:
+            jerks = np.full(3, self._base_jerk(params.zdd_min))
         index, duration, frame = _first_pass(
             self.limits.a_max, self.limits.g, np.asarray(initial.pos, dtype=float), target,
             np.asarray(initial.vel, dtype=float), np.asarray(initial.acc, dtype=float),

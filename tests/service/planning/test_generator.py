@@ -220,6 +220,28 @@ def test_every_plan_from_random_states_is_feasible_and_ends_at_rest(state, mode,
     assert verdict.end_position_error < 1e-6
 
 
+@settings(max_examples=150, deadline=None)
+@given(state=initial_states(), before=initial_states(), mode=st.sampled_from(["tight", "split", "capped"]),
+       budget=st.sampled_from([1, 60, None]))
+def test_a_warm_start_from_another_state_keeps_only_jerks_proven_whatever_the_state(state, before, mode, budget):
+    """The warm start's parameters start the search; its jerks too where every allocation of the
+    mode is proven from zdd_min alone (``split``'s, uncapped), and ``capped``'s from the equal
+    bound, since a cap's proof needs the initial horizontal acceleration within it. With one
+    evaluation the plan is that first one. Every plan passes the verifier."""
+    assume(has_vertical_margin(state) and has_vertical_margin(before))
+    gen = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode))
+    warm = gen.plan(before, np.array([3.0, -2.0, 1.0]))
+    assume(warm.params.zdd_min <= state.acc[2])
+    p = gen.plan(state, np.zeros(3), warm_start=warm, max_evaluations=budget)
+    verdict = verify(p)
+    assert verdict.feasible, verdict.reasons
+    if budget == 1:
+        equal = np.full(3, gen._base_jerk(warm.params.zdd_min))
+        kept = warm.jerk_bounds if mode != "capped" else equal
+        assert p.params == warm.params
+        np.testing.assert_array_equal(p.jerk_bounds, kept)
+
+
 @settings(max_examples=100, deadline=None)
 @given(state=initial_states())
 def test_the_speed_bound_is_the_norm_of_the_per_axis_peaks_of_a_dense_sampling(state):
