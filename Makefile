@@ -35,14 +35,15 @@ demo: $(STAMP)
 	$(VENV)/bin/skylap demo
 
 # Issue 9's acceptance figures: planner and SITL speed, then the loop as medians of 5 flights,
-# quiet, beside one busy process, and beside two with --realtime; then issue 18's fault matrix
-# (about 12 minutes).
+# quiet, beside one busy process, and beside two with --realtime, and issue 9's goto with a ground
+# station; then issue 18's fault matrix (about 13 minutes).
 bench: $(STAMP)
 	$(PY) bench/plan_speed.py
 	$(PY) bench/sitl_speed.py
 	$(PY) bench/loop.py --runs 5
 	$(PY) bench/loop.py --runs 5 --load 1
 	$(PY) bench/loop.py --runs 5 --load 2 --realtime
+	$(PY) bench/goto.py --runs 3
 	$(PY) bench/faults.py
 
 clean:

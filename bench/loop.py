@@ -30,6 +30,12 @@ from service.realtime import request_realtime  # noqa: E402
 
 TARGETS = {"period_jitter_p99_ms": 2.0, "compute_p50_ms": 0.25, "compute_p99_ms": 1.5,
            "missed_pct": 0.5, "arrival_ratio": 1.15}
+QUIET_COMPUTE_P99_MS = 1.0  #: issue 9's compute p99 target without load (1.5 ms beside it)
+
+
+def targets(load: int) -> dict[str, float]:
+    """Issue 9's targets for a flight beside ``load`` busy processes."""
+    return TARGETS if load else {**TARGETS, "compute_p99_ms": QUIET_COMPUTE_P99_MS}
 
 
 async def flight(connect: str, rate_hz: float, hold: float, jerk_bound: str) -> dict:
@@ -88,7 +94,7 @@ def main() -> None:
     for key in ("period_jitter_p50_ms", "period_jitter_p99_ms", "compute_p50_ms", "compute_p99_ms",
                 "latency_p50_ms", "latency_p99_ms", "missed_pct", "arrival_ratio",
                 "hold_rms_speed_mps", "hold_rms_rates_radps", "failsafes"):
-        target = TARGETS.get(key)
+        target = targets(args.load).get(key)
         ratio = f"   /target {median[key] / target:.2f}" if target else ""
         print(f"  {key:22s} {median[key]:9.3f}{ratio}")
     print(f"  reached {median['reached']}/{args.runs}; ticks {median['ticks']:.0f}, "
