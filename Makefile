@@ -6,13 +6,11 @@ STAMP := $(VENV)/.installed
 
 .PHONY: test demo bench clean
 
-# --no-compile: byte-compiling every installed module took 34 of the install's 52 s (quiet,
-# 2026-12-24); Python compiles the few the tests import on first use instead.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet --no-compile -e '.[test]'
-	$(PY) -m pip install --quiet --no-compile --no-deps 'MAVProxy==1.8.75'
+	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet --no-deps 'MAVProxy==1.8.75'
 	touch $(STAMP)
 
 # Compile the numba kernels once (cached in __pycache__), so the two test workers of a fresh
