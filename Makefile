@@ -21,15 +21,15 @@ CORE_KERNELS := from service.core import FlightCore; FlightCore()
 OTHER_KERNELS := from sitl.vehicle import SimVehicle; from sitl.pendulum import warm_up; from service.planning.generator import Generator, InitialState, PlannerSettings; SimVehicle().step(0.002); warm_up(); Generator(settings=PlannerSettings(jerk_bound='verified')).plan(InitialState([0.0, 0.0, 0.0]), [1.0, 0.0, 1.0])
 
 # Two phases: everything that runs in fast time on both cores, then the real-time flights
-# (the SITL and the daemon against the wall clock), three at a time, the longest first and one
-# test at a time to each worker (tests/conftest.py). They mostly wait on the wall clock (the
-# three used 0.7 of a core beside one busy process, 2026-12-24), and they never share the cores
-# with the CPU-heavy fast-time tests.
+# (the SITL and the daemon against the wall clock), two at a time, the longest first and one
+# test at a time to each worker (tests/conftest.py), so they never share the cores with the
+# CPU-heavy fast-time tests. Three at a time used 1.4 cores (quiet, 2026-12-24): beside a busy
+# process on a slow stretch, the micro identification's hold then failed its 0.05 m/s by 0.0001.
 test: $(STAMP)
 	$(PY) -c "$(CORE_KERNELS)" & core=$$!; \
 	  $(PY) -c "$(OTHER_KERNELS)" && $(PY) -m service.planning.aot --if-missing && wait $$core
 	$(PY) -m pytest -n 2 -q -m "not realtime"
-	$(PY) -m pytest -n 3 --maxschedchunk 1 -q -m realtime
+	$(PY) -m pytest -n 2 --maxschedchunk 1 -q -m realtime
 
 demo: $(STAMP)
 	$(VENV)/bin/skylap demo

@@ -1,7 +1,7 @@
 """Fixtures shared by the tests: the SITL in a thread or in its own process, free ports, the CLI.
 
 Tests marked ``realtime`` fly against the wall clock (the SITL and the daemon in real time); the
-Makefile runs them in a phase of their own, three at a time, after the fast-time phase, so they
+Makefile runs them in a phase of their own, two at a time, after the fast-time phase, so they
 never share the two cores with CPU-heavy tests. Tests marked ``long(seconds)`` start first, the
 longest first, and the Makefile hands out one test at a time (``--maxschedchunk 1``): the workers
 then finish together instead of one flying the 56 s lap test alone at the end.
