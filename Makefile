@@ -6,17 +6,11 @@ STAMP := $(VENV)/.installed
 
 .PHONY: test demo bench clean
 
-# The venv's own pip (23.2 with Python 3.11) installs everything; the packages are byte-compiled
-# on both cores afterwards instead of one file at a time by pip (quiet, 2026-12-24: 22 s for the
-# whole install against 60 s). They must be compiled here: this environment sets
-# PYTHONDONTWRITEBYTECODE=1, so nothing would be compiled on first use, and every process would
-# compile its imports from source again.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --no-compile -e '.[test]'
-	$(PY) -m pip install --quiet --no-compile --no-deps 'MAVProxy==1.8.75'
-	$(PY) -m compileall -q -j 0 "$$($(PY) -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")" \
-	  || echo "some installed modules did not byte-compile; they are imported from source"
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet --no-deps 'MAVProxy==1.8.75'
 	touch $(STAMP)
 
 # Compile the numba kernels once (cached in __pycache__), so the two test workers of a fresh
