@@ -286,19 +286,16 @@ def _search(a_max, g, rel, vel, acc, eps, zs, jerks, floors, bounds, order, curs
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _first_pass(a_max, g, pos, target, vel, acc, yaws, alpha_x, alpha_z, zdd_min, jerks):
-    """The planning frame of ``yaws`` in which the plan with these parameters is fastest (the
-    first of equals): its index, its duration (inf if none admits one) and the problem in it."""
+    """The problem in each planning frame of ``yaws`` and the duration of the plan with these
+    parameters in it (inf where none admits one)."""
     table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
-    best, best_duration, best_frame = 0, np.inf, np.empty((3, 3))
+    durations, frames = np.full(yaws.size, np.inf), np.empty((yaws.size, 3, 3))
     for k in range(yaws.size):
-        frame = _to_frame(pos, target, vel, acc, yaws[k])
-        duration = np.inf
-        if _durations(a_max, g, alpha_x, alpha_z, zdd_min, frame[0], frame[1], frame[2], jerks,
+        frames[k] = _to_frame(pos, target, vel, acc, yaws[k])
+        if _durations(a_max, g, alpha_x, alpha_z, zdd_min, frames[k, 0], frames[k, 1], frames[k, 2], jerks,
                       table, dur, jrk, tf) == 0:
-            duration = tf.max()
-        if k == 0 or duration < best_duration:
-            best, best_duration, best_frame = k, duration, frame
-    return best, best_duration, best_frame
+            durations[k] = tf.max()
+    return durations, frames
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -451,9 +448,16 @@ class Generator:
         yaws = self._candidate_yaws(initial, target) if s.frame_yaw is None else [s.frame_yaw]
         if warm_start is not None and s.frame_yaw is None:
             yaws = [warm_start.frame_yaw] + yaws
-        best, frame = self._first_pass(initial, target, yaws, warm_start)
+        best, frames = self._first_pass(initial, target, yaws, warm_start)
+        frame = frames[0][1]
         if s.optimize != "none":
-            best = self._optimize(frame, best, budget)
+            for yaw, problem in frames if warm_start is None else frames[:1]:
+                if budget.spent(best.evaluations):
+                    break
+                searched = self._optimize(yaw, problem, best, budget)
+                if searched.frame_yaw == yaw:
+                    frame = problem
+                best = searched
         if s.jerk_bound is JerkBound.VERIFIED:
             best = self._raise_jerk(initial, target, best, budget)
         return self._build(initial, target, best, frame, compute_s=time.perf_counter() - started)
@@ -506,10 +510,10 @@ class Generator:
                           params.zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf)
         return float(tf.max()) if code == 0 else math.inf
 
-    def _first_pass(self, initial, target, yaws: list[float], warm_start) -> tuple["_Candidate", np.ndarray]:
+    def _first_pass(self, initial, target, yaws: list[float], warm_start) -> tuple["_Candidate", list]:
         """A feasible plan per candidate frame (the warm start's parameters, if it has any that
         still satisfy condition (35), and its jerks where their proof holds whatever the initial
-        state); the fastest frame's, and the problem in that frame.
+        state): the fastest frame's, and every distinct frame's (yaw, problem), the fastest first.
 
         ``split``'s allocations are uncapped, so each is proven from zdd_min alone: a warm start
         of this generator's limits and mode keeps its jerks, and its plan, nearly the best, prunes
@@ -527,15 +531,27 @@ class Generator:
             jerks = np.array(warm_start.jerk_bounds, dtype=float)
         else:
             jerks = np.full(3, self._base_jerk(params.zdd_min))
-        index, duration, frame = _first_pass(
+        yaws = list(dict.fromkeys(yaws))
+        durations, frames = _first_pass(
             self.limits.a_max, self.limits.g, np.asarray(initial.pos, dtype=float), target,
             np.asarray(initial.vel, dtype=float), np.asarray(initial.acc, dtype=float),
             np.array(yaws, dtype=float), params.alpha_x, params.alpha_z, params.zdd_min, jerks)
-        return _Candidate(yaws[index], params, jerks, float(duration), 1), frame
+        order = np.argsort(durations, kind="stable")
+        fastest = int(order[0])
+        return (_Candidate(yaws[fastest], params, jerks, float(durations[fastest]), 1),
+                [(yaws[k], frames[k]) for k in order])
 
-    def _optimize(self, frame: np.ndarray, best: "_Candidate", budget: "_Budget") -> "_Candidate":
-        """Sec. 6's search in ``best``'s frame, compiled (:func:`_candidates`, :func:`_search`);
-        with a deadline, the clock is read after each optimised candidate."""
+    def _optimize(self, yaw: float, frame: np.ndarray, best: "_Candidate", budget: "_Budget") -> "_Candidate":
+        """Sec. 6's search in the planning frame of ``yaw`` (``frame``: the problem in it), compiled
+        (:func:`_candidates`, :func:`_search`): ``best``, or a faster plan in that frame. With a
+        deadline, the clock is read after each optimised candidate.
+
+        Without a warm start, :meth:`plan` searches every candidate frame, the first pass's
+        fastest first: which frame is fastest can change with the search (5 m across 5 m up:
+        2.018 s unrotated, where the first pass is fastest, and 1.931 s in the diagonal frame).
+        A replan (with a warm start) searches only the frame its first pass finds fastest, most
+        often the warm start's own: searching every frame on every tick cost the daemon's
+        fast-time flights 57 % more compute at the median, for the same arrivals."""
         s, lim = self.settings, self.limits
         rel, vel, acc = frame
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
@@ -547,7 +563,7 @@ class Generator:
         while cursor < order.size and not budget.spent(evals):
             cursor, evals = _search(lim.a_max, lim.g, rel, vel, acc, s.eps, zs, jerks, floors, bounds, order,
                                     cursor, evals, budget.evaluation_cap, budget.stop_at is not None, found)
-        return best.improved(found, jerks[int(found[4])] if found[4] >= 0 else None, evals)
+        return best.improved(found, jerks[int(found[4])] if found[4] >= 0 else None, evals, yaw)
 
     def _raise_jerk(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
         """``verified``'s refinement: at every zdd_min of the grid, the equal bound and each share
@@ -568,7 +584,7 @@ class Generator:
             evals = _raise(lim.a_max, lim.g, lim.a_min, lim.omega_xy_max, lim.thrust_rate_max, rel, vel, acc,
                            s.eps, s.optimize != "none", zs, bases, bounds, order, progress, evals,
                            budget.evaluation_cap, budget.stop_at is not None, found, found_jerks)
-        return best.improved(found, found_jerks if found[4] >= 0 else None, evals)
+        return best.improved(found, found_jerks if found[4] >= 0 else None, evals, best.frame_yaw)
 
     def _build(self, initial: InitialState, target: np.ndarray, cand: "_Candidate",
                frame: np.ndarray | None = None, compute_s: float = 0.0) -> Plan:
@@ -658,10 +674,11 @@ class _Candidate:
         index], the index -1 while none has beaten this one."""
         return np.array([self.duration, self.params.alpha_x, self.params.alpha_z, self.params.zdd_min, -1.0])
 
-    def improved(self, found: np.ndarray, jerks: np.ndarray | None, evaluations: int) -> "_Candidate":
-        """This one, or the search's ``found`` with its ``jerks`` (None: it found nothing
-        better), after ``evaluations`` in all."""
+    def improved(self, found: np.ndarray, jerks: np.ndarray | None, evaluations: int,
+                 frame_yaw: float) -> "_Candidate":
+        """This one, or the search's ``found`` in the frame of ``frame_yaw`` with its ``jerks``
+        (None: it found nothing better), after ``evaluations`` in all."""
         if jerks is None:
             return replace(self, evaluations=evaluations)
-        return _Candidate(self.frame_yaw, DecouplingParams(float(found[1]), float(found[2]), float(found[3])),
+        return _Candidate(frame_yaw, DecouplingParams(float(found[1]), float(found[2]), float(found[3])),
                           jerks.copy(), float(found[0]), evaluations)

@@ -55,6 +55,13 @@ def test_auto_frame_yaw_makes_north_as_fast_as_the_diagonal():
     assert np.allclose(end[0], MANEUVERS["10N"], atol=1e-9)
 
 
+def test_five_across_five_up_is_planned_in_the_faster_diagonal_frame():
+    p = plan((5.0, 0.0, 5.0), jerk_bound="split")
+    diagonal = plan((5.0, 0.0, 5.0), jerk_bound="split", frame_yaw=-math.pi / 4)
+    unrotated = plan((5.0, 0.0, 5.0), jerk_bound="split", frame_yaw=0.0)
+    assert p.duration == diagonal.duration < unrotated.duration / 1.04
+
+
 def test_every_direction_is_as_fast_as_the_best_one():
     durations = []
     for heading in np.linspace(0, 2 * math.pi, 13):
@@ -156,6 +163,22 @@ def has_vertical_margin(state, limits=VehicleLimits()):
     acceleration above sqrt(a_max^2 - g^2), where the vertical bound cannot start at >= 0."""
     horizontal = math.hypot(state.acc[0], state.acc[1])
     return state.acc[2] >= 0 or horizontal**2 + limits.g**2 <= limits.a_max**2
+
+
+@settings(max_examples=60, deadline=None)
+@given(state=initial_states(), mode=st.sampled_from(["tight", "split", "capped"]))
+def test_a_first_plan_is_as_fast_as_the_search_in_each_candidate_frame_alone(state, mode):
+    """Without a warm start every candidate frame is searched, not only the one the first pass
+    finds fastest: 5 m across 5 m up is 2.018 s in the unrotated frame the first pass picks, and
+    1.931 s in the diagonal one."""
+    assume(has_vertical_margin(state))
+    target = np.array([3.0, -2.0, 1.0])
+    gen = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode))
+    p = gen.plan(state, target)
+    for yaw in gen._candidate_yaws(state, target):
+        alone = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode, frame_yaw=yaw)).plan(state, target)
+        assert p.duration <= alone.duration * (1 + 1e-12)
+    assert verify(p).feasible
 
 
 @settings(max_examples=150, deadline=None)
