@@ -437,6 +437,13 @@ class Generator:
         ``warm_start`` (e.g. the previous tick's plan) is evaluated first, so its parameters bound
         the search from the start. A budget in evaluations makes the result depend on the inputs
         alone; a deadline in seconds also on how fast the machine was at that moment.
+
+        Without a warm start the search runs in every candidate frame, the first pass's fastest
+        first: which frame is fastest can change with the search (5 m across 5 m up: 2.018 s
+        unrotated, where the first pass is fastest, and 1.931 s in the diagonal frame). A replan
+        searches only the frame its first pass finds fastest, most often the warm start's own:
+        searching every frame on every tick cost the daemon's fast-time flights 57 % more compute
+        at the median, for the same arrivals.
         """
         started = time.perf_counter()
         budget = _Budget(None if deadline_s is None else started + deadline_s, max_evaluations)
@@ -449,18 +456,15 @@ class Generator:
         if warm_start is not None and s.frame_yaw is None:
             yaws = [warm_start.frame_yaw] + yaws
         best, frames = self._first_pass(initial, target, yaws, warm_start)
-        frame = frames[0][1]
         if s.optimize != "none":
             for yaw, problem in frames if warm_start is None else frames[:1]:
                 if budget.spent(best.evaluations):
                     break
-                searched = self._optimize(yaw, problem, best, budget)
-                if searched.frame_yaw == yaw:
-                    frame = problem
-                best = searched
+                best = self._optimize(yaw, problem, best, budget)
         if s.jerk_bound is JerkBound.VERIFIED:
             best = self._raise_jerk(initial, target, best, budget)
-        return self._build(initial, target, best, frame, compute_s=time.perf_counter() - started)
+        return self._build(initial, target, best, dict(frames)[best.frame_yaw],
+                           compute_s=time.perf_counter() - started)
 
     def plan_fixed(self, initial: InitialState, target, params: DecouplingParams,
                    frame_yaw: float = 0.0, jerk_scale: float = 1.0) -> Plan:
@@ -544,14 +548,7 @@ class Generator:
     def _optimize(self, yaw: float, frame: np.ndarray, best: "_Candidate", budget: "_Budget") -> "_Candidate":
         """Sec. 6's search in the planning frame of ``yaw`` (``frame``: the problem in it), compiled
         (:func:`_candidates`, :func:`_search`): ``best``, or a faster plan in that frame. With a
-        deadline, the clock is read after each optimised candidate.
-
-        Without a warm start, :meth:`plan` searches every candidate frame, the first pass's
-        fastest first: which frame is fastest can change with the search (5 m across 5 m up:
-        2.018 s unrotated, where the first pass is fastest, and 1.931 s in the diagonal frame).
-        A replan (with a warm start) searches only the frame its first pass finds fastest, most
-        often the warm start's own: searching every frame on every tick cost the daemon's
-        fast-time flights 57 % more compute at the median, for the same arrivals."""
+        deadline, the clock is read after each optimised candidate."""
         s, lim = self.settings, self.limits
         rel, vel, acc = frame
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
