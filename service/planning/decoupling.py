@@ -46,6 +46,22 @@ too); the generator keeps the fastest plan over them and the equal tight bounds 
 alone proves feasibility). A capped plan is only as good as its cap in flight: a gust that pushes
 the horizontal acceleration past it leaves the next plan a far smaller vertical jerk.
 
+The plan's own cap (every split allocation, every mode that searches them). The horizontal axes'
+plans do not depend on the vertical jerk (the initial ramp aside, below), so they can be solved
+first, and their peak P = sqrt(max_t x''(t)^2 + max_t y''(t)^2) bounds ||f_h|| over the whole
+plan (an axis at rest after its plan ends has x'' = 0). P is a cap that holds by construction,
+whatever the boxes allow, so the vertical axis may use
+
+    J_z = (omega_xy_max - sqrt(2) J_h / F) / c(max(P, P_floor))     (:func:`vertical_jerk`),
+
+at least the allocation's own J_z, since P <= H and the share's budget is at most what is left
+beside J_h. A vertical move from a hover, whose horizontal plans stay near zero, so gets the
+smallest cap's vertical jerk without a box restricted to it, and a gust that moves the horizontal
+acceleration moves J_z continuously instead of from one cap to the next. P_floor
+(:data:`PEAK_FLOOR`) keeps J_z finite. One case is left alone: where the vertical axis alone sets
+the initial ramp's duration dT (below), a larger J_z would shorten it and move the horizontal
+bounds the peak came from, so that plan keeps the allocation's J_z.
+
 Thrust rate (every mode). Nothing above limits how fast ||f|| changes; in the thesis' model the
 thrust is an input. The motors follow it with a lag, so ``thrust_rate_max`` bounds |d||f||/dt| =
 |f . f_dot| / ||f|| <= ||f_dot|| <= sqrt(J_x^2 + J_y^2 + J_z^2): every allocation is scaled down,
@@ -155,6 +171,23 @@ def split_allocations(mode: JerkBound | str) -> tuple[tuple[float, float], ...]:
     starts from ``capped``'s best plan)."""
     return {JerkBound.SPLIT: SPLIT_ALLOCATIONS, JerkBound.CAPPED: CAPPED_ALLOCATIONS,
             JerkBound.VERIFIED: CAPPED_ALLOCATIONS}.get(JerkBound(mode), ())
+
+
+#: [m/s^2] the least horizontal thrust peak a split allocation's vertical jerk is raised for
+#: (module docstring, "the plan's own cap"): the smallest cap of ``capped``
+PEAK_FLOOR = 0.05
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def vertical_jerk(g, omega_xy_max, thrust_rate_max, zdd_min, horizontal_jerk, peak):
+    """The largest J_z the split bound proves beside |j_x|, |j_y| <= ``horizontal_jerk`` where
+    ||f_h|| never exceeds ``peak`` (inf: anything), within the thrust rate (module docstring)."""
+    floor = zdd_min + g
+    cap = max(peak, PEAK_FLOOR)
+    factor = cap / (cap * cap + floor * floor) if cap < floor else 0.5 / floor
+    budget = max(omega_xy_max - np.sqrt(2.0) * horizontal_jerk / floor, 0.0)
+    rate_room = np.sqrt(max(thrust_rate_max * thrust_rate_max - 2.0 * horizontal_jerk * horizontal_jerk, 0.0))
+    return min(budget / factor, rate_room)
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ from .jit import njit
 from .axis import _solve_one
 from .decoupling import (DecouplingParams, JerkBound, VehicleLimits, alpha_z_floor, axis_bound_table,
                          check_initial_state, decouple, jerk_limit, split_allocations,
-                         split_jerks)
+                         split_jerks, vertical_jerk)
 from .inputs import END_TOL, RTOL, _verify_pieces, violations
 from .plan import Plan
 
@@ -89,6 +89,9 @@ class PlannerSettings:
     alpha_z: float = 0.5
     zdd_min: float | None = None  #: None: (a_min - g) / 2
     frame_yaw: float | None = None  #: radians about the vertical; None chooses it per plan
+    #: ``split`` and ``capped``: raise each allocation's vertical jerk to what the plan's own
+    #: horizontal peak allows (:mod:`.decoupling`, "the plan's own cap")
+    peak_cap: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "jerk_bound", JerkBound(self.jerk_bound))
@@ -105,6 +108,8 @@ class PlannerSettings:
             raise ValueError(f"zdd_min must be finite, got {self.zdd_min}")
         if self.frame_yaw is not None and not math.isfinite(self.frame_yaw):
             raise ValueError(f"frame_yaw must be finite, got {self.frame_yaw}")
+        if not isinstance(self.peak_cap, bool):
+            raise ValueError(f"peak_cap must be true or false, got {self.peak_cap!r}")
 
 
 @njit(cache=True, nogil=True)
@@ -144,23 +149,45 @@ def _solve_axis(i, rel, vel, acc, jerks, table, dur, jrk, tf):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _durations_keeping_z(a_max, g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf,
-                         z_bounds):
-    """:func:`_durations` where the vertical axis is solved again only if its bounds differ from
-    ``z_bounds``, the row it was last solved for (updated): alpha_x moves the horizontal bounds
-    alone, unless the initial ramp it shortens or lengthens is the vertical axis' too. The same
-    arrays, to the bit, as :func:`_durations`."""
+def _peak_acceleration(a0, dur, jrk):
+    """The largest |acceleration| of one axis' plan: at a piece's end, or its start."""
+    peak, acc = abs(a0), a0
+    for k in range(dur.size):
+        acc += jrk[k] * dur[k]
+        peak = max(peak, abs(acc))
+    return peak
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _durations_keeping_z(a_max, g, omega, thrust_rate_max, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks,
+                         split, table, dur, jrk, tf, used, z_key):
+    """:func:`_durations`, into ``used`` the jerks it planned with. For a ``split`` allocation
+    (``jerks``: its proven bounds) the vertical jerk is raised to what the horizontal plans' peak
+    allows (:func:`.decoupling.vertical_jerk`), unless the vertical axis alone sets the initial
+    ramp (:mod:`.decoupling`, "the plan's own cap"); then ``_durations(..., used)`` builds the
+    same plan. The vertical axis is solved again only if its bounds or jerk differ from
+    ``z_key``, the row and jerk it was last solved for (updated): alpha_x moves the horizontal
+    bounds alone, unless the initial ramp it shortens or lengthens is the vertical axis' too, or
+    the horizontal peak the vertical jerk rests on. The same arrays, to the bit, as
+    :func:`_durations` with ``used``."""
     code = axis_bound_table(a_max, g, alpha_x, alpha_z, zdd_min, acc, jerks, table)
     if code != 0:
         return code
     _solve_axis(0, rel, vel, acc, jerks, table, dur, jrk, tf)
     _solve_axis(1, rel, vel, acc, jerks, table, dur, jrk, tf)
-    same = True
+    used[:] = jerks
+    if split:
+        horizontal_ramp = max((table[0, 3] - table[0, 4]) / jerks[0], (table[1, 3] - table[1, 4]) / jerks[1], 0.0)
+        if table[2, 5] <= horizontal_ramp:
+            peak = np.sqrt(_peak_acceleration(acc[0], dur[0], jrk[0]) ** 2
+                           + _peak_acceleration(acc[1], dur[1], jrk[1]) ** 2)
+            used[2] = max(jerks[2], vertical_jerk(g, omega, thrust_rate_max, zdd_min, jerks[0], peak))
+    same = used[2] == z_key[6]
     for k in range(6):
-        same = same and table[2, k] == z_bounds[k]
+        same = same and table[2, k] == z_key[k]
     if not same:
-        _solve_axis(2, rel, vel, acc, jerks, table, dur, jrk, tf)
-        z_bounds[:] = table[2]
+        _solve_axis(2, rel, vel, acc, used, table, dur, jrk, tf)
+        z_key[:6], z_key[6] = table[2], used[2]
     return 0
 
 
@@ -210,19 +237,23 @@ def _zdd_min_grid(lo, hi, z0, step):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps, rel, vel, acc, best, jerk_scale):
+def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps, follow, rel, vel, acc, best,
+                jerk_scale):
     """The search's candidates at every zdd_min of ``grid``: the equal bound of
     :func:`.decoupling.jerk_limit` (``jerk_per_z``) and each allocation (``shares``, ``caps``) of
     :func:`.decoupling.jerk_allocations` whose cap the initial horizontal acceleration is within.
-    Returns their zdd_min, jerks, alpha_z floor and lower bound (:func:`_lower_bound`), and the
-    order to try them in: the most promising first, a candidate whose bound could not be
-    computed (-1) before all. A bound is computed only as far
+    Returns their zdd_min, jerks, alpha_z floor, lower bound (:func:`_lower_bound`) and whether
+    the plan raises their vertical jerk to its horizontal peak (``follow``, allocations only:
+    :func:`_durations_keeping_z`), and the order to try them in: the most promising first, a
+    candidate whose bound could not be computed (-1) before all. A bound is computed only as far
     as it prunes the candidate against ``best``, the duration of the best plan so far: the search
     only ever lowers that, so such a candidate is never tried, wherever it is in the order. The
-    bounds are those of the jerks times ``jerk_scale`` (``verified``: the largest it tries)."""
+    bounds are those of the jerks times ``jerk_scale`` (``verified``: the largest it tries), a
+    raised vertical jerk at its largest, that of the initial horizontal acceleration's peak."""
     size = grid.size * (shares.size + 1)
     zs, jerks, floors, bounds = np.empty(size), np.empty((size, 3)), np.empty(size), np.empty(size)
-    caps_of, rows = np.empty(size), np.empty(grid.size + 1, dtype=np.int64)
+    caps_of, rows, splits = np.empty(size), np.empty(grid.size + 1, dtype=np.int64), np.zeros(size, dtype=np.bool_)
+    largest = np.empty((size, 3))  # the jerks the bounds are of
     horizontal0 = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1])
     n = 0
     for k in range(grid.size):
@@ -237,8 +268,13 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
                     continue
                 horizontal, vertical = split_jerks(g, omega, thrust_rate_max, grid[k], shares[m - 1], cap)
                 jerks[n, 0], jerks[n, 1], jerks[n, 2] = horizontal, horizontal, vertical
+                splits[n] = follow
             zs[n], caps_of[n] = grid[k], cap
             floors[n] = alpha_z_floor(a_max, g, cap)
+            largest[n] = jerks[n] * jerk_scale
+            if splits[n]:
+                largest[n, 2] = max(largest[n, 2], vertical_jerk(g, omega, thrust_rate_max, grid[k], jerks[n, 0],
+                                                                 horizontal0))
             n += 1
     rows[grid.size] = n
     # The bounds, from the top of the grid down: the horizontal axes' box is the same at every
@@ -247,9 +283,9 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
     horizontal_prunes = -np.inf
     for k in range(grid.size - 1, -1, -1):
         vertical_prunes = -np.inf  # the vertical box changes with zdd_min
-        for i in rows[k] + np.argsort(-jerks[rows[k]:rows[k + 1], 2]):  # the largest vertical jerk first
+        for i in rows[k] + np.argsort(-largest[rows[k]:rows[k + 1], 2]):  # the largest vertical jerk first
             uncapped = caps_of[i] >= whole
-            scaled = jerks[i] * jerk_scale
+            scaled = largest[i]
             bounds[i], axis = _lower_bound(a_max, g, zs[i], rel, vel, acc, scaled, caps_of[i], best,
                                            vertical_prunes, horizontal_prunes if uncapped else -np.inf)
             if axis == 2:
@@ -257,18 +293,19 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
             elif axis >= 0 and uncapped:
                 horizontal_prunes = max(horizontal_prunes, scaled[0])
     order = np.argsort(np.where(bounds[:n] < 0, -np.inf, bounds[:n]), kind="mergesort")  # stable
-    return zs[:n], jerks[:n], floors[:n], bounds[:n], order
+    return zs[:n], jerks[:n], floors[:n], bounds[:n], splits[:n], order
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _search(a_max, g, rel, vel, acc, eps, zs, jerks, floors, bounds, order, cursor, evaluations,
-            max_evaluations, one, best):
+def _search(a_max, g, omega, thrust_rate_max, rel, vel, acc, eps, zs, jerks, floors, bounds, splits, order, cursor,
+            evaluations, max_evaluations, one, best, best_jerks):
     """Try the candidates of :func:`_candidates` from position ``cursor`` of ``order`` until
     ``max_evaluations`` are spent, skipping those whose lower bound cannot beat ``best`` =
     [duration, alpha_x, alpha_z, zdd_min, candidate index], which is updated in place (the
-    index stays -1 until a candidate beats it). With ``one``, stop after one candidate has been
-    optimised, so the caller can check its deadline. Returns (next cursor, evaluations)."""
-    slot = np.empty(4)
+    index stays -1 until a candidate beats it), and ``best_jerks`` with the jerks its plan used.
+    With ``one``, stop after one candidate has been optimised, so the caller can check its
+    deadline. Returns (next cursor, evaluations)."""
+    slot, slot_jerks = np.empty(4), np.empty(3)
     for position in range(cursor, order.size):
         if evaluations >= max_evaluations:
             return order.size, evaluations
@@ -276,32 +313,39 @@ def _search(a_max, g, rel, vel, acc, eps, zs, jerks, floors, bounds, order, curs
         if 0 <= bounds[i] >= best[0]:
             continue
         slot[0], slot[1], slot[2], slot[3] = np.inf, 0.5, 0.5, 0.0
-        evaluations += _optimize_alpha(a_max, g, zs[i], rel, vel, acc, jerks[i], eps, slot, floors[i])
+        evaluations += _optimize_alpha(a_max, g, omega, thrust_rate_max, zs[i], rel, vel, acc, jerks[i], splits[i],
+                                       eps, slot, slot_jerks, floors[i])
         if slot[0] < best[0]:
             best[0], best[1], best[2], best[3], best[4] = slot[0], slot[1], slot[2], zs[i], i
+            best_jerks[:] = slot_jerks
         if one:
             return position + 1, evaluations
     return order.size, evaluations
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _first_pass(a_max, g, pos, target, vel, acc, yaws, alpha_x, alpha_z, zdd_min, jerks):
-    """The problem in each planning frame of ``yaws`` and the duration of the plan with these
-    parameters in it (inf where none admits one)."""
+def _first_pass(a_max, g, omega, thrust_rate_max, pos, target, vel, acc, yaws, alpha_x, alpha_z, zdd_min, jerks,
+                split):
+    """The problem in each planning frame of ``yaws``, the duration of the plan with these
+    parameters in it (inf where none admits one) and the jerks it used (``split``: as
+    :func:`_durations_keeping_z`)."""
     table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
-    durations, frames = np.full(yaws.size, np.inf), np.empty((yaws.size, 3, 3))
+    durations, frames, used = np.full(yaws.size, np.inf), np.empty((yaws.size, 3, 3)), np.empty((yaws.size, 3))
     for k in range(yaws.size):
         frames[k] = _to_frame(pos, target, vel, acc, yaws[k])
-        if _durations(a_max, g, alpha_x, alpha_z, zdd_min, frames[k, 0], frames[k, 1], frames[k, 2], jerks,
-                      table, dur, jrk, tf) == 0:
+        if _durations_keeping_z(a_max, g, omega, thrust_rate_max, alpha_x, alpha_z, zdd_min, frames[k, 0],
+                                frames[k, 1], frames[k, 2], jerks, split, table, dur, jrk, tf, used[k],
+                                np.full(7, np.nan)) == 0:
             durations[k] = tf.max()
-    return durations, frames
+    return durations, frames, used
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best, alpha_z_lo):
+def _optimize_alpha(a_max, g, omega, thrust_rate_max, zdd_min, rel, vel, acc, jerks, split, eps, best, best_jerks,
+                    alpha_z_lo):
     """Nested bisections of Sec. 6.1, alpha_z's on [alpha_z_lo, 1); ``best`` = [duration,
-    alpha_x, alpha_z, horizontal] is updated in place, horizontal being t_f,x + t_f,y of the best.
+    alpha_x, alpha_z, horizontal] is updated in place, horizontal being t_f,x + t_f,y of the best,
+    and ``best_jerks`` with the jerks it was planned with (:func:`_durations_keeping_z`).
 
     Among parameters of the same duration t_f, the one whose horizontal plans take longest wins:
     the closest to the synchronised maneuver of Sec. 6.1. When the vertical axis alone sets t_f
@@ -315,7 +359,8 @@ def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best, alpha_z_
     dur = np.empty((3, 7))
     jrk = np.empty((3, 7))
     tf = np.empty(3)
-    z_bounds = np.full(6, np.nan)  # the vertical axis' bounds when last solved: none yet
+    used = np.empty(3)
+    z_key = np.full(7, np.nan)  # the vertical axis' bounds and jerk when last solved: none yet
     evals = 0
     z_lo, z_hi = alpha_z_lo, 1.0
     while True:
@@ -326,14 +371,15 @@ def _optimize_alpha(a_max, g, zdd_min, rel, vel, acc, jerks, eps, best, alpha_z_
         tx = ty = tz = np.inf
         while x_hi - x_lo > eps:
             ax = 0.5 * (x_lo + x_hi)
-            if _durations_keeping_z(a_max, g, ax, az, zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf,
-                                    z_bounds) != 0:
+            if _durations_keeping_z(a_max, g, omega, thrust_rate_max, ax, az, zdd_min, rel, vel, acc, jerks, split,
+                                    table, dur, jrk, tf, used, z_key) != 0:
                 break
             evals += 1
             tx, ty, tz = tf[0], tf[1], tf[2]
             t = max(tx, ty, tz)
             if t < best[0] or (t == best[0] and tx + ty > best[3]):
                 best[0], best[1], best[2], best[3] = t, ax, az, tx + ty
+                best_jerks[:] = used
             if tx > ty:
                 x_lo = ax
             else:
@@ -363,7 +409,7 @@ def _raise(a_max, g, a_min, omega, thrust_rate_max, rel, vel, acc, eps, optimize
     table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
     initial = np.empty((3, 3))
     initial[:, 0], initial[:, 1], initial[:, 2] = rel, vel, acc
-    slot, jerks = np.empty(4), np.empty(3)
+    slot, jerks, unused = np.empty(4), np.empty(3), np.empty(3)
     while progress[0] < order.size:
         if evaluations >= max_evaluations:
             progress[0] = order.size
@@ -379,7 +425,8 @@ def _raise(a_max, g, a_min, omega, thrust_rate_max, rel, vel, acc, eps, optimize
             jerks[m] = bases[i, m] * k
         slot[0], slot[1], slot[2], slot[3] = np.inf, best[1], best[2], 0.0
         if optimize_alpha:  # then the plan of the alpha it found, for the verifier
-            evaluations += _optimize_alpha(a_max, g, zs[i], rel, vel, acc, jerks, eps, slot, 0.0)
+            evaluations += _optimize_alpha(a_max, g, omega, thrust_rate_max, zs[i], rel, vel, acc, jerks, False, eps,
+                                           slot, unused, 0.0)
             built = np.isfinite(slot[0]) and _durations(a_max, g, slot[1], slot[2], zs[i], rel, vel, acc, jerks,
                                                         table, dur, jrk, tf) == 0
         else:
@@ -519,30 +566,37 @@ class Generator:
         still satisfy condition (35), and its jerks where their proof holds whatever the initial
         state): the fastest frame's, and every distinct frame's (yaw, problem), the fastest first.
 
-        ``split``'s allocations are uncapped, so each is proven from zdd_min alone: a warm start
-        of this generator's limits and mode keeps its jerks, and its plan, nearly the best, prunes
-        the search's candidates from the start. ``capped``'s proofs need the initial
+        ``split``'s allocations are uncapped, so each horizontal jerk is proven from zdd_min
+        alone: a warm start of this generator's limits and mode keeps its jerks, and its plan,
+        nearly the best, prunes the search's candidates from the start. A split allocation's
+        vertical jerk rested on the warm start's own horizontal peak, so it restarts from the
+        uncapped proof and is raised to this plan's peak. ``capped``'s proofs need the initial
         horizontal acceleration within a cap, and ``verified``'s jerks were proven for another
         state, so theirs start from the equal bound."""
-        s = self.settings
+        s, lim = self.settings, self.limits
         z0 = float(initial.acc[2])
         params = DecouplingParams(s.alpha_x, s.alpha_z, self._default_zdd_min(z0))
         warm = warm_start is not None and warm_start.params.zdd_min <= z0
         if warm:
             params = warm_start.params
+        split = False
         if warm and s.jerk_bound in _STATE_FREE_PROOFS and warm_start.jerk_bound is s.jerk_bound \
-                and warm_start.limits is self.limits:
+                and warm_start.limits is lim:
             jerks = np.array(warm_start.jerk_bounds, dtype=float)
+            split = warm_start.split_allocation
+            if split:
+                jerks[2] = vertical_jerk(lim.g, lim.omega_xy_max, lim.thrust_rate_max, params.zdd_min, jerks[0],
+                                         math.inf)
         else:
             jerks = np.full(3, self._base_jerk(params.zdd_min))
         yaws = list(dict.fromkeys(yaws))
-        durations, frames = _first_pass(
-            self.limits.a_max, self.limits.g, np.asarray(initial.pos, dtype=float), target,
+        durations, frames, used = _first_pass(
+            lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, np.asarray(initial.pos, dtype=float), target,
             np.asarray(initial.vel, dtype=float), np.asarray(initial.acc, dtype=float),
-            np.array(yaws, dtype=float), params.alpha_x, params.alpha_z, params.zdd_min, jerks)
+            np.array(yaws, dtype=float), params.alpha_x, params.alpha_z, params.zdd_min, jerks, split)
         order = np.argsort(durations, kind="stable")
         fastest = int(order[0])
-        return (_Candidate(yaws[fastest], params, jerks, float(durations[fastest]), 1),
+        return (_Candidate(yaws[fastest], params, used[fastest], float(durations[fastest]), 1, split),
                 [(yaws[k], frames[k]) for k in order])
 
     def _optimize(self, yaw: float, frame: np.ndarray, best: "_Candidate", budget: "_Budget") -> "_Candidate":
@@ -552,15 +606,17 @@ class Generator:
         s, lim = self.settings, self.limits
         rel, vel, acc = frame
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
-        zs, jerks, floors, bounds, order = _candidates(
+        zs, jerks, floors, bounds, splits, order = _candidates(
             lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, self._base_jerk(grid),
-            *_allocation_arrays(s.jerk_bound), rel, vel, acc, best.duration, 1.0)
-        found = best.found()
+            *_allocation_arrays(s.jerk_bound), s.peak_cap, rel, vel, acc, best.duration, 1.0)
+        found, found_jerks = best.found(), np.empty(3)
         cursor, evals = 0, best.evaluations
         while cursor < order.size and not budget.spent(evals):
-            cursor, evals = _search(lim.a_max, lim.g, rel, vel, acc, s.eps, zs, jerks, floors, bounds, order,
-                                    cursor, evals, budget.evaluation_cap, budget.stop_at is not None, found)
-        return best.improved(found, jerks[int(found[4])] if found[4] >= 0 else None, evals, yaw)
+            cursor, evals = _search(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, rel, vel, acc, s.eps,
+                                    zs, jerks, floors, bounds, splits, order, cursor, evals, budget.evaluation_cap,
+                                    budget.stop_at is not None, found, found_jerks)
+        index = int(found[4])
+        return best.improved(found, found_jerks if index >= 0 else None, evals, yaw, index >= 0 and bool(splits[index]))
 
     def _raise_jerk(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
         """``verified``'s refinement: at every zdd_min of the grid, the equal bound and each share
@@ -571,9 +627,9 @@ class Generator:
         lim, s = self.limits, self.settings
         rel, vel, acc = self._frame_problem(initial, target, best.frame_yaw)
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
-        zs, bases, _, bounds, order = _candidates(
+        zs, bases, _, bounds, _, order = _candidates(
             lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, self._base_jerk(grid),
-            *_allocation_arrays(JerkBound.SPLIT), rel, vel, acc, best.duration, RAISE_MAX)
+            *_allocation_arrays(JerkBound.SPLIT), False, rel, vel, acc, best.duration, RAISE_MAX)
         found, found_jerks = best.found(), np.empty(3)
         progress = np.array([0.0, 0.0, 1.0, RAISE_MAX])  # position in the order, step, k_ok, k_bad
         evals = best.evaluations
@@ -581,7 +637,7 @@ class Generator:
             evals = _raise(lim.a_max, lim.g, lim.a_min, lim.omega_xy_max, lim.thrust_rate_max, rel, vel, acc,
                            s.eps, s.optimize != "none", zs, bases, bounds, order, progress, evals,
                            budget.evaluation_cap, budget.stop_at is not None, found, found_jerks)
-        return best.improved(found, found_jerks if found[4] >= 0 else None, evals, best.frame_yaw)
+        return best.improved(found, found_jerks if found[4] >= 0 else None, evals, best.frame_yaw, False)
 
     def _build(self, initial: InitialState, target: np.ndarray, cand: "_Candidate",
                frame: np.ndarray | None = None, compute_s: float = 0.0) -> Plan:
@@ -594,7 +650,7 @@ class Generator:
                       table, dur, jrk, tf) != 0:
             decouple(lim, p, acc, jerks)  # raises the error that names the violated bound
         return Plan(target, cand.frame_yaw, np.column_stack((rel, vel, acc)), dur, jrk, table,
-                    jerks.copy(), p, lim, self.settings.jerk_bound, compute_s, cand.evaluations)
+                    jerks.copy(), p, lim, self.settings.jerk_bound, compute_s, cand.evaluations, cand.split)
 
 
 @functools.lru_cache(maxsize=None)
@@ -624,12 +680,12 @@ class BatchPlans:
 @njit(cache=True, nogil=True, error_model="numpy")
 def _batch(a_max, g, rel, vel, acc, alpha_x, alpha_z, zdd_min, jerk, optimize, eps, out_tf, out_par):
     table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
-    jerks = np.full(3, jerk)
+    jerks, unused = np.full(3, jerk), np.empty(3)
     for i in range(rel.shape[0]):
         ax, az = alpha_x, alpha_z
         if optimize:
             slot = np.array([np.inf, alpha_x, alpha_z, 0.0])
-            _optimize_alpha(a_max, g, zdd_min, rel[i], vel[i], acc[i], jerks, eps, slot, 0.0)
+            _optimize_alpha(a_max, g, 0.0, 0.0, zdd_min, rel[i], vel[i], acc[i], jerks, False, eps, slot, unused, 0.0)
             ax, az = slot[1], slot[2]
         code = _durations(a_max, g, ax, az, zdd_min, rel[i], vel[i], acc[i], jerks, table, dur, jrk, tf)
         for k in range(3):
@@ -665,6 +721,7 @@ class _Candidate:
     jerks: np.ndarray
     duration: float
     evaluations: int
+    split: bool = False  #: :attr:`.plan.Plan.split_allocation`
 
     def found(self) -> np.ndarray:
         """The compiled searches' best so far: [duration, alpha_x, alpha_z, zdd_min, candidate
@@ -672,10 +729,11 @@ class _Candidate:
         return np.array([self.duration, self.params.alpha_x, self.params.alpha_z, self.params.zdd_min, -1.0])
 
     def improved(self, found: np.ndarray, jerks: np.ndarray | None, evaluations: int,
-                 frame_yaw: float) -> "_Candidate":
+                 frame_yaw: float, split: bool) -> "_Candidate":
         """This one, or the search's ``found`` in the frame of ``frame_yaw`` with its ``jerks``
-        (None: it found nothing better), after ``evaluations`` in all."""
+        (None: it found nothing better; ``split``: a split allocation's), after ``evaluations``
+        in all."""
         if jerks is None:
             return replace(self, evaluations=evaluations)
         return _Candidate(frame_yaw, DecouplingParams(float(found[1]), float(found[2]), float(found[3])),
-                          jerks.copy(), float(found[0]), evaluations)
+                          jerks.copy(), float(found[0]), evaluations, split)

@@ -8,7 +8,8 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 from service.planning.decoupling import (CAPPED_ALLOCATIONS, DecouplingParams, InitialStateError, VehicleLimits,
-                                         alpha_z_floor, jerk_allocations, jerk_limit, split_jerks, steady_bounds)
+                                         alpha_z_floor, jerk_allocations, jerk_limit, split_jerks, steady_bounds,
+                                         vertical_jerk)
 from service.planning.generator import (Generator, InitialState, PlannerSettings, _allocation_arrays, _candidates,
                                         _durations, _durations_keeping_z, _lower_bound, plan_batch)
 from service.planning.inputs import verify
@@ -196,15 +197,20 @@ def test_a_candidate_skipped_by_monotone_jerk_is_one_its_own_bound_prunes(state,
     best = gen._evaluate((rel, vel, acc), DecouplingParams(0.7, 0.5, float(grid[-1])),
                          np.full(3, gen._base_jerk(float(grid[-1])))) * best_scale
     assume(math.isfinite(best))
-    zs, jerks, _, bounds, _ = _candidates(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid,
-                                         gen._base_jerk(grid), *_allocation_arrays(gen.settings.jerk_bound),
-                                         rel, vel, acc, best, 1.0)
+    zs, jerks, _, bounds, splits, _ = _candidates(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid,
+                                                 gen._base_jerk(grid), *_allocation_arrays(gen.settings.jerk_bound),
+                                                 True, rel, vel, acc, best, 1.0)
     horizontal0 = math.hypot(acc[0], acc[1])
-    expected = [(z, a) for z in grid.tolist() for a in jerk_allocations(lim, z, mode) if horizontal0 <= a.horizontal_cap]
+    expected = [(z, k > 0, a) for z in grid.tolist() for k, a in enumerate(jerk_allocations(lim, z, mode))
+                if horizontal0 <= a.horizontal_cap]
     assert len(expected) == len(bounds)
-    for (z, allocation), zdd_min, jerk, bound in zip(expected, zs, jerks, bounds):
-        assert (z, *allocation.jerks) == (zdd_min, *jerk)
-        alone, _ = _lower_bound(lim.a_max, lim.g, z, rel, vel, acc, allocation.jerks, allocation.horizontal_cap, best)
+    for (z, split, allocation), zdd_min, jerk, bound, raised in zip(expected, zs, jerks, bounds, splits):
+        assert (z, *allocation.jerks, split) == (zdd_min, *jerk, raised)
+        largest = allocation.jerks.copy()  # a split allocation's at the least horizontal peak
+        if split:
+            largest[2] = max(largest[2], vertical_jerk(lim.g, lim.omega_xy_max, lim.thrust_rate_max, z, largest[0],
+                                                       math.sqrt(acc[0] * acc[0] + acc[1] * acc[1])))
+        alone, _ = _lower_bound(lim.a_max, lim.g, z, rel, vel, acc, largest, allocation.horizontal_cap, best)
         assert (alone >= best) if math.isinf(bound) else (bound == alone)
 
 
@@ -220,15 +226,21 @@ def test_the_alpha_search_solves_the_vertical_axis_again_exactly_when_its_bounds
     lim = VehicleLimits()
     rel, vel, acc = np.array([0.0, 0.0, -below]), np.zeros(3), np.array([ax0, 0.0, az0])
     zdd_min = lim.zdd_min_range[0] / 2
-    jerks = np.full(3, jerk_limit(lim, zdd_min, "tight"))
-    arrays = [np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)]
-    kept, z_bounds = [np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)], np.full(6, np.nan)
-    for alpha_x in alphas_x:
-        code = _durations(lim.a_max, lim.g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, *arrays)
-        assert _durations_keeping_z(lim.a_max, lim.g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, *kept,
-                                    z_bounds) == code
-        if code == 0:
-            np.testing.assert_array_equal(kept[3], arrays[3])
+    for split, jerks in ((False, np.full(3, jerk_limit(lim, zdd_min, "tight"))),
+                         (True, np.array([*[split_jerks(lim.g, lim.omega_xy_max, lim.thrust_rate_max, zdd_min, 0.5,
+                                                        math.inf)[0]] * 2,
+                                          split_jerks(lim.g, lim.omega_xy_max, lim.thrust_rate_max, zdd_min, 0.5,
+                                                      math.inf)[1]]))):
+        arrays = [np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)]
+        kept, used, z_key = [np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)], np.empty(3), \
+            np.full(7, np.nan)
+        for alpha_x in alphas_x:
+            code = _durations_keeping_z(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, alpha_x, alpha_z,
+                                        zdd_min, rel, vel, acc, jerks, split, *kept, used, z_key)
+            assert _durations(lim.a_max, lim.g, alpha_x, alpha_z, zdd_min, rel, vel, acc, used, *arrays) == code
+            if code == 0:
+                for built, kept_array in zip(arrays, kept):
+                    np.testing.assert_array_equal(kept_array, built)
 
 
 @settings(max_examples=400, deadline=None)
@@ -248,9 +260,10 @@ def test_every_plan_from_random_states_is_feasible_and_ends_at_rest(state, mode,
        budget=st.sampled_from([1, 60, None]))
 def test_a_warm_start_from_another_state_keeps_only_jerks_proven_whatever_the_state(state, before, mode, budget):
     """The warm start's parameters start the search; its jerks too where every allocation of the
-    mode is proven from zdd_min alone (``split``'s, uncapped), and ``capped``'s from the equal
-    bound, since a cap's proof needs the initial horizontal acceleration within it. With one
-    evaluation the plan is that first one. Every plan passes the verifier."""
+    mode is proven from zdd_min alone (``split``'s, uncapped: a split allocation's vertical jerk
+    from that proof, then raised to this plan's own horizontal peak), and ``capped``'s from the
+    equal bound, since a cap's proof needs the initial horizontal acceleration within it. With
+    one evaluation the plan is that first one. Every plan passes the verifier."""
     assume(has_vertical_margin(state) and has_vertical_margin(before))
     gen = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode))
     warm = gen.plan(before, np.array([3.0, -2.0, 1.0]))
@@ -259,9 +272,13 @@ def test_a_warm_start_from_another_state_keeps_only_jerks_proven_whatever_the_st
     verdict = verify(p)
     assert verdict.feasible, verdict.reasons
     if budget == 1:
-        equal = np.full(3, gen._base_jerk(warm.params.zdd_min))
-        kept = warm.jerk_bounds if mode != "capped" else equal
-        assert p.params == warm.params
+        lim, zdd_min = gen.limits, warm.params.zdd_min
+        kept = warm.jerk_bounds.copy() if mode != "capped" else np.full(3, gen._base_jerk(zdd_min))
+        assert p.params == warm.params and p.split_allocation == (mode == "split" and warm.split_allocation)
+        if p.split_allocation:
+            uncapped = vertical_jerk(lim.g, lim.omega_xy_max, lim.thrust_rate_max, zdd_min, kept[0], math.inf)
+            assert p.jerk_bounds[2] >= uncapped
+            kept[2] = p.jerk_bounds[2]
         np.testing.assert_array_equal(p.jerk_bounds, kept)
 
 
@@ -311,6 +328,52 @@ def test_the_split_jerk_bound_keeps_the_body_and_thrust_rates_within_their_limit
     j = np.array([signs[0] * J_h, signs[1] * J_h, signs[2] * J_z])
     assert np.linalg.norm(np.cross(f, j)) / (f @ f) <= limits.omega_xy_max * (1 + 1e-12)
     assert np.linalg.norm(j) <= rate_max * (1 + 1e-12)
+
+
+@settings(max_examples=500, deadline=None)
+@given(share=st.floats(0.0, 1.0), zdd_min=st.floats(-8.8, -0.01), rate_max=st.sampled_from([math.inf, 300.0, 60.0]),
+       peak=st.floats(0.0, 30.0), heading=st.floats(0, 2 * math.pi), reach=st.floats(0, 1), lift=st.floats(0, 10),
+       signs=st.tuples(*[st.sampled_from([-1.0, 1.0])] * 3))
+def test_the_vertical_jerk_of_the_plans_own_cap_keeps_the_rates_within_their_limits(
+        share, zdd_min, rate_max, peak, heading, reach, lift, signs):
+    """decoupling's "plan's own cap": with ||f_h|| within the horizontal peak, f_z >= zdd_min + g
+    and |j_x|, |j_y| within any horizontal jerk the split proof allows, the raised vertical jerk
+    keeps ||f x j|| / ||f||^2 <= omega and ||j|| within the thrust rate. The rate is convex in
+    j, so the jerk box's corners are the worst; so are the least vertical thrust and, within the
+    peak, the horizontal thrust that a vertical jerk turns most."""
+    limits = VehicleLimits(thrust_rate_max=rate_max)
+    floor = zdd_min + limits.g
+    J_h = min((1 - share) * floor * limits.omega_xy_max / math.sqrt(2), rate_max / math.sqrt(2))
+    J_z = vertical_jerk(limits.g, limits.omega_xy_max, rate_max, zdd_min, J_h, peak)
+    j = np.array([signs[0] * J_h, signs[1] * J_h, signs[2] * J_z])
+    for s, f_z in ((reach * peak, floor + lift), (min(peak, floor), floor)):
+        f = np.array([s * math.cos(heading), s * math.sin(heading), f_z])
+        assert np.linalg.norm(np.cross(f, j)) / (f @ f) <= limits.omega_xy_max * (1 + 1e-12)
+    assert np.linalg.norm(j) <= rate_max * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("lean", [0.0, 0.2, 0.5, 1.5])
+def test_the_plans_own_cap_frees_the_vertical_jerk_of_a_climb_from_any_near_hover(lean):
+    """Issue 11: a climb from a hover whose horizontal plans stay small gets the vertical jerk of
+    a small cap without its box (2 m up from rest: 0.959 s, against 1.161 s without the plan's
+    own cap), and where the initial horizontal acceleration is beyond a cap of ``capped``, the
+    vertical jerk follows it instead of falling to the next cap's (2 m up leaning at 0.2, 0.5,
+    1.5 m/s^2: 1.002, 1.046, 1.138 s, against ``capped``'s fixed caps alone 1.019, 1.089,
+    1.192 s)."""
+    start = InitialState(np.zeros(3), acc=np.array([lean, 0.0, 0.0]))
+    durations = {}
+    for name, kw in {"peak": {}, "no peak": {"peak_cap": False}, "capped, no peak": {"jerk_bound": "capped",
+                                                                                    "peak_cap": False}}.items():
+        p = Generator(VehicleLimits(), PlannerSettings(**{"jerk_bound": "split", **kw})).plan(start, np.array([0, 0, 2.0]))
+        verdict = verify(p)
+        assert verdict.feasible, verdict.reasons
+        assert p.split_allocation == (name == "peak")
+        durations[name] = p.duration
+    assert durations["peak"] <= durations["capped, no peak"] * (1 + 1e-3)
+    if lean == 0.0:
+        assert durations["peak"] < 0.85 * durations["no peak"]
+    else:
+        assert durations["peak"] < 0.985 * durations["capped, no peak"]
 
 
 @pytest.mark.parametrize("cap", [0.05, 0.3, 1.0, 5.0])
