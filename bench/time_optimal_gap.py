@@ -2,7 +2,8 @@
 minimum time (Paper I, ``service.planning.timeoptimal``), on 40 hover-to-hover moves.
 
 For each move: the minimum time (flips allowed, and without), the generator's plan in each jerk
-mode, `capped` also with the motors' thrust rate bounded (the minimum time has none: its thrust is
+mode, `split` also without the plan's own cap (the daemon's planner), `capped` also with the
+motors' thrust rate bounded (the minimum time has none: its thrust is
 an input), and `tight` with the rate limit raised to 10,000 rad/s (the same thrust box, the jerk
 bound effectively gone). Their ratios split the gap into the jerk bound's part and the rest (the
 per-axis decoupling, and braking without a flip).
@@ -44,7 +45,8 @@ def main() -> None:
     motors = dataclasses.replace(TABLE_1, thrust_rate_max=args.thrust_rate)
     vehicle = Vehicle2D(TABLE_1.a_min, TABLE_1.a_max, TABLE_1.omega_xy_max)
     columns = [f"{mode.value}/min" for mode in MODES] + [
-        f"capped {args.thrust_rate:g} m/s^3/min", "tight/(unlimited jerk)", "(unlimited jerk)/min"]
+        "split, no peak cap (the daemon's)/min", f"capped {args.thrust_rate:g} m/s^3/min", "tight/(unlimited jerk)",
+        "(unlimited jerk)/min"]
     began = time.perf_counter()
     print("median and worst per kind; the last column is min(no flip)/min, worst")
     print(f"{'kind':20s}  n   " + "   ".join(columns))
@@ -56,6 +58,7 @@ def main() -> None:
             no_flip = solve(vehicle, Boundary.rest_to_rest(across, up), flips=0)
             assert minimum.certified and no_flip.certified, (across, up)
             plans = [generator_duration(TABLE_1, mode, across, up) for mode in MODES]
+            plans.append(generator_duration(TABLE_1, JerkBound.SPLIT, across, up, peak_cap=False))
             plans.append(generator_duration(motors, JerkBound.CAPPED, across, up))
             tight = plans[0]
             free = generator_duration(UNLIMITED_JERK, JerkBound.TIGHT, across, up)

@@ -314,19 +314,21 @@ def test_batch_matches_single_plans():
 @settings(max_examples=500, deadline=None)
 @given(allocation=st.sampled_from(CAPPED_ALLOCATIONS), zdd_min=st.floats(-8.8, -0.01),
        rate_max=st.sampled_from([math.inf, 300.0, 60.0]), heading=st.floats(0, 2 * math.pi),
-       reach=st.floats(0, 1), lift=st.floats(0, 10), signs=st.tuples(*[st.floats(-1, 1)] * 3))
+       reach=st.floats(0, 1), lift=st.floats(0, 10), signs=st.tuples(*[st.sampled_from([-1.0, 1.0])] * 3))
 def test_the_split_jerk_bound_keeps_the_body_and_thrust_rates_within_their_limits(
         allocation, zdd_min, rate_max, heading, reach, lift, signs):
     """decoupling's proof: with ||f_h|| within the allocation's cap (or anything, uncapped) and
     f_z >= zdd_min + g, |j_x|, |j_y| <= J_h and |j_z| <= J_z keep ||f x j|| / ||f||^2 <= omega
-    and ||j|| within the thrust rate."""
+    and ||j|| within the thrust rate; at the jerk box's corners, where the convex rate is largest,
+    and at the least vertical thrust with the horizontal one a vertical jerk turns most."""
     limits = VehicleLimits(thrust_rate_max=rate_max)
     beta, cap = allocation
     J_h, J_z = split_jerks(limits.g, limits.omega_xy_max, rate_max, zdd_min, beta, cap)
-    s = reach * (min(cap, 25.0))
-    f = np.array([s * math.cos(heading), s * math.sin(heading), zdd_min + limits.g + lift])
+    floor = zdd_min + limits.g
     j = np.array([signs[0] * J_h, signs[1] * J_h, signs[2] * J_z])
-    assert np.linalg.norm(np.cross(f, j)) / (f @ f) <= limits.omega_xy_max * (1 + 1e-12)
+    for s, f_z in ((reach * min(cap, 25.0), floor + lift), (min(cap, floor), floor)):
+        f = np.array([s * math.cos(heading), s * math.sin(heading), f_z])
+        assert np.linalg.norm(np.cross(f, j)) / (f @ f) <= limits.omega_xy_max * (1 + 1e-12)
     assert np.linalg.norm(j) <= rate_max * (1 + 1e-12)
 
 
@@ -419,8 +421,8 @@ def test_the_verifier_refuses_a_plan_whose_thrust_changes_faster_than_the_motors
 @pytest.mark.parametrize("target", [(0.0, 0.0, 2.0), (0.0, 0.0, -5.0), (5.0, 0.0, 5.0), (10.0, 0.0, 0.0)])
 def test_the_split_jerk_bounds_are_never_slower_than_tight_and_still_feasible(target, mode, vertical_gain):
     """Issue 11: on vertical moves the split bounds free the thrust's magnitude (2 m up: 1.39 s
-    tight, 1.16 s split, 0.96 s capped, against a minimum of 0.92 s); the verifier, which knows
-    nothing of how the plan was made, passes them."""
+    tight, 0.96 s split and capped, against a minimum of 0.92 s; split 1.16 s without the plan's
+    own cap); the verifier, which knows nothing of how the plan was made, passes them."""
     tight = plan(target, jerk_bound="tight")
     split = plan(target, jerk_bound=mode)
     verdict = verify(split)
