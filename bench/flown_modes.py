@@ -4,7 +4,7 @@ keeps the torques by raising the thrust; 0 is PX4's own default). Prints, per mo
 arrival (within 0.1 m and 0.1 m/s) and its ratio to the first plan on each seed, and the worst
 hold RMS speed. Fast time: about 10 s on two cores.
 
-    python bench/flown_modes.py --modes split split+peak capped+peak --seeds 0 1 2
+    python bench/flown_modes.py --modes split capped peak --seeds 0 1 2
 """
 
 from __future__ import annotations
@@ -29,34 +29,22 @@ MOVES_NED = {"4 m up": (0, 0, -9), "5 m up": (0, 0, -10), "2 m down": (0, 0, -3)
              "5 N 3 down": (5, 0, -2), "2 N": (2, 0, -5), "0.5 N": (0.5, 0, -5)}
 
 
-def planner(name: str) -> PlannerSettings:
-    """The daemon's planner with the jerk mode of ``name``; "+peak": with the plan's own cap."""
-    mode, plus, option = name.partition("+")
-    if mode not in {m.value for m in JerkBound} or (plus and option != "peak"):
-        raise SystemExit(f"unknown mode {name!r}: one of {', '.join(m.value for m in JerkBound)}, optionally +peak")
-    return dataclasses.replace(CoreConfig().planner, jerk_bound=JerkBound(mode), peak_cap=bool(plus))
-
-
 def flight(job: tuple[str, int, str, int]) -> tuple[float, float, float]:
     """(first plan, arrival, hold RMS speed) of one move."""
     mode, airmode, move, seed = job
     plant = dataclasses.replace(VehicleConfig().plant, seed=seed, airmode=airmode)
     vehicle = SimVehicle.hovering(VehicleConfig(seed=seed, plant=plant), HOVER_NED)
-    core = FlightCore(CoreConfig(plan_deadline=None, planner=planner(mode)))
+    core = FlightCore(CoreConfig(plan_deadline=None, planner=PlannerSettings(jerk_bound=JerkBound(mode))))
     f = fly_goto(core, vehicle, MOVES_NED[move], duration=6.0, hold=2.0)
     return f.first_plan, f.arrival, f.rms_speed
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--modes", nargs="+", default=["split", "split+peak", "capped"],
-                        help="jerk modes (paper, tight, verified, split, capped), each optionally +peak: "
-                             "with the plan's own cap (the daemon plans without)")
+    parser.add_argument("--modes", nargs="+", default=["split", "capped", "peak"], choices=[m.value for m in JerkBound])
     parser.add_argument("--airmodes", nargs="+", type=int, default=[2, 0])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     args = parser.parse_args()
-    for mode in args.modes:
-        planner(mode)
     jobs = [(m, a, move, s) for a in args.airmodes for m in args.modes for move in MOVES_NED for s in args.seeds]
     with Pool(os.cpu_count()) as pool:
         results = dict(zip(jobs, pool.map(flight, jobs)))

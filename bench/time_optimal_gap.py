@@ -2,8 +2,7 @@
 minimum time (Paper I, ``service.planning.timeoptimal``), on 40 hover-to-hover moves.
 
 For each move: the minimum time (flips allowed, and without), the generator's plan in each jerk
-mode, `split` also without the plan's own cap (the daemon's planner), `capped` also with the
-motors' thrust rate bounded (the minimum time has none: its thrust is
+mode, `capped` also with the motors' thrust rate bounded (the minimum time has none: its thrust is
 an input), and `tight` with the rate limit raised to 10,000 rad/s (the same thrust box, the jerk
 bound effectively gone). Their ratios split the gap into the jerk bound's part and the rest (the
 per-axis decoupling, and braking without a flip).
@@ -34,7 +33,7 @@ KINDS = {
     "diagonal, descending": [(x, -z) for x, z in DIAGONAL],
 }
 UNLIMITED_JERK = VehicleLimits(a_min=TABLE_1.a_min, a_max=TABLE_1.a_max, omega_xy_max=10_000.0)
-MODES = (JerkBound.TIGHT, JerkBound.VERIFIED, JerkBound.SPLIT, JerkBound.CAPPED)
+MODES = (JerkBound.TIGHT, JerkBound.VERIFIED, JerkBound.SPLIT, JerkBound.CAPPED, JerkBound.PEAK)
 
 
 def main() -> None:
@@ -45,8 +44,7 @@ def main() -> None:
     motors = dataclasses.replace(TABLE_1, thrust_rate_max=args.thrust_rate)
     vehicle = Vehicle2D(TABLE_1.a_min, TABLE_1.a_max, TABLE_1.omega_xy_max)
     columns = [f"{mode.value}/min" for mode in MODES] + [
-        "split, no peak cap (the daemon's)/min", f"capped {args.thrust_rate:g} m/s^3/min", "tight/(unlimited jerk)",
-        "(unlimited jerk)/min"]
+        f"capped {args.thrust_rate:g} m/s^3/min", "tight/(unlimited jerk)", "(unlimited jerk)/min"]
     began = time.perf_counter()
     print("median and worst per kind; the last column is min(no flip)/min, worst")
     print(f"{'kind':20s}  n   " + "   ".join(columns))
@@ -58,7 +56,6 @@ def main() -> None:
             no_flip = solve(vehicle, Boundary.rest_to_rest(across, up), flips=0)
             assert minimum.certified and no_flip.certified, (across, up)
             plans = [generator_duration(TABLE_1, mode, across, up) for mode in MODES]
-            plans.append(generator_duration(TABLE_1, JerkBound.SPLIT, across, up, peak_cap=False))
             plans.append(generator_duration(motors, JerkBound.CAPPED, across, up))
             tight = plans[0]
             free = generator_duration(UNLIMITED_JERK, JerkBound.TIGHT, across, up)

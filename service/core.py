@@ -122,11 +122,8 @@ class CoreConfig:
 
     limits: VehicleLimits = field(default_factory=lambda: VehicleLimits(
         a_min=1.5, a_max=18.0, omega_xy_max=8.0, omega_z_max=3.0))  #: margins below the airframe's
-    #: ``split`` (issue 11): proven like ``tight``, and faster wherever a move has a vertical part.
-    #: Without the plan's own cap: its plans brake climbs at the least thrust, where the SITL's
-    #: default mixer (airmode 2) raises the thrust for the torques (README, "the plan's own cap")
-    planner: PlannerSettings = field(default_factory=lambda: PlannerSettings(jerk_bound=JerkBound.SPLIT,
-                                                                             peak_cap=False))
+    #: ``split`` (issue 11): proven like ``tight``, and faster wherever a move has a vertical part
+    planner: PlannerSettings = field(default_factory=lambda: PlannerSettings(jerk_bound=JerkBound.SPLIT))
     #: anytime optimisation budget per tick: wall-clock seconds and/or plan evaluations (None: no
     #: limit of that kind). A budget in evaluations alone makes fast-time flights reproducible.
     plan_deadline: float | None = 0.001

@@ -50,10 +50,9 @@ def _vehicle(limits: VehicleLimits) -> Vehicle2D:
     return Vehicle2D(limits.a_min, limits.a_max, limits.omega_xy_max, limits.g)
 
 
-def generator_duration(limits: VehicleLimits, mode: JerkBound, across: float, up: float,
-                       peak_cap: bool = True) -> float:
-    plan = Generator(limits, PlannerSettings(jerk_bound=mode, peak_cap=peak_cap)).plan(
-        InitialState(np.zeros(3)), np.array([across, 0.0, up]))
+def generator_duration(limits: VehicleLimits, mode: JerkBound, across: float, up: float) -> float:
+    plan = Generator(limits, PlannerSettings(jerk_bound=mode)).plan(InitialState(np.zeros(3)),
+                                                                    np.array([across, 0.0, up]))
     return plan.duration
 
 

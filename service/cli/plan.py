@@ -65,11 +65,8 @@ def add_parser(sub) -> None:
                    help="fixed alpha_z in (0, 1) for --optimize none")
     p.add_argument("--zdd-min", type=finite, default=None,
                    help="fixed zdd_min for --optimize none|alpha (default (a_min - g) / 2)")
-    p.add_argument("--jerk-bound", choices=("tight", "paper", "verified", "split", "capped"), default="tight",
-                   help="per-axis jerk bound: tight, Paper II's as printed, verified, split or capped (issue 11)")
-    p.add_argument("--peak-cap", action=argparse.BooleanOptionalAction, default=True,
-                   help="split, capped: raise each allocation's vertical jerk to what the plan's own horizontal "
-                        "peak allows (the daemon plans without)")
+    p.add_argument("--jerk-bound", choices=("tight", "paper", "verified", "split", "capped", "peak"), default="tight",
+                   help="per-axis jerk bound: tight, Paper II's as printed, verified, split, capped or peak (issue 11)")
     p.add_argument("--frame-yaw", type=frame_yaw, default="auto", help="decoupling frame yaw: auto or degrees")
     p.add_argument("--deadline-ms", type=positive("--deadline-ms"), default=None,
                    help="anytime budget: best feasible plan found within this time")
@@ -138,7 +135,7 @@ def _plan_from_args(args):
                            thrust_rate_max=args.thrust_rate_max)
     settings = PlannerSettings(jerk_bound=args.jerk_bound, optimize=args.optimize, eps=args.eps,
                                zmin_step=args.zmin_step, alpha_x=args.alpha_x, alpha_z=args.alpha_z,
-                               zdd_min=args.zdd_min, frame_yaw=args.frame_yaw, peak_cap=args.peak_cap)
+                               zdd_min=args.zdd_min, frame_yaw=args.frame_yaw)
     initial = InitialState(ned_to_zup(parse_vector(args.start, "--from")),
                            ned_to_zup(parse_vector(args.vel, "--vel")),
                            ned_to_zup(parse_vector(args.acc, "--acc")))

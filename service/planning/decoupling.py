@@ -114,6 +114,7 @@ class JerkBound(str, Enum):
     VERIFIED = "verified"  #: capped, then raised while the rigorous verifier proves the plan feasible
     SPLIT = "split"  #: tight, or a horizontal/vertical split of the rate budget (module docstring)
     CAPPED = "capped"  #: split, and splits whose proof caps the horizontal thrust (module docstring)
+    PEAK = "peak"  #: split's shares under the joint bound, on the plan's own cap (module docstring)
 
 
 @dataclass(frozen=True)
@@ -153,8 +154,10 @@ class VehicleLimits:
 
 def jerk_limit(limits: VehicleLimits, zdd_min, mode: JerkBound | str):
     """Per-axis jerk bound for ``zdd_min`` (a float or an array; see the module docstring for the
-    proof), within the thrust rate: sqrt(3) J <= thrust_rate_max."""
-    divisor = math.sqrt(12.0) if JerkBound(mode) is JerkBound.PAPER else math.sqrt(3.0)
+    proof), within the thrust rate: sqrt(3) J <= thrust_rate_max. ``peak`` bounds the equal
+    allocation jointly too (:data:`EQUAL_RATE_FACTOR`)."""
+    divisor = {JerkBound.PAPER: math.sqrt(12.0), JerkBound.PEAK: EQUAL_RATE_FACTOR}.get(JerkBound(mode),
+                                                                                       math.sqrt(3.0))
     bound, cap = (zdd_min + limits.g) * limits.omega_xy_max / divisor, limits.thrust_rate_max / math.sqrt(3.0)
     return np.minimum(bound, cap) if isinstance(bound, np.ndarray) else min(bound, cap)
 
@@ -170,7 +173,7 @@ def split_allocations(mode: JerkBound | str) -> tuple[tuple[float, float], ...]:
     """The (beta, H) pairs a jerk mode's proven search tries besides the equal bound (``verified``
     starts from ``capped``'s best plan)."""
     return {JerkBound.SPLIT: SPLIT_ALLOCATIONS, JerkBound.CAPPED: CAPPED_ALLOCATIONS,
-            JerkBound.VERIFIED: CAPPED_ALLOCATIONS}.get(JerkBound(mode), ())
+            JerkBound.VERIFIED: CAPPED_ALLOCATIONS, JerkBound.PEAK: SPLIT_ALLOCATIONS}.get(JerkBound(mode), ())
 
 
 #: [m/s^2] the least horizontal thrust peak a split allocation's vertical jerk is raised for
@@ -181,13 +184,20 @@ PEAK_FLOOR = 0.05
 @njit(cache=True, nogil=True, error_model="numpy")
 def vertical_jerk(g, omega_xy_max, thrust_rate_max, zdd_min, horizontal_jerk, peak):
     """The largest J_z the split bound proves beside |j_x|, |j_y| <= ``horizontal_jerk`` where
-    ||f_h|| never exceeds ``peak`` (inf: anything), within the thrust rate (module docstring)."""
+    ||f_h|| never exceeds ``peak`` (inf: anything), within the thrust rate (module docstring):
+    the larger of the split bound's and the joint bound's where the latter peaks at the cap."""
     floor = zdd_min + g
     cap = max(peak, PEAK_FLOOR)
     factor = cap / (cap * cap + floor * floor) if cap < floor else 0.5 / floor
-    budget = max(omega_xy_max - np.sqrt(2.0) * horizontal_jerk / floor, 0.0)
+    vertical = max(omega_xy_max - np.sqrt(2.0) * horizontal_jerk / floor, 0.0) / factor
+    reach, horizontal = cap / floor, np.sqrt(2.0) * horizontal_jerk
+    room = (omega_xy_max * floor / horizontal) * (1.0 + reach * reach) if horizontal > 0.0 else np.inf
+    if room > reach and np.isfinite(room):
+        ratio = (np.sqrt(room * room - reach * reach) - 1.0) / reach
+        if _rate_slope(reach, ratio) <= 0.0:  # G still rises at the cap, so peaks there
+            vertical = max(vertical, ratio * horizontal)
     rate_room = np.sqrt(max(thrust_rate_max * thrust_rate_max - 2.0 * horizontal_jerk * horizontal_jerk, 0.0))
-    return min(budget / factor, rate_room)
+    return min(vertical, rate_room)
 
 
 @dataclass(frozen=True)
@@ -200,13 +210,47 @@ class JerkAllocation:
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def split_jerks(g, omega_xy_max, thrust_rate_max, zdd_min, beta, cap):
-    """(J_h, J_z) of the split bound for share ``beta`` and cap ``cap`` (module docstring), scaled
-    into the thrust rate."""
+def _rate_slope(t, ratio):
+    """(1 + r^2) t^3 + 3 r t^2 + (1 - r^2) t - r: negative where the joint bound's G(t) rises
+    (module docstring, "the joint bound"), positive where it falls."""
+    return (((1.0 + ratio * ratio) * t + 3.0 * ratio) * t + 1.0 - ratio * ratio) * t - ratio
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def rate_factor(ratio, reach):
+    """max over t in [0, ``reach``] of sqrt(G(t)), G(t) = ((1 + r t)^2 + t^2) / (1 + t^2)^2 with
+    r = ``ratio``: the body rate times F / ||j_h|| at most, where |j_z| <= r ||j_h|| and ||f_h||
+    <= reach F (module docstring, "the joint bound"). G peaks where :func:`_rate_slope` changes
+    sign, once in (0, 1); bisected to 2^-50, which moves the peak value by about 2^-100."""
+    lo, hi = 0.0, 1.0
+    if ratio > 0.0:
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            if _rate_slope(mid, ratio) < 0.0:
+                lo = mid
+            else:
+                hi = mid
+    t = min(reach, lo)
+    return np.sqrt(((1.0 + ratio * t) ** 2 + t * t)) / (1.0 + t * t)
+
+
+#: the equal allocation's rate factor: sqrt(2) rate_factor(1 / sqrt(2), inf) = 1.639 against the
+#: projection bound's sqrt(3) (module docstring, "the joint bound")
+EQUAL_RATE_FACTOR = math.sqrt(2.0) * rate_factor(1.0 / math.sqrt(2.0), math.inf)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def split_jerks(g, omega_xy_max, thrust_rate_max, zdd_min, beta, cap, joint):
+    """(J_h, J_z) of the split bound for share ``beta`` and cap ``cap`` (module docstring), with
+    ``joint`` raised along the same direction to the joint bound, scaled into the thrust rate."""
     floor = zdd_min + g
     vertical_factor = cap / (cap * cap + floor * floor) if cap < floor else 0.5 / floor
     horizontal = (1.0 - beta) * floor * omega_xy_max / np.sqrt(2.0)
     vertical = beta * omega_xy_max / vertical_factor
+    if joint:
+        raised = omega_xy_max * floor / (np.sqrt(2.0) * horizontal
+                                         * rate_factor(vertical / (np.sqrt(2.0) * horizontal), cap / floor))
+        horizontal, vertical = horizontal * raised, vertical * raised
     scale = min(1.0, thrust_rate_max / np.sqrt(2.0 * horizontal * horizontal + vertical * vertical))
     return horizontal * scale, vertical * scale
 
@@ -226,7 +270,7 @@ def jerk_allocations(limits: VehicleLimits, zdd_min: float, mode: JerkBound | st
     out = [JerkAllocation(np.full(3, jerk_limit(limits, zdd_min, mode)))]
     for beta, cap in split_allocations(mode):
         horizontal, vertical = split_jerks(limits.g, limits.omega_xy_max, limits.thrust_rate_max,
-                                           zdd_min, beta, cap)
+                                           zdd_min, beta, cap, JerkBound(mode) is JerkBound.PEAK)
         out.append(JerkAllocation(np.array([horizontal, horizontal, vertical]), cap))
     return out
 

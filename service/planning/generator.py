@@ -47,7 +47,7 @@ RAISE_MAX = 4.0  #: ``verified``: the largest jerk scale tried over a proven all
 RAISE_STEPS = 10  #: ``verified``: bisection steps on the scale (to 0.3 % of it)
 _NO_CAP = np.iinfo(np.int64).max
 #: modes whose every allocation is proven from zdd_min alone (:meth:`Generator._first_pass`)
-_STATE_FREE_PROOFS = (JerkBound.PAPER, JerkBound.TIGHT, JerkBound.SPLIT)
+_STATE_FREE_PROOFS = (JerkBound.PAPER, JerkBound.TIGHT, JerkBound.SPLIT, JerkBound.PEAK)
 
 
 def all_finite(*arrays: np.ndarray) -> bool:
@@ -89,9 +89,6 @@ class PlannerSettings:
     alpha_z: float = 0.5
     zdd_min: float | None = None  #: None: (a_min - g) / 2
     frame_yaw: float | None = None  #: radians about the vertical; None chooses it per plan
-    #: ``split`` and ``capped``: raise each allocation's vertical jerk to what the plan's own
-    #: horizontal peak allows (:mod:`.decoupling`, "the plan's own cap")
-    peak_cap: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "jerk_bound", JerkBound(self.jerk_bound))
@@ -108,8 +105,6 @@ class PlannerSettings:
             raise ValueError(f"zdd_min must be finite, got {self.zdd_min}")
         if self.frame_yaw is not None and not math.isfinite(self.frame_yaw):
             raise ValueError(f"frame_yaw must be finite, got {self.frame_yaw}")
-        if not isinstance(self.peak_cap, bool):
-            raise ValueError(f"peak_cap must be true or false, got {self.peak_cap!r}")
 
 
 @njit(cache=True, nogil=True)
@@ -237,14 +232,14 @@ def _zdd_min_grid(lo, hi, z0, step):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps, follow, rel, vel, acc, best,
+def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps, peak, rel, vel, acc, best,
                 jerk_scale):
     """The search's candidates at every zdd_min of ``grid``: the equal bound of
     :func:`.decoupling.jerk_limit` (``jerk_per_z``) and each allocation (``shares``, ``caps``) of
-    :func:`.decoupling.jerk_allocations` whose cap the initial horizontal acceleration is within.
-    Returns their zdd_min, jerks, alpha_z floor, lower bound (:func:`_lower_bound`) and whether
-    the plan raises their vertical jerk to its horizontal peak (``follow``, allocations only:
-    :func:`_durations_keeping_z`), and the order to try them in: the most promising first, a
+    :func:`.decoupling.jerk_allocations` whose cap the initial horizontal acceleration is within
+    (``peak``: under the joint bound). Returns their zdd_min, jerks, alpha_z floor, lower bound
+    (:func:`_lower_bound`) and whether the plan raises their vertical jerk to its horizontal peak
+    (``peak``, allocations only: :func:`_durations_keeping_z`), and the order to try them in: the most promising first, a
     candidate whose bound could not be computed (-1) before all. A bound is computed only as far
     as it prunes the candidate against ``best``, the duration of the best plan so far: the search
     only ever lowers that, so such a candidate is never tried, wherever it is in the order. The
@@ -266,9 +261,9 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
                 cap = caps[m - 1]
                 if horizontal0 > cap:
                     continue
-                horizontal, vertical = split_jerks(g, omega, thrust_rate_max, grid[k], shares[m - 1], cap)
+                horizontal, vertical = split_jerks(g, omega, thrust_rate_max, grid[k], shares[m - 1], cap, peak)
                 jerks[n, 0], jerks[n, 1], jerks[n, 2] = horizontal, horizontal, vertical
-                splits[n] = follow
+                splits[n] = peak
             zs[n], caps_of[n] = grid[k], cap
             floors[n] = alpha_z_floor(a_max, g, cap)
             largest[n] = jerks[n] * jerk_scale
@@ -527,8 +522,7 @@ class Generator:
     # -- internals ------------------------------------------------------------------------------
 
     def _base_jerk(self, zdd_min: float) -> float:
-        mode = JerkBound.PAPER if self.settings.jerk_bound is JerkBound.PAPER else JerkBound.TIGHT
-        return jerk_limit(self.limits, zdd_min, mode)
+        return jerk_limit(self.limits, zdd_min, self.settings.jerk_bound)
 
     def _zdd_min_grid(self, z0: float) -> np.ndarray:
         lo, hi = self.limits.zdd_min_range
@@ -608,7 +602,7 @@ class Generator:
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
         zs, jerks, floors, bounds, splits, order = _candidates(
             lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, self._base_jerk(grid),
-            *_allocation_arrays(s.jerk_bound), s.peak_cap, rel, vel, acc, best.duration, 1.0)
+            *_allocation_arrays(s.jerk_bound), s.jerk_bound is JerkBound.PEAK, rel, vel, acc, best.duration, 1.0)
         found, found_jerks = best.found(), np.empty(3)
         cursor, evals = 0, best.evaluations
         while cursor < order.size and not budget.spent(evals):

@@ -39,17 +39,16 @@ def test_plan_capped_within_the_motors_thrust_rate():
     assert out["feasible"] is True and 100 < out["max_thrust_rate"] <= 150 * (1 + 1e-9)
 
 
-def test_plan_split_with_and_without_the_plans_own_cap():
-    """2 m up: 0.959 s with the plan's own cap (the default of ``skylap plan``), 1.161 s without
-    (the daemon's); both feasible."""
+def test_plan_peak_and_split():
+    """2 m up: 0.960 s with ``peak``, 1.161 s with ``split``; both feasible."""
     durations = []
-    for flag in ("--peak-cap", "--no-peak-cap"):
-        r = run("plan", "--to", "0,0,-2", "--jerk-bound", "split", flag, "--json")
+    for mode in ("peak", "split"):
+        r = run("plan", "--to", "0,0,-2", "--jerk-bound", mode, "--json")
         assert r.returncode == 0, r.stderr
         out = json.loads(r.stdout.strip().splitlines()[-1])
         assert out["feasible"] is True
         durations.append(out["duration"])
-    assert durations[0] == pytest.approx(0.959, abs=0.002) and durations[1] == pytest.approx(1.161, abs=0.002)
+    assert durations[0] == pytest.approx(0.960, abs=0.002) and durations[1] == pytest.approx(1.161, abs=0.002)
 
 
 def test_thesis_example_from_the_cli():
@@ -96,7 +95,6 @@ def test_sitl_rejects_a_bad_config_file(tmp_path, toml, said):
     ("[servce]\n", "unknown tables"),
     ("[planner]\njerk_bound = \"loose\"\n", "loose"),
     ("[planner]\nzmin_step = 0\n", "zmin_step"),
-    ("[planner]\npeak_cap = \"yes\"\n", "peak_cap must be true or false"),
     ("[service]\ngeofence_lower_ned = [0, 0, 0]\n", "or neither"),
     ("[service]\ngeofence_lower_ned = [0, 0, 0]\ngeofence_upper_ned = [10, 10, 0]\n", "lower < upper"),
     ("[service]\nprofile = \"vehicle\"\n", "a real vehicle needs a geofence"),
@@ -278,6 +276,4 @@ def test_the_planner_table_chooses_the_daemons_jerk_bound(tmp_path):
     chosen = tmp_path / "service.toml"
     chosen.write_text('[planner]\njerk_bound = "tight"\n')
     assert service_config(str(chosen), {}).core.planner.jerk_bound is JerkBound.TIGHT
-    assert service_config(None, {}).core.planner.peak_cap is False  # README, "the plan's own cap"
-    chosen.write_text('[planner]\npeak_cap = true\n')
-    assert service_config(str(chosen), {}).core.planner.peak_cap is True
+

@@ -60,7 +60,7 @@ def test_five_across_five_up_is_planned_in_the_faster_diagonal_frame():
     p = plan((5.0, 0.0, 5.0), jerk_bound="split")
     diagonal = plan((5.0, 0.0, 5.0), jerk_bound="split", frame_yaw=-math.pi / 4)
     unrotated = plan((5.0, 0.0, 5.0), jerk_bound="split", frame_yaw=0.0)
-    assert p.duration == diagonal.duration < unrotated.duration / 1.04
+    assert p.duration == diagonal.duration < unrotated.duration / 1.03  # 1.885 s against 1.955 s
 
 
 def test_every_direction_is_as_fast_as_the_best_one():
@@ -167,7 +167,7 @@ def has_vertical_margin(state, limits=VehicleLimits()):
 
 
 @settings(max_examples=60, deadline=None)
-@given(state=initial_states(), mode=st.sampled_from(["tight", "split", "capped"]))
+@given(state=initial_states(), mode=st.sampled_from(["tight", "split", "capped", "peak"]))
 def test_a_first_plan_is_as_fast_as_the_search_in_each_candidate_frame_alone(state, mode):
     """Without a warm start every candidate frame is searched, not only the one the first pass
     finds fastest: 5 m across 5 m up is 2.018 s in the unrotated frame the first pass picks, and
@@ -183,7 +183,7 @@ def test_a_first_plan_is_as_fast_as_the_search_in_each_candidate_frame_alone(sta
 
 
 @settings(max_examples=150, deadline=None)
-@given(state=initial_states(), mode=st.sampled_from(["tight", "split", "capped"]),
+@given(state=initial_states(), mode=st.sampled_from(["tight", "split", "capped", "peak"]),
        best_scale=st.sampled_from([0.6, 0.9, 1.0, 1.5]))
 def test_a_candidate_skipped_by_monotone_jerk_is_one_its_own_bound_prunes(state, mode, best_scale):
     """The candidates' lower bounds skip the solves of a point whose vertical (or horizontal)
@@ -199,10 +199,10 @@ def test_a_candidate_skipped_by_monotone_jerk_is_one_its_own_bound_prunes(state,
     assume(math.isfinite(best))
     zs, jerks, _, bounds, splits, _ = _candidates(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid,
                                                  gen._base_jerk(grid), *_allocation_arrays(gen.settings.jerk_bound),
-                                                 True, rel, vel, acc, best, 1.0)
+                                                 mode == "peak", rel, vel, acc, best, 1.0)
     horizontal0 = math.hypot(acc[0], acc[1])
-    expected = [(z, k > 0, a) for z in grid.tolist() for k, a in enumerate(jerk_allocations(lim, z, mode))
-                if horizontal0 <= a.horizontal_cap]
+    expected = [(z, k > 0 and mode == "peak", a) for z in grid.tolist()
+                for k, a in enumerate(jerk_allocations(lim, z, mode)) if horizontal0 <= a.horizontal_cap]
     assert len(expected) == len(bounds)
     for (z, split, allocation), zdd_min, jerk, bound, raised in zip(expected, zs, jerks, bounds, splits):
         assert (z, *allocation.jerks, split) == (zdd_min, *jerk, raised)
@@ -228,9 +228,9 @@ def test_the_alpha_search_solves_the_vertical_axis_again_exactly_when_its_bounds
     zdd_min = lim.zdd_min_range[0] / 2
     for split, jerks in ((False, np.full(3, jerk_limit(lim, zdd_min, "tight"))),
                          (True, np.array([*[split_jerks(lim.g, lim.omega_xy_max, lim.thrust_rate_max, zdd_min, 0.5,
-                                                        math.inf)[0]] * 2,
+                                                        math.inf, False)[0]] * 2,
                                           split_jerks(lim.g, lim.omega_xy_max, lim.thrust_rate_max, zdd_min, 0.5,
-                                                      math.inf)[1]]))):
+                                                      math.inf, False)[1]]))):
         arrays = [np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)]
         kept, used, z_key = [np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)], np.empty(3), \
             np.full(7, np.nan)
@@ -244,7 +244,7 @@ def test_the_alpha_search_solves_the_vertical_axis_again_exactly_when_its_bounds
 
 
 @settings(max_examples=400, deadline=None)
-@given(state=initial_states(), mode=st.sampled_from(["tight", "paper", "split", "capped"]),
+@given(state=initial_states(), mode=st.sampled_from(["tight", "paper", "split", "capped", "peak"]),
        optimize=st.sampled_from(["full", "alpha", "none"]))
 def test_every_plan_from_random_states_is_feasible_and_ends_at_rest(state, mode, optimize):
     assume(has_vertical_margin(state))
@@ -256,14 +256,15 @@ def test_every_plan_from_random_states_is_feasible_and_ends_at_rest(state, mode,
 
 
 @settings(max_examples=150, deadline=None)
-@given(state=initial_states(), before=initial_states(), mode=st.sampled_from(["tight", "split", "capped"]),
+@given(state=initial_states(), before=initial_states(), mode=st.sampled_from(["tight", "split", "capped", "peak"]),
        budget=st.sampled_from([1, 60, None]))
 def test_a_warm_start_from_another_state_keeps_only_jerks_proven_whatever_the_state(state, before, mode, budget):
     """The warm start's parameters start the search; its jerks too where every allocation of the
-    mode is proven from zdd_min alone (``split``'s, uncapped: a split allocation's vertical jerk
-    from that proof, then raised to this plan's own horizontal peak), and ``capped``'s from the
-    equal bound, since a cap's proof needs the initial horizontal acceleration within it. With
-    one evaluation the plan is that first one. Every plan passes the verifier."""
+    mode is proven from zdd_min alone (``split``'s and ``peak``'s, uncapped; a ``peak``
+    allocation's vertical jerk from the uncapped split proof, then raised to this plan's own
+    horizontal peak), and ``capped``'s from the equal bound, since a cap's proof needs the initial
+    horizontal acceleration within it. With one evaluation the plan is that first one. Every plan
+    passes the verifier."""
     assume(has_vertical_margin(state) and has_vertical_margin(before))
     gen = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode))
     warm = gen.plan(before, np.array([3.0, -2.0, 1.0]))
@@ -274,7 +275,7 @@ def test_a_warm_start_from_another_state_keeps_only_jerks_proven_whatever_the_st
     if budget == 1:
         lim, zdd_min = gen.limits, warm.params.zdd_min
         kept = warm.jerk_bounds.copy() if mode != "capped" else np.full(3, gen._base_jerk(zdd_min))
-        assert p.params == warm.params and p.split_allocation == (mode == "split" and warm.split_allocation)
+        assert p.params == warm.params and p.split_allocation == (mode == "peak" and warm.split_allocation)
         if p.split_allocation:
             uncapped = vertical_jerk(lim.g, lim.omega_xy_max, lim.thrust_rate_max, zdd_min, kept[0], math.inf)
             assert p.jerk_bounds[2] >= uncapped
@@ -312,18 +313,18 @@ def test_batch_matches_single_plans():
 
 
 @settings(max_examples=500, deadline=None)
-@given(allocation=st.sampled_from(CAPPED_ALLOCATIONS), zdd_min=st.floats(-8.8, -0.01),
+@given(allocation=st.sampled_from(CAPPED_ALLOCATIONS), joint=st.booleans(), zdd_min=st.floats(-8.8, -0.01),
        rate_max=st.sampled_from([math.inf, 300.0, 60.0]), heading=st.floats(0, 2 * math.pi),
        reach=st.floats(0, 1), lift=st.floats(0, 10), signs=st.tuples(*[st.sampled_from([-1.0, 1.0])] * 3))
 def test_the_split_jerk_bound_keeps_the_body_and_thrust_rates_within_their_limits(
-        allocation, zdd_min, rate_max, heading, reach, lift, signs):
-    """decoupling's proof: with ||f_h|| within the allocation's cap (or anything, uncapped) and
-    f_z >= zdd_min + g, |j_x|, |j_y| <= J_h and |j_z| <= J_z keep ||f x j|| / ||f||^2 <= omega
+        allocation, joint, zdd_min, rate_max, heading, reach, lift, signs):
+    """decoupling's proof, summed or joint: with ||f_h|| within the allocation's cap (or anything,
+    uncapped) and f_z >= zdd_min + g, |j_x|, |j_y| <= J_h and |j_z| <= J_z keep ||f x j|| / ||f||^2 <= omega
     and ||j|| within the thrust rate; at the jerk box's corners, where the convex rate is largest,
     and at the least vertical thrust with the horizontal one a vertical jerk turns most."""
     limits = VehicleLimits(thrust_rate_max=rate_max)
     beta, cap = allocation
-    J_h, J_z = split_jerks(limits.g, limits.omega_xy_max, rate_max, zdd_min, beta, cap)
+    J_h, J_z = split_jerks(limits.g, limits.omega_xy_max, rate_max, zdd_min, beta, cap, joint)
     floor = zdd_min + limits.g
     j = np.array([signs[0] * J_h, signs[1] * J_h, signs[2] * J_z])
     for s, f_z in ((reach * min(cap, 25.0), floor + lift), (min(cap, floor), floor)):
@@ -355,27 +356,25 @@ def test_the_vertical_jerk_of_the_plans_own_cap_keeps_the_rates_within_their_lim
 
 
 @pytest.mark.parametrize("lean", [0.0, 0.2, 0.5, 1.5])
-def test_the_plans_own_cap_frees_the_vertical_jerk_of_a_climb_from_any_near_hover(lean):
-    """Issue 11: a climb from a hover whose horizontal plans stay small gets the vertical jerk of
-    a small cap without its box (2 m up from rest: 0.959 s, against 1.161 s without the plan's
-    own cap), and where the initial horizontal acceleration is beyond a cap of ``capped``, the
-    vertical jerk follows it instead of falling to the next cap's (2 m up leaning at 0.2, 0.5,
-    1.5 m/s^2: 1.002, 1.046, 1.138 s, against ``capped``'s fixed caps alone 1.019, 1.089,
-    1.192 s)."""
+def test_peak_frees_the_vertical_jerk_of_a_climb_from_any_near_hover(lean):
+    """Issue 11: a climb from a hover whose horizontal plans stay small gets, under ``peak``, the
+    vertical jerk of a small cap without its box (2 m up from rest: 0.960 s, ``split`` 1.161 s),
+    and where the initial horizontal acceleration is beyond a cap of ``capped``, the vertical jerk
+    follows it instead of falling to the next cap's (2 m up leaning at 0.2, 0.5, 1.5 m/s^2:
+    1.002, 1.046, 1.139 s, against ``capped``'s 1.019, 1.089, 1.192 s)."""
     start = InitialState(np.zeros(3), acc=np.array([lean, 0.0, 0.0]))
     durations = {}
-    for name, kw in {"peak": {}, "no peak": {"peak_cap": False}, "capped, no peak": {"jerk_bound": "capped",
-                                                                                    "peak_cap": False}}.items():
-        p = Generator(VehicleLimits(), PlannerSettings(**{"jerk_bound": "split", **kw})).plan(start, np.array([0, 0, 2.0]))
+    for mode in ("peak", "split", "capped"):
+        p = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode)).plan(start, np.array([0, 0, 2.0]))
         verdict = verify(p)
         assert verdict.feasible, verdict.reasons
-        assert p.split_allocation == (name == "peak")
-        durations[name] = p.duration
-    assert durations["peak"] <= durations["capped, no peak"] * (1 + 1e-3)
+        assert p.split_allocation == (mode == "peak")
+        durations[mode] = p.duration
+    assert durations["peak"] <= durations["capped"] * (1 + 1e-3)
     if lean == 0.0:
-        assert durations["peak"] < 0.85 * durations["no peak"]
+        assert durations["peak"] < 0.85 * durations["split"]
     else:
-        assert durations["peak"] < 0.985 * durations["capped, no peak"]
+        assert durations["peak"] < 0.985 * durations["capped"]
 
 
 @pytest.mark.parametrize("cap", [0.05, 0.3, 1.0, 5.0])
@@ -396,12 +395,12 @@ def hover_states():
 
 
 @settings(max_examples=300, deadline=None)
-@given(state=hover_states(), rate_max=st.sampled_from([math.inf, 300.0, 60.0]))
-def test_split_plans_from_near_hover_are_feasible_with_their_thrust_rate(state, rate_max):
-    """Where every cap is open to the search (issue 11): the verifier passes each plan, the
-    thrust rate included."""
+@given(state=hover_states(), rate_max=st.sampled_from([math.inf, 300.0, 60.0]), mode=st.sampled_from(["capped", "peak"]))
+def test_split_plans_from_near_hover_are_feasible_with_their_thrust_rate(state, rate_max, mode):
+    """Where every cap is open to the search, and the plan's own cap small (issue 11): the
+    verifier passes each plan, the thrust rate included."""
     limits = VehicleLimits(thrust_rate_max=rate_max)
-    p = Generator(limits, PlannerSettings(jerk_bound="capped")).plan(state, np.zeros(3))
+    p = Generator(limits, PlannerSettings(jerk_bound=mode)).plan(state, np.zeros(3))
     verdict = verify(p)
     assert verdict.feasible, verdict.reasons
     assert verdict.max_thrust_rate <= rate_max * (1 + 1e-9)
@@ -417,12 +416,12 @@ def test_the_verifier_refuses_a_plan_whose_thrust_changes_faster_than_the_motors
     assert verify(within).feasible and within.duration > fast.duration
 
 
-@pytest.mark.parametrize("mode, vertical_gain", [("split", 0.9), ("capped", 0.75)])
+@pytest.mark.parametrize("mode, vertical_gain", [("split", 0.9), ("capped", 0.75), ("peak", 0.75)])
 @pytest.mark.parametrize("target", [(0.0, 0.0, 2.0), (0.0, 0.0, -5.0), (5.0, 0.0, 5.0), (10.0, 0.0, 0.0)])
 def test_the_split_jerk_bounds_are_never_slower_than_tight_and_still_feasible(target, mode, vertical_gain):
     """Issue 11: on vertical moves the split bounds free the thrust's magnitude (2 m up: 1.39 s
-    tight, 0.96 s split and capped, against a minimum of 0.92 s; split 1.16 s without the plan's
-    own cap); the verifier, which knows nothing of how the plan was made, passes them."""
+    tight, 1.16 s split, 0.96 s capped and peak, against a minimum of 0.92 s); the verifier,
+    which knows nothing of how the plan was made, passes them."""
     tight = plan(target, jerk_bound="tight")
     split = plan(target, jerk_bound=mode)
     verdict = verify(split)
