@@ -46,13 +46,31 @@ too); the generator keeps the fastest plan over them and the equal tight bounds 
 alone proves feasibility). A capped plan is only as good as its cap in flight: a gust that pushes
 the horizontal acceleration past it leaves the next plan a far smaller vertical jerk.
 
-The plan's own cap (every split allocation, every mode that searches them). The horizontal axes'
-plans do not depend on the vertical jerk (the initial ramp aside, below), so they can be solved
-first, and their peak P = sqrt(max_t x''(t)^2 + max_t y''(t)^2) bounds ||f_h|| over the whole
-plan (an axis at rest after its plan ends has x'' = 0). P is a cap that holds by construction,
-whatever the boxes allow, so the vertical axis may use
+The joint bound ("peak", issue 11). The split bound adds two maxima taken at different
+thrusts: ||j_h|| / ||f|| is largest at s = 0, |j_z| s / ||f||^2 at s = F. Bounded together the
+rate is smaller. f x f_dot has a horizontal part f_z (e_z x j_h) + j_z (f_h x e_z), of norm at most
+f_z u + s w (u = ||j_h||, w = |j_z|), and a vertical part f_h x j_h of norm at most s u; the two
+are orthogonal, so with w = r u
 
-    J_z = (omega_xy_max - sqrt(2) J_h / F) / c(max(P, P_floor))     (:func:`vertical_jerk`),
+    rate^2 <= ((f_z u + s w)^2 + s^2 u^2) / (s^2 + f_z^2)^2 = (u / f_z)^2 G(s / f_z),
+    G(t) = ((1 + r t)^2 + t^2) / (1 + t^2)^2.
+
+At a fixed t = s / f_z this falls with f_z, and where s <= H, t <= H / f_z <= H / F: the rate is
+at most (u / F) sqrt(max of G over [0, H / F]) (:func:`rate_factor`). G rises while the cubic
+(1 + r^2) t^3 + 3 r t^2 + (1 - r^2) t - r is negative and falls after its one positive root,
+which lies in (0, 1) (it is -r at 0 and 2 + 2 r at 1). ``peak`` scales each share of the split
+bound along its own direction (its r) until this bound meets omega_xy_max: 5-19 % more jerk on
+:data:`SPLIT_ALLOCATIONS`' shares, and on the equal allocation sqrt(2) u / F sqrt(G) = 1.639 J / F
+against the projection bound's sqrt(3) J / F (:data:`EQUAL_RATE_FACTOR`).
+
+The plan's own cap ("peak"). The horizontal axes' plans do not depend on the vertical jerk (the
+initial ramp aside, below), so they can be solved first, and their peak P = sqrt(max_t x''(t)^2 +
+max_t y''(t)^2) bounds ||f_h|| over the whole plan (an axis at rest after its plan ends has
+x'' = 0). P is a cap that holds by construction, whatever the boxes allow, so the vertical axis
+may use the largest J_z either bound proves with H = max(P, P_floor) (:func:`vertical_jerk`):
+
+    J_z = (omega_xy_max - sqrt(2) J_h / F) / c(H),  or  J_z = r u where sqrt(G(H / F)) =
+    omega_xy_max F / u, when G still rises at H / F (so peaks there),
 
 at least the allocation's own J_z, since P <= H and the share's budget is at most what is left
 beside J_h. A vertical move from a hover, whose horizontal plans stay near zero, so gets the

@@ -221,6 +221,31 @@ def _lower_bound(a_max, g, zdd_min, rel, vel, acc, jerks, horizontal_cap, enough
     return longest, -1
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _least_peak(p, v, a_max, within):
+    """The least |acceleration| bound A <= a_max with which a double integrator at (p, v) can come
+    to rest at 0 ``within`` seconds (a_max where none can): a plan of one axis with
+    |acceleration| <= A is such a trajectory, so an axis plan that ends within ``within`` peaks
+    at A or above. The minimum time from (p, v) under A is (s v + 2 sqrt(v^2 / 2 + s p A)) / A,
+    s the side of the braking curve p + v |v| / (2 A); it falls with A, which is bisected."""
+    if not within < np.inf or (p == 0.0 and v == 0.0):
+        return 0.0
+    lo, hi = 0.0, a_max
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        side = p + v * abs(v) / (2.0 * mid)
+        if side == 0.0:
+            time = abs(v) / mid
+        else:
+            s = 1.0 if side > 0.0 else -1.0
+            time = (s * v + 2.0 * np.sqrt(0.5 * v * v + s * p * mid)) / mid
+        if time > within:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
 @njit(cache=True, nogil=True)
 def _zdd_min_grid(lo, hi, z0, step):
     """zdd_min candidates lo + k * step (Sec. 6.2, lo = a_min - g), strictly below hi = 0 and not
@@ -244,12 +269,17 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
     as it prunes the candidate against ``best``, the duration of the best plan so far: the search
     only ever lowers that, so such a candidate is never tried, wherever it is in the order. The
     bounds are those of the jerks times ``jerk_scale`` (``verified``: the largest it tries), a
-    raised vertical jerk at its largest, that of the initial horizontal acceleration's peak."""
+    raised vertical jerk at its largest: that of the least horizontal peak of a plan that could
+    beat ``best`` (at least the initial horizontal acceleration, and :func:`_least_peak`)."""
     size = grid.size * (shares.size + 1)
     zs, jerks, floors, bounds = np.empty(size), np.empty((size, 3)), np.empty(size), np.empty(size)
     caps_of, rows, splits = np.empty(size), np.empty(grid.size + 1, dtype=np.int64), np.zeros(size, dtype=np.bool_)
     largest = np.empty((size, 3))  # the jerks the bounds are of
     horizontal0 = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1])
+    least_peak = horizontal0
+    if peak:
+        least_x, least_y = _least_peak(rel[0], vel[0], a_max, best), _least_peak(rel[1], vel[1], a_max, best)
+        least_peak = max(horizontal0, np.sqrt(least_x * least_x + least_y * least_y))
     n = 0
     for k in range(grid.size):
         rows[k] = n
@@ -269,7 +299,7 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
             largest[n] = jerks[n] * jerk_scale
             if splits[n]:
                 largest[n, 2] = max(largest[n, 2], vertical_jerk(g, omega, thrust_rate_max, grid[k], jerks[n, 0],
-                                                                 horizontal0))
+                                                                 least_peak))
             n += 1
     rows[grid.size] = n
     # The bounds, from the top of the grid down: the horizontal axes' box is the same at every

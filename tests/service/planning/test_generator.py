@@ -11,7 +11,7 @@ from service.planning.decoupling import (CAPPED_ALLOCATIONS, DecouplingParams, I
                                          alpha_z_floor, jerk_allocations, jerk_limit, split_jerks, steady_bounds,
                                          vertical_jerk)
 from service.planning.generator import (Generator, InitialState, PlannerSettings, _allocation_arrays, _candidates,
-                                        _durations, _durations_keeping_z, _lower_bound, plan_batch)
+                                        _durations, _durations_keeping_z, _least_peak, _lower_bound, plan_batch)
 from service.planning.inputs import verify
 
 REST = InitialState(np.zeros(3))
@@ -208,10 +208,34 @@ def test_a_candidate_skipped_by_monotone_jerk_is_one_its_own_bound_prunes(state,
         assert (z, *allocation.jerks, split) == (zdd_min, *jerk, raised)
         largest = allocation.jerks.copy()  # a split allocation's at the least horizontal peak
         if split:
+            least = [_least_peak(rel[i], vel[i], lim.a_max, best) for i in (0, 1)]
+            peak = max(math.sqrt(acc[0] * acc[0] + acc[1] * acc[1]), math.sqrt(least[0] ** 2 + least[1] ** 2))
             largest[2] = max(largest[2], vertical_jerk(lim.g, lim.omega_xy_max, lim.thrust_rate_max, z, largest[0],
-                                                       math.sqrt(acc[0] * acc[0] + acc[1] * acc[1])))
+                                                       peak))
         alone, _ = _lower_bound(lim.a_max, lim.g, z, rel, vel, acc, largest, allocation.horizontal_cap, best)
         assert (alone >= best) if math.isinf(bound) else (bound == alone)
+
+
+def test_the_least_peak_is_the_double_integrators():
+    """Rest to rest over d in T needs 4 d / T^2; from the target at speed v, (1 + sqrt(2)) v / A."""
+    assert _least_peak(1.0, 0.0, 20.0, 1.0) == pytest.approx(4.0, rel=1e-9)
+    assert _least_peak(0.0, 1.0, 20.0, (1 + math.sqrt(2)) / 2) == pytest.approx(2.0, rel=1e-9)
+    assert _least_peak(0.0, 0.0, 20.0, 0.1) == 0.0 and _least_peak(5.0, 0.0, 20.0, 0.01) == pytest.approx(20.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(state=initial_states(), mode=st.sampled_from(["tight", "split", "peak"]))
+def test_every_horizontal_axis_peaks_at_least_at_its_least_peak(state, mode):
+    """What ``peak``'s lower bounds rest on: an axis plan that ends within T peaks at no less
+    than the double integrator needs to end within T."""
+    assume(has_vertical_margin(state))
+    p = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode)).plan(state, np.zeros(3))
+    for i in (0, 1):
+        if p.durations[i].sum() == 0.0:  # an axis already at rest, to the solver's tolerance
+            continue
+        acc = p.initial[i, 2] + np.concatenate([[0.0], np.cumsum(p.piece_jerks[i] * p.durations[i])])
+        least = _least_peak(p.initial[i, 0], p.initial[i, 1], 20.0, p.durations[i].sum() * (1 + 1e-9))
+        assert np.abs(acc).max() >= least * (1 - 1e-9)
 
 
 @settings(max_examples=100, deadline=None)
