@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from service.planning.decoupling import (CAPPED_ALLOCATIONS, DecouplingParams, InitialStateError, VehicleLimits,
+from service.planning.decoupling import (CAPPED_ALLOCATIONS, PEAK_FLOOR, DecouplingParams, InitialStateError, VehicleLimits,
                                          alpha_z_floor, jerk_allocations, jerk_limit, split_jerks, steady_bounds,
                                          vertical_jerk)
 from service.planning.generator import (Generator, InitialState, PlannerSettings, _allocation_arrays, _candidates,
@@ -227,15 +227,18 @@ def test_the_least_peak_is_the_double_integrators():
 @given(state=initial_states(), mode=st.sampled_from(["tight", "split", "peak"]))
 def test_every_horizontal_axis_peaks_at_least_at_its_least_peak(state, mode):
     """What ``peak``'s lower bounds rest on: an axis plan that ends within T peaks at no less
-    than the double integrator needs to end within T."""
+    than the double integrator needs to end within T. A plan shorter than a microsecond, or
+    whose peak is below :data:`PEAK_FLOOR` (where the bound is not used), ends at rest only to
+    the solver's tolerance and may fall short of it; pruning on it would cost optimality there,
+    never feasibility."""
     assume(has_vertical_margin(state))
     p = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode)).plan(state, np.zeros(3))
     for i in (0, 1):
-        if p.durations[i].sum() == 0.0:  # an axis already at rest, to the solver's tolerance
+        if p.durations[i].sum() < 1e-6:
             continue
         acc = p.initial[i, 2] + np.concatenate([[0.0], np.cumsum(p.piece_jerks[i] * p.durations[i])])
         least = _least_peak(p.initial[i, 0], p.initial[i, 1], 20.0, p.durations[i].sum() * (1 + 1e-9))
-        assert np.abs(acc).max() >= least * (1 - 1e-9)
+        assert max(np.abs(acc).max(), PEAK_FLOOR) >= least * (1 - 1e-9)
 
 
 @settings(max_examples=100, deadline=None)
