@@ -18,7 +18,8 @@ Beyond the thesis:
   along an axis. ``frame_yaw=None`` ("auto") tries frames whose diagonal lies along the horizontal
   displacement and along the velocity, and the unrotated frame, and keeps the fastest;
 * ``JerkBound.SPLIT`` and ``CAPPED`` search several proven allocations of the rate budget between
-  the axes (:mod:`.decoupling`) at every zdd_min;
+  the axes (:mod:`.decoupling`) at every zdd_min; ``PEAK`` searches ``split``'s under the joint
+  bound, each vertical jerk raised to what the plan's own horizontal peak allows;
 * ``JerkBound.VERIFIED`` starts from ``capped``'s plan and raises each allocation at every
   zdd_min by bisection on a scale factor, re-optimising alpha at each step, for as long as the
   rigorous verifier of :mod:`.inputs` proves the plan feasible (issue 11: "verified searching
@@ -155,10 +156,10 @@ def _peak_acceleration(a0, dur, jrk):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _durations_keeping_z(a_max, g, omega, thrust_rate_max, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks,
-                         split, table, dur, jrk, tf, used, z_key):
-    """:func:`_durations`, into ``used`` the jerks it planned with. For a ``split`` allocation
-    (``jerks``: its proven bounds) the vertical jerk is raised to what the horizontal plans' peak
-    allows (:func:`.decoupling.vertical_jerk`), unless the vertical axis alone sets the initial
+                         raise_vertical, table, dur, jrk, tf, used, z_key):
+    """:func:`_durations`, into ``used`` the jerks it planned with. With ``raise_vertical`` (a
+    ``peak`` allocation, ``jerks`` its proven bounds) the vertical jerk is raised to what the
+    horizontal plans' peak allows (:func:`.decoupling.vertical_jerk`), unless the vertical axis alone sets the initial
     ramp (:mod:`.decoupling`, "the plan's own cap"); then ``_durations(..., used)`` builds the
     same plan. The vertical axis is solved again only if its bounds or jerk differ from
     ``z_key``, the row and jerk it was last solved for (updated): alpha_x moves the horizontal
@@ -171,7 +172,7 @@ def _durations_keeping_z(a_max, g, omega, thrust_rate_max, alpha_x, alpha_z, zdd
     _solve_axis(0, rel, vel, acc, jerks, table, dur, jrk, tf)
     _solve_axis(1, rel, vel, acc, jerks, table, dur, jrk, tf)
     used[:] = jerks
-    if split:
+    if raise_vertical:
         horizontal_ramp = max((table[0, 3] - table[0, 4]) / jerks[0], (table[1, 3] - table[1, 4]) / jerks[1], 0.0)
         if table[2, 5] <= horizontal_ramp:
             peak = np.sqrt(_peak_acceleration(acc[0], dur[0], jrk[0]) ** 2
@@ -264,8 +265,9 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
     :func:`.decoupling.jerk_allocations` whose cap the initial horizontal acceleration is within
     (``peak``: under the joint bound). Returns their zdd_min, jerks, alpha_z floor, lower bound
     (:func:`_lower_bound`) and whether the plan raises their vertical jerk to its horizontal peak
-    (``peak``, allocations only: :func:`_durations_keeping_z`), and the order to try them in: the most promising first, a
-    candidate whose bound could not be computed (-1) before all. A bound is computed only as far
+    (``peak``, allocations only: :func:`_durations_keeping_z`), and the order to try them in: the
+    most promising first, a candidate whose bound could not be computed (-1) before all. A bound
+    is computed only as far
     as it prunes the candidate against ``best``, the duration of the best plan so far: the search
     only ever lowers that, so such a candidate is never tried, wherever it is in the order. The
     bounds are those of the jerks times ``jerk_scale`` (``verified``: the largest it tries), a
@@ -273,7 +275,7 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
     beat ``best`` (at least the initial horizontal acceleration, and :func:`_least_peak`)."""
     size = grid.size * (shares.size + 1)
     zs, jerks, floors, bounds = np.empty(size), np.empty((size, 3)), np.empty(size), np.empty(size)
-    caps_of, rows, splits = np.empty(size), np.empty(grid.size + 1, dtype=np.int64), np.zeros(size, dtype=np.bool_)
+    caps_of, rows, raises = np.empty(size), np.empty(grid.size + 1, dtype=np.int64), np.zeros(size, dtype=np.bool_)
     largest = np.empty((size, 3))  # the jerks the bounds are of
     horizontal0 = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1])
     least_peak = horizontal0
@@ -293,11 +295,11 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
                     continue
                 horizontal, vertical = split_jerks(g, omega, thrust_rate_max, grid[k], shares[m - 1], cap, peak)
                 jerks[n, 0], jerks[n, 1], jerks[n, 2] = horizontal, horizontal, vertical
-                splits[n] = peak
+                raises[n] = peak
             zs[n], caps_of[n] = grid[k], cap
             floors[n] = alpha_z_floor(a_max, g, cap)
             largest[n] = jerks[n] * jerk_scale
-            if splits[n]:
+            if raises[n]:
                 largest[n, 2] = max(largest[n, 2], vertical_jerk(g, omega, thrust_rate_max, grid[k], jerks[n, 0],
                                                                  least_peak))
             n += 1
@@ -318,11 +320,11 @@ def _candidates(a_max, g, omega, thrust_rate_max, grid, jerk_per_z, shares, caps
             elif axis >= 0 and uncapped:
                 horizontal_prunes = max(horizontal_prunes, scaled[0])
     order = np.argsort(np.where(bounds[:n] < 0, -np.inf, bounds[:n]), kind="mergesort")  # stable
-    return zs[:n], jerks[:n], floors[:n], bounds[:n], splits[:n], order
+    return zs[:n], jerks[:n], floors[:n], bounds[:n], raises[:n], order
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _search(a_max, g, omega, thrust_rate_max, rel, vel, acc, eps, zs, jerks, floors, bounds, splits, order, cursor,
+def _search(a_max, g, omega, thrust_rate_max, rel, vel, acc, eps, zs, jerks, floors, bounds, raises, order, cursor,
             evaluations, max_evaluations, one, best, best_jerks):
     """Try the candidates of :func:`_candidates` from position ``cursor`` of ``order`` until
     ``max_evaluations`` are spent, skipping those whose lower bound cannot beat ``best`` =
@@ -338,7 +340,7 @@ def _search(a_max, g, omega, thrust_rate_max, rel, vel, acc, eps, zs, jerks, flo
         if 0 <= bounds[i] >= best[0]:
             continue
         slot[0], slot[1], slot[2], slot[3] = np.inf, 0.5, 0.5, 0.0
-        evaluations += _optimize_alpha(a_max, g, omega, thrust_rate_max, zs[i], rel, vel, acc, jerks[i], splits[i],
+        evaluations += _optimize_alpha(a_max, g, omega, thrust_rate_max, zs[i], rel, vel, acc, jerks[i], raises[i],
                                        eps, slot, slot_jerks, floors[i])
         if slot[0] < best[0]:
             best[0], best[1], best[2], best[3], best[4] = slot[0], slot[1], slot[2], zs[i], i
@@ -350,23 +352,23 @@ def _search(a_max, g, omega, thrust_rate_max, rel, vel, acc, eps, zs, jerks, flo
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _first_pass(a_max, g, omega, thrust_rate_max, pos, target, vel, acc, yaws, alpha_x, alpha_z, zdd_min, jerks,
-                split):
+                raise_vertical):
     """The problem in each planning frame of ``yaws``, the duration of the plan with these
-    parameters in it (inf where none admits one) and the jerks it used (``split``: as
+    parameters in it (inf where none admits one) and the jerks it used (``raise_vertical``: as
     :func:`_durations_keeping_z`)."""
     table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
     durations, frames, used = np.full(yaws.size, np.inf), np.empty((yaws.size, 3, 3)), np.empty((yaws.size, 3))
     for k in range(yaws.size):
         frames[k] = _to_frame(pos, target, vel, acc, yaws[k])
         if _durations_keeping_z(a_max, g, omega, thrust_rate_max, alpha_x, alpha_z, zdd_min, frames[k, 0],
-                                frames[k, 1], frames[k, 2], jerks, split, table, dur, jrk, tf, used[k],
+                                frames[k, 1], frames[k, 2], jerks, raise_vertical, table, dur, jrk, tf, used[k],
                                 np.full(7, np.nan)) == 0:
             durations[k] = tf.max()
     return durations, frames, used
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _optimize_alpha(a_max, g, omega, thrust_rate_max, zdd_min, rel, vel, acc, jerks, split, eps, best, best_jerks,
+def _optimize_alpha(a_max, g, omega, thrust_rate_max, zdd_min, rel, vel, acc, jerks, raise_vertical, eps, best, best_jerks,
                     alpha_z_lo):
     """Nested bisections of Sec. 6.1, alpha_z's on [alpha_z_lo, 1); ``best`` = [duration,
     alpha_x, alpha_z, horizontal] is updated in place, horizontal being t_f,x + t_f,y of the best,
@@ -396,7 +398,7 @@ def _optimize_alpha(a_max, g, omega, thrust_rate_max, zdd_min, rel, vel, acc, je
         tx = ty = tz = np.inf
         while x_hi - x_lo > eps:
             ax = 0.5 * (x_lo + x_hi)
-            if _durations_keeping_z(a_max, g, omega, thrust_rate_max, ax, az, zdd_min, rel, vel, acc, jerks, split,
+            if _durations_keeping_z(a_max, g, omega, thrust_rate_max, ax, az, zdd_min, rel, vel, acc, jerks, raise_vertical,
                                     table, dur, jrk, tf, used, z_key) != 0:
                 break
             evals += 1
@@ -590,11 +592,11 @@ class Generator:
         still satisfy condition (35), and its jerks where their proof holds whatever the initial
         state): the fastest frame's, and every distinct frame's (yaw, problem), the fastest first.
 
-        ``split``'s allocations are uncapped, so each horizontal jerk is proven from zdd_min
-        alone: a warm start of this generator's limits and mode keeps its jerks, and its plan,
-        nearly the best, prunes the search's candidates from the start. A split allocation's
-        vertical jerk rested on the warm start's own horizontal peak, so it restarts from the
-        uncapped proof and is raised to this plan's peak. ``capped``'s proofs need the initial
+        ``split``'s and ``peak``'s allocations are uncapped, so each is proven from zdd_min alone:
+        a warm start of this generator's limits and mode keeps its jerks, and its plan, nearly the
+        best, prunes the search's candidates from the start. A vertical jerk raised to the warm
+        start's own horizontal peak restarts from the uncapped split proof and is raised to this
+        plan's peak. ``capped``'s proofs need the initial
         horizontal acceleration within a cap, and ``verified``'s jerks were proven for another
         state, so theirs start from the equal bound."""
         s, lim = self.settings, self.limits
@@ -603,12 +605,12 @@ class Generator:
         warm = warm_start is not None and warm_start.params.zdd_min <= z0
         if warm:
             params = warm_start.params
-        split = False
+        raised = False
         if warm and s.jerk_bound in _STATE_FREE_PROOFS and warm_start.jerk_bound is s.jerk_bound \
                 and warm_start.limits is lim:
             jerks = np.array(warm_start.jerk_bounds, dtype=float)
-            split = warm_start.split_allocation
-            if split:
+            raised = warm_start.vertical_raised
+            if raised:
                 jerks[2] = vertical_jerk(lim.g, lim.omega_xy_max, lim.thrust_rate_max, params.zdd_min, jerks[0],
                                          math.inf)
         else:
@@ -617,10 +619,10 @@ class Generator:
         durations, frames, used = _first_pass(
             lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, np.asarray(initial.pos, dtype=float), target,
             np.asarray(initial.vel, dtype=float), np.asarray(initial.acc, dtype=float),
-            np.array(yaws, dtype=float), params.alpha_x, params.alpha_z, params.zdd_min, jerks, split)
+            np.array(yaws, dtype=float), params.alpha_x, params.alpha_z, params.zdd_min, jerks, raised)
         order = np.argsort(durations, kind="stable")
         fastest = int(order[0])
-        return (_Candidate(yaws[fastest], params, used[fastest], float(durations[fastest]), 1, split),
+        return (_Candidate(yaws[fastest], params, used[fastest], float(durations[fastest]), 1, raised),
                 [(yaws[k], frames[k]) for k in order])
 
     def _optimize(self, yaw: float, frame: np.ndarray, best: "_Candidate", budget: "_Budget") -> "_Candidate":
@@ -630,17 +632,17 @@ class Generator:
         s, lim = self.settings, self.limits
         rel, vel, acc = frame
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
-        zs, jerks, floors, bounds, splits, order = _candidates(
+        zs, jerks, floors, bounds, raises, order = _candidates(
             lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, self._base_jerk(grid),
             *_allocation_arrays(s.jerk_bound), s.jerk_bound is JerkBound.PEAK, rel, vel, acc, best.duration, 1.0)
         found, found_jerks = best.found(), np.empty(3)
         cursor, evals = 0, best.evaluations
         while cursor < order.size and not budget.spent(evals):
             cursor, evals = _search(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, rel, vel, acc, s.eps,
-                                    zs, jerks, floors, bounds, splits, order, cursor, evals, budget.evaluation_cap,
+                                    zs, jerks, floors, bounds, raises, order, cursor, evals, budget.evaluation_cap,
                                     budget.stop_at is not None, found, found_jerks)
         index = int(found[4])
-        return best.improved(found, found_jerks if index >= 0 else None, evals, yaw, index >= 0 and bool(splits[index]))
+        return best.improved(found, found_jerks if index >= 0 else None, evals, yaw, index >= 0 and bool(raises[index]))
 
     def _raise_jerk(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
         """``verified``'s refinement: at every zdd_min of the grid, the equal bound and each share
@@ -674,7 +676,7 @@ class Generator:
                       table, dur, jrk, tf) != 0:
             decouple(lim, p, acc, jerks)  # raises the error that names the violated bound
         return Plan(target, cand.frame_yaw, np.column_stack((rel, vel, acc)), dur, jrk, table,
-                    jerks.copy(), p, lim, self.settings.jerk_bound, compute_s, cand.evaluations, cand.split)
+                    jerks.copy(), p, lim, self.settings.jerk_bound, compute_s, cand.evaluations, cand.raised)
 
 
 @functools.lru_cache(maxsize=None)
@@ -745,7 +747,7 @@ class _Candidate:
     jerks: np.ndarray
     duration: float
     evaluations: int
-    split: bool = False  #: :attr:`.plan.Plan.split_allocation`
+    raised: bool = False  #: :attr:`.plan.Plan.vertical_raised`
 
     def found(self) -> np.ndarray:
         """The compiled searches' best so far: [duration, alpha_x, alpha_z, zdd_min, candidate
@@ -753,11 +755,11 @@ class _Candidate:
         return np.array([self.duration, self.params.alpha_x, self.params.alpha_z, self.params.zdd_min, -1.0])
 
     def improved(self, found: np.ndarray, jerks: np.ndarray | None, evaluations: int,
-                 frame_yaw: float, split: bool) -> "_Candidate":
+                 frame_yaw: float, raised: bool) -> "_Candidate":
         """This one, or the search's ``found`` in the frame of ``frame_yaw`` with its ``jerks``
-        (None: it found nothing better; ``split``: a split allocation's), after ``evaluations``
-        in all."""
+        (None: it found nothing better; ``raised``: with its vertical jerk raised to the plan's
+        peak), after ``evaluations`` in all."""
         if jerks is None:
             return replace(self, evaluations=evaluations)
         return _Candidate(frame_yaw, DecouplingParams(float(found[1]), float(found[2]), float(found[3])),
-                          jerks.copy(), float(found[0]), evaluations, split)
+                          jerks.copy(), float(found[0]), evaluations, raised)

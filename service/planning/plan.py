@@ -38,9 +38,9 @@ class Plan:
     jerk_bound: JerkBound
     compute_s: float = 0.0
     evaluations: int = 0
-    #: ``jerk_bounds`` is a split allocation whose vertical jerk rests on this plan's horizontal
-    #: peak (:mod:`.decoupling`, "the plan's own cap"), not the equal bound
-    split_allocation: bool = False
+    #: ``jerk_bounds``' vertical jerk was raised to what this plan's own horizontal peak allows
+    #: (``peak``: :mod:`.decoupling`, "the plan's own cap")
+    vertical_raised: bool = False
 
     @cached_property
     def duration(self) -> float:

@@ -197,14 +197,14 @@ def test_a_candidate_skipped_by_monotone_jerk_is_one_its_own_bound_prunes(state,
     best = gen._evaluate((rel, vel, acc), DecouplingParams(0.7, 0.5, float(grid[-1])),
                          np.full(3, gen._base_jerk(float(grid[-1])))) * best_scale
     assume(math.isfinite(best))
-    zs, jerks, _, bounds, splits, _ = _candidates(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid,
+    zs, jerks, _, bounds, raises, _ = _candidates(lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid,
                                                  gen._base_jerk(grid), *_allocation_arrays(gen.settings.jerk_bound),
                                                  mode == "peak", rel, vel, acc, best, 1.0)
     horizontal0 = math.hypot(acc[0], acc[1])
     expected = [(z, k > 0 and mode == "peak", a) for z in grid.tolist()
                 for k, a in enumerate(jerk_allocations(lim, z, mode)) if horizontal0 <= a.horizontal_cap]
     assert len(expected) == len(bounds)
-    for (z, split, allocation), zdd_min, jerk, bound, raised in zip(expected, zs, jerks, bounds, splits):
+    for (z, split, allocation), zdd_min, jerk, bound, raised in zip(expected, zs, jerks, bounds, raises):
         assert (z, *allocation.jerks, split) == (zdd_min, *jerk, raised)
         largest = allocation.jerks.copy()  # a split allocation's at the least horizontal peak
         if split:
@@ -302,8 +302,8 @@ def test_a_warm_start_from_another_state_keeps_only_jerks_proven_whatever_the_st
     if budget == 1:
         lim, zdd_min = gen.limits, warm.params.zdd_min
         kept = warm.jerk_bounds.copy() if mode != "capped" else np.full(3, gen._base_jerk(zdd_min))
-        assert p.params == warm.params and p.split_allocation == (mode == "peak" and warm.split_allocation)
-        if p.split_allocation:
+        assert p.params == warm.params and p.vertical_raised == (mode == "peak" and warm.vertical_raised)
+        if p.vertical_raised:
             uncapped = vertical_jerk(lim.g, lim.omega_xy_max, lim.thrust_rate_max, zdd_min, kept[0], math.inf)
             assert p.jerk_bounds[2] >= uncapped
             kept[2] = p.jerk_bounds[2]
@@ -395,7 +395,7 @@ def test_peak_frees_the_vertical_jerk_of_a_climb_from_any_near_hover(lean):
         p = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode)).plan(start, np.array([0, 0, 2.0]))
         verdict = verify(p)
         assert verdict.feasible, verdict.reasons
-        assert p.split_allocation == (mode == "peak")
+        assert p.vertical_raised == (mode == "peak")
         durations[mode] = p.duration
     assert durations["peak"] <= durations["capped"] * (1 + 1e-3)
     if lean == 0.0:
