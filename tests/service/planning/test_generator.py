@@ -60,7 +60,7 @@ def test_five_across_five_up_is_planned_in_the_faster_diagonal_frame():
     p = plan((5.0, 0.0, 5.0), jerk_bound="split")
     diagonal = plan((5.0, 0.0, 5.0), jerk_bound="split", frame_yaw=-math.pi / 4)
     unrotated = plan((5.0, 0.0, 5.0), jerk_bound="split", frame_yaw=0.0)
-    assert p.duration == diagonal.duration < unrotated.duration / 1.03  # 1.885 s against 1.955 s
+    assert p.duration == diagonal.duration < unrotated.duration / 1.04
 
 
 def test_every_direction_is_as_fast_as_the_best_one():
