@@ -46,9 +46,9 @@ too); the generator keeps the fastest plan over them and the equal tight bounds 
 alone proves feasibility). A capped plan is only as good as its cap in flight: a gust that pushes
 the horizontal acceleration past it leaves the next plan a far smaller vertical jerk.
 
-The joint bound ("peak", issue 11). The split bound adds two maxima taken at different
-thrusts: ||j_h|| / ||f|| is largest at s = 0, |j_z| s / ||f||^2 at s = F. Bounded together the
-rate is smaller. f x f_dot has a horizontal part f_z (e_z x j_h) + j_z (f_h x e_z), of norm at most
+The joint bound ("peak" and "verified", issue 11). The split bound adds two maxima taken at
+different thrusts: ||j_h|| / ||f|| is largest at s = 0, |j_z| s / ||f||^2 at s = F. Bounded
+together the rate is smaller. f x f_dot has a horizontal part f_z (e_z x j_h) + j_z (f_h x e_z), of norm at most
 f_z u + s w (u = ||j_h||, w = |j_z|), and a vertical part f_h x j_h of norm at most s u; the two
 are orthogonal, so with w = r u
 
@@ -63,9 +63,9 @@ bound along its own direction (its r) until this bound meets omega_xy_max: 5-19 
 :data:`SPLIT_ALLOCATIONS`' shares, and on the equal allocation sqrt(2) u / F sqrt(G) = 1.639 J / F
 against the projection bound's sqrt(3) J / F (:data:`EQUAL_RATE_FACTOR`).
 
-The plan's own cap ("peak"). The horizontal axes' plans do not depend on the vertical jerk (the
-initial ramp aside, below), so they can be solved first, and their peak P = sqrt(max_t x''(t)^2 +
-max_t y''(t)^2) bounds ||f_h|| over the whole plan (an axis at rest after its plan ends has
+The plan's own cap ("peak" and "verified"). The horizontal axes' plans do not depend on the
+vertical jerk (the initial ramp aside, below), so they can be solved first, and their peak
+P = sqrt(max_t x''(t)^2 + max_t y''(t)^2) bounds ||f_h|| over the whole plan (an axis at rest after its plan ends has
 x'' = 0). P is a cap that holds by construction, whatever the boxes allow, so the vertical axis
 may use the largest J_z either bound proves with H = max(P, P_floor) (:func:`vertical_jerk`):
 
@@ -129,7 +129,7 @@ class JerkBound(str, Enum):
 
     PAPER = "paper"  #: Paper II, Eq. (30): (zdd_min + g) omega / sqrt(12)
     TIGHT = "tight"  #: projection bound: (zdd_min + g) omega / sqrt(3)
-    VERIFIED = "verified"  #: capped, then raised while the rigorous verifier proves the plan feasible
+    VERIFIED = "verified"  #: capped's allocations as peak's, then raised while the verifier proves the plan feasible
     SPLIT = "split"  #: tight, or a horizontal/vertical split of the rate budget (module docstring)
     CAPPED = "capped"  #: split, and splits whose proof caps the horizontal thrust (module docstring)
     PEAK = "peak"  #: split's shares under the joint bound, on the plan's own cap (module docstring)
@@ -172,14 +172,17 @@ class VehicleLimits:
 
 def jerk_limit(limits: VehicleLimits, zdd_min, mode: JerkBound | str):
     """Per-axis jerk bound for ``zdd_min`` (a float or an array; see the module docstring for the
-    proof), within the thrust rate: sqrt(3) J <= thrust_rate_max. ``peak`` bounds the equal
-    allocation jointly too (:data:`EQUAL_RATE_FACTOR`)."""
-    divisor = {JerkBound.PAPER: math.sqrt(12.0), JerkBound.PEAK: EQUAL_RATE_FACTOR}.get(JerkBound(mode),
-                                                                                       math.sqrt(3.0))
+    proof), within the thrust rate: sqrt(3) J <= thrust_rate_max. ``peak`` and ``verified`` bound
+    the equal allocation jointly too (:data:`EQUAL_RATE_FACTOR`)."""
+    mode = JerkBound(mode)
+    divisor = math.sqrt(12.0) if mode is JerkBound.PAPER else EQUAL_RATE_FACTOR if mode in _JOINT \
+        else math.sqrt(3.0)
     bound, cap = (zdd_min + limits.g) * limits.omega_xy_max / divisor, limits.thrust_rate_max / math.sqrt(3.0)
     return np.minimum(bound, cap) if isinstance(bound, np.ndarray) else min(bound, cap)
 
 
+#: the modes whose allocations are under the joint bound (module docstring)
+_JOINT = (JerkBound.PEAK, JerkBound.VERIFIED)
 #: (beta, H) of the split jerk bound: the vertical axis' share of the rate budget and the cap on
 #: ||f_h|| [m/s^2] its proof needs (inf: none)
 SPLIT_ALLOCATIONS = tuple((beta, math.inf) for beta in (0.05, 0.15, 0.3, 0.5, 0.7, 0.85))
@@ -189,7 +192,7 @@ CAPPED_ALLOCATIONS = SPLIT_ALLOCATIONS + tuple((0.85, cap) for cap in (0.05, 0.3
 
 def split_allocations(mode: JerkBound | str) -> tuple[tuple[float, float], ...]:
     """The (beta, H) pairs a jerk mode's proven search tries besides the equal bound (``verified``
-    starts from ``capped``'s best plan)."""
+    searches ``capped``'s as ``peak`` does its own, then raises the best)."""
     return {JerkBound.SPLIT: SPLIT_ALLOCATIONS, JerkBound.CAPPED: CAPPED_ALLOCATIONS,
             JerkBound.VERIFIED: CAPPED_ALLOCATIONS, JerkBound.PEAK: SPLIT_ALLOCATIONS}.get(JerkBound(mode), ())
 
@@ -288,7 +291,7 @@ def jerk_allocations(limits: VehicleLimits, zdd_min: float, mode: JerkBound | st
     out = [JerkAllocation(np.full(3, jerk_limit(limits, zdd_min, mode)))]
     for beta, cap in split_allocations(mode):
         horizontal, vertical = split_jerks(limits.g, limits.omega_xy_max, limits.thrust_rate_max,
-                                           zdd_min, beta, cap, JerkBound(mode) is JerkBound.PEAK)
+                                           zdd_min, beta, cap, JerkBound(mode) in _JOINT)
         out.append(JerkAllocation(np.array([horizontal, horizontal, vertical]), cap))
     return out
 

@@ -20,10 +20,10 @@ Beyond the thesis:
 * ``JerkBound.SPLIT`` and ``CAPPED`` search several proven allocations of the rate budget between
   the axes (:mod:`.decoupling`) at every zdd_min; ``PEAK`` searches ``split``'s under the joint
   bound, each vertical jerk raised to what the plan's own horizontal peak allows;
-* ``JerkBound.VERIFIED`` starts from ``capped``'s plan and raises each allocation at every
-  zdd_min by bisection on a scale factor, re-optimising alpha at each step, for as long as the
-  rigorous verifier of :mod:`.inputs` proves the plan feasible (issue 11: "verified searching
-  zdd_min and J together").
+* ``JerkBound.VERIFIED`` searches ``capped``'s allocations as ``PEAK`` does its own, then raises
+  each of ``split``'s at every zdd_min by bisection on a scale factor, re-optimising alpha at
+  each step, for as long as the rigorous verifier of :mod:`.inputs` proves the plan feasible
+  (issue 11: "verified searching zdd_min and J together").
 """
 
 from __future__ import annotations
@@ -49,6 +49,8 @@ RAISE_STEPS = 10  #: ``verified``: bisection steps on the scale (to 0.3 % of it)
 _NO_CAP = np.iinfo(np.int64).max
 #: modes whose every allocation is proven from zdd_min alone (:meth:`Generator._first_pass`)
 _STATE_FREE_PROOFS = (JerkBound.PAPER, JerkBound.TIGHT, JerkBound.SPLIT, JerkBound.PEAK)
+#: modes whose allocations are under the joint bound, each vertical jerk raised to the plan's peak
+_PEAK_SEARCHES = (JerkBound.PEAK, JerkBound.VERIFIED)
 
 
 def all_finite(*arrays: np.ndarray) -> bool:
@@ -634,7 +636,7 @@ class Generator:
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
         zs, jerks, floors, bounds, raises, order = _candidates(
             lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, self._base_jerk(grid),
-            *_allocation_arrays(s.jerk_bound), s.jerk_bound is JerkBound.PEAK, rel, vel, acc, best.duration, 1.0)
+            *_allocation_arrays(s.jerk_bound), s.jerk_bound in _PEAK_SEARCHES, rel, vel, acc, best.duration, 1.0)
         found, found_jerks = best.found(), np.empty(3)
         cursor, evals = 0, best.evaluations
         while cursor < order.size and not budget.spent(evals):
@@ -646,7 +648,8 @@ class Generator:
 
     def _raise_jerk(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
         """``verified``'s refinement: at every zdd_min of the grid, the equal bound and each share
-        of ``split``, scaled by k in [1, RAISE_MAX] by bisection while the verifier proves the plan
+        of ``split``, under the joint bound (:mod:`.decoupling`) and scaled by k in [1, RAISE_MAX]
+        by bisection while the verifier proves the plan
         feasible (alpha re-optimised at each k). A candidate is tried in the order of its lower
         bound at the largest k, and skipped when that bound cannot beat the best so far. Compiled
         (:func:`_raise`); with a deadline, the clock is read after each bisection step."""
@@ -655,7 +658,7 @@ class Generator:
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
         zs, bases, _, bounds, _, order = _candidates(
             lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, self._base_jerk(grid),
-            *_allocation_arrays(JerkBound.SPLIT), False, rel, vel, acc, best.duration, RAISE_MAX)
+            *_allocation_arrays(JerkBound.SPLIT), True, rel, vel, acc, best.duration, RAISE_MAX)
         found, found_jerks = best.found(), np.empty(3)
         progress = np.array([0.0, 0.0, 1.0, RAISE_MAX])  # position in the order, step, k_ok, k_bad
         evals = best.evaluations

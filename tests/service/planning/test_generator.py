@@ -461,7 +461,7 @@ def test_the_split_jerk_bounds_are_never_slower_than_tight_and_still_feasible(ta
 @pytest.mark.parametrize("target", [(3.0, 0.0, 5.0), (5.0, 0.0, -2.0), (0.0, 0.0, 2.0), (2.0, 0.0, 0.0)])
 def test_verified_is_never_slower_than_capped_and_passes_the_verifier(target):
     """Issue 11: ``verified`` raises the proven allocations at every zdd_min while the verifier
-    passes (3 m across 5 m up: 2.019 s tight, 1.878 capped, 1.744 verified)."""
+    passes (3 m across 5 m up: 2.019 s tight, 1.862 capped, 1.823 peak, 1.726 verified)."""
     capped = plan(target, jerk_bound="capped")
     verified = plan(target, jerk_bound="verified")
     assert verify(verified).feasible
