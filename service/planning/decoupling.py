@@ -48,9 +48,9 @@ the horizontal acceleration past it leaves the next plan a far smaller vertical 
 
 The joint bound ("peak" and "verified", issue 11). The split bound adds two maxima taken at
 different thrusts: ||j_h|| / ||f|| is largest at s = 0, |j_z| s / ||f||^2 at s = F. Bounded
-together the rate is smaller. f x f_dot has a horizontal part f_z (e_z x j_h) + j_z (f_h x e_z), of norm at most
-f_z u + s w (u = ||j_h||, w = |j_z|), and a vertical part f_h x j_h of norm at most s u; the two
-are orthogonal, so with w = r u
+together the rate is smaller. f x f_dot has a horizontal part f_z (e_z x j_h) + j_z (f_h x e_z),
+of norm at most f_z u + s w (u = ||j_h||, w = |j_z|), and a vertical part f_h x j_h of norm at
+most s u; the two are orthogonal, so with w = r u
 
     rate^2 <= ((f_z u + s w)^2 + s^2 u^2) / (s^2 + f_z^2)^2 = (u / f_z)^2 G(s / f_z),
     G(t) = ((1 + r t)^2 + t^2) / (1 + t^2)^2.
@@ -65,9 +65,10 @@ against the projection bound's sqrt(3) J / F (:data:`EQUAL_RATE_FACTOR`).
 
 The plan's own cap ("peak" and "verified"). The horizontal axes' plans do not depend on the
 vertical jerk (the initial ramp aside, below), so they can be solved first, and their peak
-P = sqrt(max_t x''(t)^2 + max_t y''(t)^2) bounds ||f_h|| over the whole plan (an axis at rest after its plan ends has
-x'' = 0). P is a cap that holds by construction, whatever the boxes allow, so the vertical axis
-may use the largest J_z either bound proves with H = max(P, P_floor) (:func:`vertical_jerk`):
+P = sqrt(max_t x''(t)^2 + max_t y''(t)^2) bounds ||f_h|| over the whole plan (an axis at rest
+after its plan ends has x'' = 0). P is a cap that holds by construction, whatever the boxes
+allow, so the vertical axis may use the largest J_z either bound proves with H = max(P, P_floor)
+(:func:`vertical_jerk`):
 
     J_z = (omega_xy_max - sqrt(2) J_h / F) / c(H),  or  J_z = r u where sqrt(G(H / F)) =
     omega_xy_max F / u, when G still rises at H / F (so peaks there),
@@ -129,7 +130,7 @@ class JerkBound(str, Enum):
 
     PAPER = "paper"  #: Paper II, Eq. (30): (zdd_min + g) omega / sqrt(12)
     TIGHT = "tight"  #: projection bound: (zdd_min + g) omega / sqrt(3)
-    VERIFIED = "verified"  #: capped's allocations as peak's, then raised while the verifier proves the plan feasible
+    VERIFIED = "verified"  #: capped's allocations under peak's proofs, raised while the verifier passes the plan
     SPLIT = "split"  #: tight, or a horizontal/vertical split of the rate budget (module docstring)
     CAPPED = "capped"  #: split, and splits whose proof caps the horizontal thrust (module docstring)
     PEAK = "peak"  #: split's shares under the joint bound, on the plan's own cap (module docstring)
@@ -204,9 +205,9 @@ PEAK_FLOOR = 0.05
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def vertical_jerk(g, omega_xy_max, thrust_rate_max, zdd_min, horizontal_jerk, peak):
-    """The largest J_z the split bound proves beside |j_x|, |j_y| <= ``horizontal_jerk`` where
-    ||f_h|| never exceeds ``peak`` (inf: anything), within the thrust rate (module docstring):
-    the larger of the split bound's and the joint bound's where the latter peaks at the cap."""
+    """The largest J_z the split or the joint bound proves beside |j_x|, |j_y| <=
+    ``horizontal_jerk`` where ||f_h|| never exceeds ``peak`` (inf: anything), within the thrust
+    rate (module docstring, "the plan's own cap"); the joint one only where it peaks at the cap."""
     floor = zdd_min + g
     cap = max(peak, PEAK_FLOOR)
     factor = cap / (cap * cap + floor * floor) if cap < floor else 0.5 / floor

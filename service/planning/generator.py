@@ -370,8 +370,8 @@ def _first_pass(a_max, g, omega, thrust_rate_max, pos, target, vel, acc, yaws, a
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _optimize_alpha(a_max, g, omega, thrust_rate_max, zdd_min, rel, vel, acc, jerks, raise_vertical, eps, best, best_jerks,
-                    alpha_z_lo):
+def _optimize_alpha(a_max, g, omega, thrust_rate_max, zdd_min, rel, vel, acc, jerks, raise_vertical, eps, best,
+                    best_jerks, alpha_z_lo):
     """Nested bisections of Sec. 6.1, alpha_z's on [alpha_z_lo, 1); ``best`` = [duration,
     alpha_x, alpha_z, horizontal] is updated in place, horizontal being t_f,x + t_f,y of the best,
     and ``best_jerks`` with the jerks it was planned with (:func:`_durations_keeping_z`).
@@ -400,8 +400,8 @@ def _optimize_alpha(a_max, g, omega, thrust_rate_max, zdd_min, rel, vel, acc, je
         tx = ty = tz = np.inf
         while x_hi - x_lo > eps:
             ax = 0.5 * (x_lo + x_hi)
-            if _durations_keeping_z(a_max, g, omega, thrust_rate_max, ax, az, zdd_min, rel, vel, acc, jerks, raise_vertical,
-                                    table, dur, jrk, tf, used, z_key) != 0:
+            if _durations_keeping_z(a_max, g, omega, thrust_rate_max, ax, az, zdd_min, rel, vel, acc, jerks,
+                                    raise_vertical, table, dur, jrk, tf, used, z_key) != 0:
                 break
             evals += 1
             tx, ty, tz = tf[0], tf[1], tf[2]
@@ -598,9 +598,9 @@ class Generator:
         a warm start of this generator's limits and mode keeps its jerks, and its plan, nearly the
         best, prunes the search's candidates from the start. A vertical jerk raised to the warm
         start's own horizontal peak restarts from the uncapped split proof and is raised to this
-        plan's peak. ``capped``'s proofs need the initial
-        horizontal acceleration within a cap, and ``verified``'s jerks were proven for another
-        state, so theirs start from the equal bound."""
+        plan's peak. ``capped``'s proofs need the initial horizontal acceleration within a cap,
+        and ``verified``'s jerks were proven for another state, so theirs start from the equal
+        bound."""
         s, lim = self.settings, self.limits
         z0 = float(initial.acc[2])
         params = DecouplingParams(s.alpha_x, s.alpha_z, self._default_zdd_min(z0))
@@ -649,10 +649,10 @@ class Generator:
     def _raise_jerk(self, initial, target, best: "_Candidate", budget: "_Budget") -> "_Candidate":
         """``verified``'s refinement: at every zdd_min of the grid, the equal bound and each share
         of ``split``, under the joint bound (:mod:`.decoupling`) and scaled by k in [1, RAISE_MAX]
-        by bisection while the verifier proves the plan
-        feasible (alpha re-optimised at each k). A candidate is tried in the order of its lower
-        bound at the largest k, and skipped when that bound cannot beat the best so far. Compiled
-        (:func:`_raise`); with a deadline, the clock is read after each bisection step."""
+        by bisection while the verifier proves the plan feasible (alpha re-optimised at each k). A
+        candidate is tried in the order of its lower bound at the largest k, and skipped when that
+        bound cannot beat the best so far. Compiled (:func:`_raise`); with a deadline, the clock is
+        read after each bisection step."""
         lim, s = self.limits, self.settings
         rel, vel, acc = self._frame_problem(initial, target, best.frame_yaw)
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from service.planning.decoupling import (CAPPED_ALLOCATIONS, PEAK_FLOOR, DecouplingParams, InitialStateError, VehicleLimits,
-                                         alpha_z_floor, jerk_allocations, jerk_limit, split_jerks, steady_bounds,
-                                         vertical_jerk)
+from service.planning.decoupling import (CAPPED_ALLOCATIONS, PEAK_FLOOR, DecouplingParams, InitialStateError,
+                                         VehicleLimits, alpha_z_floor, jerk_allocations, jerk_limit, split_jerks,
+                                         steady_bounds, vertical_jerk)
 from service.planning.generator import (Generator, InitialState, PlannerSettings, _allocation_arrays, _candidates,
                                         _durations, _durations_keeping_z, _least_peak, _lower_bound, plan_batch)
 from service.planning.inputs import verify
@@ -422,7 +422,8 @@ def hover_states():
 
 
 @settings(max_examples=300, deadline=None)
-@given(state=hover_states(), rate_max=st.sampled_from([math.inf, 300.0, 60.0]), mode=st.sampled_from(["capped", "peak"]))
+@given(state=hover_states(), rate_max=st.sampled_from([math.inf, 300.0, 60.0]),
+       mode=st.sampled_from(["capped", "peak"]))
 def test_split_plans_from_near_hover_are_feasible_with_their_thrust_rate(state, rate_max, mode):
     """Where every cap is open to the search, and the plan's own cap small (issue 11): the
     verifier passes each plan, the thrust rate included."""
