@@ -30,7 +30,7 @@ MANEUVERS = (("up 0.5 m", 0.0, 0.5), ("up 2 m", 0.0, 2.0), ("up 5 m", 0.0, 5.0),
              ("across 10 m", 10.0, 0.0), ("across 20 m", 20.0, 0.0),
              ("5 across 5 up", 5.0, 5.0), ("5 across 5 down", 5.0, -5.0), ("10 across 3 down", 10.0, -3.0),
              ("2 across 1 up", 2.0, 1.0))
-MODES = (JerkBound.TIGHT, JerkBound.PAPER, JerkBound.VERIFIED)
+MODES = (JerkBound.TIGHT, JerkBound.PAPER, JerkBound.PEAK, JerkBound.VERIFIED)
 TABLE_1 = VehicleLimits(a_min=1.0, a_max=20.0, omega_xy_max=10.0)
 START_NED = np.array([0.0, 0.0, -20.0])  #: high enough for the 5 m descents
 

@@ -302,12 +302,14 @@ def plot_optimality(results: dict, path: str) -> None:
             rows = results["generator"]
             names = [r["name"] for r in rows]
             y = np.arange(len(rows))
-            for k, mode in enumerate(("tight", "paper", "verified")):
-                ax.barh(y + 0.2 * (k - 1.5), [r["generator"][mode] / r["minimum"] for r in rows], height=0.2,
-                        label=f"plan, {mode}")
+            modes = list(rows[0]["generator"])
+            height = 0.8 / (len(modes) + 1)  # the modes' bars and the flight's, side by side
+            for k, mode in enumerate(modes):
+                ax.barh(y + height * (k - len(modes) / 2), [r["generator"][mode] / r["minimum"] for r in rows],
+                        height=height, label=f"plan, {mode}")
             flights = [r["flight"] / r["minimum_planner_box"] for r in rows]
             if np.any(np.isfinite(flights)):
-                ax.barh(y + 0.3, flights, height=0.2, label="flight (vs. planner-box minimum)")
+                ax.barh(y + height * len(modes) / 2, flights, height=height, label="flight (vs. planner-box minimum)")
             ax.axvline(1.0, c="k", lw=0.8)
             ax.set_yticks(y, names, fontsize=8)
             ax.set_xlabel("duration / minimum time")

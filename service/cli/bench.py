@@ -41,17 +41,19 @@ def run(args) -> int:
         (lambda text: print(text, flush=True))
     out: dict = {}
     if "generator" in parts:
-        say("maneuver          min [s]  tight  paper  verified  (plan / min)   flight [s]  flight / min in planner box")
+        modes = [mode.value for mode in optimality.MODES]
+        say("maneuver          min [s]  " + "  ".join(f"{m:>5s}" for m in modes)
+            + "  (plan / min)   flight [s]  flight / min in planner box")
 
         def row(i, n, r):
-            ratios = "  ".join(f"{r.generator[m] / r.minimum:5.2f}" for m in ("tight", "paper", "verified"))
+            ratios = "  ".join(f"{r.generator[m] / r.minimum:5.2f}" for m in modes)
             flight = f"{r.flight:6.3f}   {r.flight / r.minimum_planner_box:5.2f}" if math.isfinite(r.flight) \
                 else "     -" if args.no_flights else " never"
             say(f"{r.name:16s} {r.minimum:6.3f}{'' if r.certified else '*'}   {ratios}           {flight}")
 
         rows = optimality.benchmark(row, flights=not args.no_flights)
         out["generator"] = [r.__dict__ for r in rows]
-        for mode in ("tight", "paper", "verified"):
+        for mode in modes:
             ratio = np.array([r.generator[mode] / r.minimum for r in rows])
             say(f"{mode:8s}: plan / minimum median {np.median(ratio):.2f}, worst {np.max(ratio):.2f}")
         flown = np.array([r.flight / r.minimum_planner_box for r in rows if math.isfinite(r.flight)])
