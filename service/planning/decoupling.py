@@ -176,14 +176,15 @@ def jerk_limit(limits: VehicleLimits, zdd_min, mode: JerkBound | str):
     proof), within the thrust rate: sqrt(3) J <= thrust_rate_max. ``peak`` and ``verified`` bound
     the equal allocation jointly too (:data:`EQUAL_RATE_FACTOR`)."""
     mode = JerkBound(mode)
-    divisor = math.sqrt(12.0) if mode is JerkBound.PAPER else EQUAL_RATE_FACTOR if mode in _JOINT \
+    divisor = math.sqrt(12.0) if mode is JerkBound.PAPER else EQUAL_RATE_FACTOR if mode in JOINT_MODES \
         else math.sqrt(3.0)
     bound, cap = (zdd_min + limits.g) * limits.omega_xy_max / divisor, limits.thrust_rate_max / math.sqrt(3.0)
     return np.minimum(bound, cap) if isinstance(bound, np.ndarray) else min(bound, cap)
 
 
-#: the modes whose allocations are under the joint bound (module docstring)
-_JOINT = (JerkBound.PEAK, JerkBound.VERIFIED)
+#: the modes whose allocations are under the joint bound, each vertical jerk raised to the plan's
+#: own horizontal peak (module docstring)
+JOINT_MODES = (JerkBound.PEAK, JerkBound.VERIFIED)
 #: (beta, H) of the split jerk bound: the vertical axis' share of the rate budget and the cap on
 #: ||f_h|| [m/s^2] its proof needs (inf: none)
 SPLIT_ALLOCATIONS = tuple((beta, math.inf) for beta in (0.05, 0.15, 0.3, 0.5, 0.7, 0.85))
@@ -198,6 +199,13 @@ def split_allocations(mode: JerkBound | str) -> tuple[tuple[float, float], ...]:
             JerkBound.VERIFIED: CAPPED_ALLOCATIONS, JerkBound.PEAK: SPLIT_ALLOCATIONS}.get(JerkBound(mode), ())
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _turning_factor(cap, floor):
+    """c(H): the most a vertical jerk turns the thrust, per unit, where ||f_h|| <= ``cap`` and
+    f_z >= ``floor`` (module docstring, the split jerk bound)."""
+    return cap / (cap * cap + floor * floor) if cap < floor else 0.5 / floor
+
+
 #: [m/s^2] the least horizontal thrust peak a split allocation's vertical jerk is raised for
 #: (module docstring, "the plan's own cap"): the smallest cap of ``capped``
 PEAK_FLOOR = 0.05
@@ -210,8 +218,7 @@ def vertical_jerk(g, omega_xy_max, thrust_rate_max, zdd_min, horizontal_jerk, pe
     rate (module docstring, "the plan's own cap"); the joint one only where it peaks at the cap."""
     floor = zdd_min + g
     cap = max(peak, PEAK_FLOOR)
-    factor = cap / (cap * cap + floor * floor) if cap < floor else 0.5 / floor
-    vertical = max(omega_xy_max - np.sqrt(2.0) * horizontal_jerk / floor, 0.0) / factor
+    vertical = max(omega_xy_max - np.sqrt(2.0) * horizontal_jerk / floor, 0.0) / _turning_factor(cap, floor)
     reach, horizontal = cap / floor, np.sqrt(2.0) * horizontal_jerk
     room = (omega_xy_max * floor / horizontal) * (1.0 + reach * reach) if horizontal > 0.0 else np.inf
     if room > reach and np.isfinite(room):
@@ -266,9 +273,8 @@ def split_jerks(g, omega_xy_max, thrust_rate_max, zdd_min, beta, cap, joint):
     """(J_h, J_z) of the split bound for share ``beta`` and cap ``cap`` (module docstring), with
     ``joint`` raised along the same direction to the joint bound, scaled into the thrust rate."""
     floor = zdd_min + g
-    vertical_factor = cap / (cap * cap + floor * floor) if cap < floor else 0.5 / floor
     horizontal = (1.0 - beta) * floor * omega_xy_max / np.sqrt(2.0)
-    vertical = beta * omega_xy_max / vertical_factor
+    vertical = beta * omega_xy_max / _turning_factor(cap, floor)
     if joint:
         raised = omega_xy_max * floor / (np.sqrt(2.0) * horizontal
                                          * rate_factor(vertical / (np.sqrt(2.0) * horizontal), cap / floor))
@@ -292,7 +298,7 @@ def jerk_allocations(limits: VehicleLimits, zdd_min: float, mode: JerkBound | st
     out = [JerkAllocation(np.full(3, jerk_limit(limits, zdd_min, mode)))]
     for beta, cap in split_allocations(mode):
         horizontal, vertical = split_jerks(limits.g, limits.omega_xy_max, limits.thrust_rate_max,
-                                           zdd_min, beta, cap, JerkBound(mode) in _JOINT)
+                                           zdd_min, beta, cap, JerkBound(mode) in JOINT_MODES)
         out.append(JerkAllocation(np.array([horizontal, horizontal, vertical]), cap))
     return out
 

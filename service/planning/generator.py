@@ -37,8 +37,8 @@ import numpy as np
 from .jit import njit
 
 from .axis import _solve_one
-from .decoupling import (DecouplingParams, JerkBound, VehicleLimits, alpha_z_floor, axis_bound_table,
-                         check_initial_state, decouple, jerk_limit, split_allocations,
+from .decoupling import (JOINT_MODES, DecouplingParams, JerkBound, VehicleLimits, alpha_z_floor,
+                         axis_bound_table, check_initial_state, decouple, jerk_limit, split_allocations,
                          split_jerks, vertical_jerk)
 from .inputs import END_TOL, RTOL, _verify_pieces, violations
 from .plan import Plan
@@ -49,8 +49,6 @@ RAISE_STEPS = 10  #: ``verified``: bisection steps on the scale (to 0.3 % of it)
 _NO_CAP = np.iinfo(np.int64).max
 #: modes whose every allocation is proven from zdd_min alone (:meth:`Generator._first_pass`)
 _STATE_FREE_PROOFS = (JerkBound.PAPER, JerkBound.TIGHT, JerkBound.SPLIT, JerkBound.PEAK)
-#: modes whose allocations are under the joint bound, each vertical jerk raised to the plan's peak
-_PEAK_SEARCHES = (JerkBound.PEAK, JerkBound.VERIFIED)
 
 
 def all_finite(*arrays: np.ndarray) -> bool:
@@ -161,13 +159,13 @@ def _durations_keeping_z(a_max, g, omega, thrust_rate_max, alpha_x, alpha_z, zdd
                          raise_vertical, table, dur, jrk, tf, used, z_key):
     """:func:`_durations`, into ``used`` the jerks it planned with. With ``raise_vertical`` (a
     ``peak`` allocation, ``jerks`` its proven bounds) the vertical jerk is raised to what the
-    horizontal plans' peak allows (:func:`.decoupling.vertical_jerk`), unless the vertical axis alone sets the initial
-    ramp (:mod:`.decoupling`, "the plan's own cap"); then ``_durations(..., used)`` builds the
-    same plan. The vertical axis is solved again only if its bounds or jerk differ from
-    ``z_key``, the row and jerk it was last solved for (updated): alpha_x moves the horizontal
-    bounds alone, unless the initial ramp it shortens or lengthens is the vertical axis' too, or
-    the horizontal peak the vertical jerk rests on. The same arrays, to the bit, as
-    :func:`_durations` with ``used``."""
+    horizontal plans' peak allows (:func:`.decoupling.vertical_jerk`), unless the vertical axis
+    alone sets the initial ramp (:mod:`.decoupling`, "the plan's own cap"); then
+    ``_durations(..., used)`` builds the same plan. The vertical axis is solved again only if its
+    bounds or jerk differ from ``z_key``, the row and jerk it was last solved for (updated):
+    alpha_x moves the horizontal bounds alone, unless the initial ramp it shortens or lengthens is
+    the vertical axis' too, or the horizontal peak the vertical jerk rests on. The same arrays, to
+    the bit, as :func:`_durations` with ``used``."""
     code = axis_bound_table(a_max, g, alpha_x, alpha_z, zdd_min, acc, jerks, table)
     if code != 0:
         return code
@@ -636,7 +634,7 @@ class Generator:
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
         zs, jerks, floors, bounds, raises, order = _candidates(
             lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, grid, self._base_jerk(grid),
-            *_allocation_arrays(s.jerk_bound), s.jerk_bound in _PEAK_SEARCHES, rel, vel, acc, best.duration, 1.0)
+            *_allocation_arrays(s.jerk_bound), s.jerk_bound in JOINT_MODES, rel, vel, acc, best.duration, 1.0)
         found, found_jerks = best.found(), np.empty(3)
         cursor, evals = 0, best.evaluations
         while cursor < order.size and not budget.spent(evals):
