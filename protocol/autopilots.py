@@ -62,6 +62,9 @@ class Autopilot:
     set_mode_params: Callable[[int], tuple[int, int]]
     custom_of_set_mode: Callable[[int, int], int]
     normalise: Callable[[int], int] = int  #: custom_mode without the bits that do not name the mode
+    #: whether the mixer raises the thrust to keep the torques (PX4's MC_AIRMODE, 0: never);
+    #: None where the autopilot has no such parameter
+    airmode_param: str | None = None
 
     def mode_name(self, custom_mode: int) -> str:
         custom = self.normalise(custom_mode)
@@ -85,7 +88,7 @@ PX4 = Autopilot(
     attitude_gain_params=("MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P"),
     flight_sw_version=0x010F0000,  # 1.15.0
     set_mode_params=lambda custom: ((custom >> 16) & 0xFF, (custom >> 24) & 0xFF),
-    custom_of_set_mode=_px4_custom, normalise=_px4_normalise)
+    custom_of_set_mode=_px4_custom, normalise=_px4_normalise, airmode_param="MC_AIRMODE")
 
 ARDUPILOT = Autopilot(
     name="ardupilot", label="ArduPilot", mav_autopilot=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,

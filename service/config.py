@@ -23,6 +23,11 @@ from .planning.decoupling import VehicleLimits
 from .planning.generator import PlannerSettings
 
 
+#: ``[planner] jerk_bound`` in a service file: the daemon chooses by the autopilot's mixer
+#: (:attr:`.daemon.ServiceConfig.jerk_bound_auto`)
+AUTO = "auto"
+
+
 class ConfigError(ValueError):
     """A configuration file or value that cannot be used; the message names it."""
 
@@ -74,9 +79,13 @@ def service_config(path: str | None, overrides: dict) -> ServiceConfig:
     tables = load_toml(path, ("service", "core", "limits", "planner"))
     defaults = CoreConfig()
     limits = build(VehicleLimits, "limits", {**dataclasses.asdict(defaults.limits), **tables["limits"]})
-    planner = build(PlannerSettings, "planner", {**dataclasses.asdict(defaults.planner), **tables["planner"]})
+    chosen = dict(tables["planner"])
+    auto = chosen.get("jerk_bound", AUTO) == AUTO
+    if auto:
+        chosen.pop("jerk_bound", None)  # the core's own, until the autopilot names its mixer
+    planner = build(PlannerSettings, "planner", {**dataclasses.asdict(defaults.planner), **chosen})
     core = build(CoreConfig, "core", tables["core"], limits=limits, planner=planner)
-    return build(ServiceConfig, "service", {**tables["service"], **overrides}, core=core)
+    return build(ServiceConfig, "service", {"jerk_bound_auto": auto, **tables["service"], **overrides}, core=core)
 
 
 def vehicle_config(path: str | None, overrides: dict) -> VehicleConfig:

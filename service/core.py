@@ -228,9 +228,7 @@ class FlightCore:
     def __init__(self, config: CoreConfig | None = None, geofence: Geofence | None = None):
         self.config = config or CoreConfig()
         self.geofence = geofence
-        self.generator = Generator(self.config.limits, self.config.planner)
-        self.speed_limit = None if self.config.max_speed is None else _stopping_distances(
-            self.config.limits, self.config.planner, self.config.max_speed)
+        self.use_planner(self.config.planner)
         _warm_up()  # compile or load every kernel now, never inside a tick's deadline
         self.target: np.ndarray | None = None
         self.heading: float | None = None
@@ -252,6 +250,15 @@ class FlightCore:
         self._last_time: float | None = None
         self._last_attitude: np.ndarray | None = None
         self.guard = LimitCycleGuard(self.config.guard, self.config.horizon)
+
+    def use_planner(self, planner: PlannerSettings) -> None:
+        """Plan with ``planner`` from the next tick on, from scratch (the daemon's ``[planner]
+        jerk_bound = "auto"`` once the autopilot has named its mixer)."""
+        self.config = replace(self.config, planner=planner)
+        self.generator = Generator(self.config.limits, planner)
+        self.speed_limit = None if self.config.max_speed is None else _stopping_distances(
+            self.config.limits, planner, self.config.max_speed)
+        self._plan = None
 
     # -- targets ------------------------------------------------------------------------------
 

@@ -38,6 +38,7 @@ from .flightlog import FlightLog, LogLimits
 from .link import MavlinkLink, is_autopilot_heartbeat
 from .loop import LoopStats, fixed_rate
 from .monitoring import Monitoring
+from .planning.decoupling import JerkBound
 from .offboard import OffboardSession, OffboardSettings, Phase, Request, VehicleView
 from .reporting import Schedule, csv_row, plan_message, state_message, status_message
 
@@ -105,6 +106,21 @@ class ServiceConfig:
     geofence_lower_ned: tuple[float, float, float] | None = None
     geofence_upper_ned: tuple[float, float, float] | None = None
     core: CoreConfig = field(default_factory=CoreConfig)
+    #: ``[planner] jerk_bound = "auto"``, a service file's default: once the autopilot names its
+    #: mixer, ``peak`` beside one that never raises the thrust (PX4's MC_AIRMODE 0, its default),
+    #: the core's own mode (``split``) beside any other or when it does not say
+    jerk_bound_auto: bool = False
+
+    def core_beside(self, airmode: float | None) -> CoreConfig:
+        """The core's configuration beside a mixer of PX4's MC_AIRMODE ``airmode`` (None: not
+        known): ``peak`` under 0 if ``jerk_bound_auto``. ``peak`` is the fastest proven mode that
+        flies (README, "Which jerk mode the daemon plans with"), but its plans brake at the least
+        thrust, and a mixer that raises the thrust there to keep the torques (MC_AIRMODE 1 and 2,
+        ArduPilot's) slows those brakings: there ``split``'s climbs arrive sooner. A bytewise
+        INT32 0 is the float 0 too, so either encoding of the parameter reads the same."""
+        if self.jerk_bound_auto and airmode == 0:
+            return replace(self.core, planner=replace(self.core.planner, jerk_bound=JerkBound.PEAK))
+        return self.core
 
     def __post_init__(self) -> None:
         Endpoint.parse(self.connect)
@@ -336,7 +352,9 @@ class Service:
             return self.autopilot_refused or "the autopilot is not known yet"
         loss, hover, gain_names = (autopilot.loss_timeout_param, autopilot.hover_thrust_param,
                                    autopilot.attitude_gain_params)
-        names = (loss, hover, *gain_names, *(("GUID_OPTIONS",) if autopilot.name == "ardupilot" else ()))
+        mixer = autopilot.airmode_param if self.config.jerk_bound_auto else None
+        names = (loss, hover, *gain_names, *(("GUID_OPTIONS",) if autopilot.name == "ardupilot" else ()),
+                 *((mixer,) if mixer else ()))
         for name in names:
             self.autopilot_params.pop(name, None)  # a ground station may have changed it
             self.link.send(self.codec.param_request_read(self.target_system, name))
@@ -361,6 +379,8 @@ class Service:
             except ValueError:
                 log.warning("the autopilot did not report usable %s (%s): attitude setpoints assume "
                             "%s", "/".join(gain_names), gains, self.setpoint.gains)
+        if self.config.jerk_bound_auto:
+            self._choose_jerk_bound(autopilot)
         options = self.autopilot_params.get("GUID_OPTIONS")
         if autopilot.name == "ardupilot" and (options is None or not int(options) & GUID_OPTIONS_THRUST):
             said = "did not report GUID_OPTIONS" if options is None else f"has GUID_OPTIONS = {int(options)}"
@@ -368,6 +388,21 @@ class Service:
                     "thrust as a climb rate; set GUID_OPTIONS to "
                     f"{int(options or 0) | GUID_OPTIONS_THRUST} (a ground station's param set) and retry")
         return None
+
+    def _choose_jerk_bound(self, autopilot: Autopilot) -> None:
+        """``jerk_bound_auto``: the planner :meth:`ServiceConfig.core_beside` the autopilot's mixer."""
+        name = autopilot.airmode_param
+        airmode = self.autopilot_params.get(name) if name else None
+        planner = self.config.core_beside(airmode).planner
+        if name is None:
+            why = f"{autopilot.label} names no airmode"
+        elif airmode is None:
+            why = f"the autopilot did not report {name}"
+        else:
+            why = f"{name} = {airmode:g}"
+        log.info("jerk_bound auto: %s, planning with %s", why, planner.jerk_bound.value)
+        if planner != self.core.config.planner:
+            self.core.use_planner(planner)
 
     def _check_hover_thrust(self, name: str, hover: float | None) -> None:
         """The thrust the autopilot hovers at against the one ``thrust_at_full`` implies."""

@@ -127,6 +127,16 @@ def add_service_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
 
 
+def fast_time_core(config, vehicle):
+    """The core ``config`` (a ServiceConfig) flies in fast time against the SITL of ``vehicle``
+    (a VehicleConfig): as the daemon would beside it (the jerk mode of its mixer, which only
+    PX4's reports), with no wall clock, so a seed's flight is reproducible."""
+    from dataclasses import replace
+
+    airmode = vehicle.plant.airmode if vehicle.autopilot == "px4" else None
+    return replace(config.core_beside(airmode), plan_deadline=None)
+
+
 def service_config(args):
     """ServiceConfig from ``--config`` with the command-line options on top."""
     from service.config import service_config as load

@@ -9,8 +9,8 @@ import sys
 import time
 
 from ..files import write_atomically
-from .common import (CliError, add_service_arguments, output_file, parse_vector, positive, positive_int, run_service,
-                     service_config, setup_logging)
+from .common import (CliError, add_service_arguments, fast_time_core, output_file, parse_vector, positive,
+                     positive_int, run_service, service_config, setup_logging)
 
 
 def add_parser(sub) -> None:
@@ -90,9 +90,10 @@ def _fly_fast_time(args, config, settings, say):
         raise CliError(f"--airframe must be one of {', '.join(PROFILES)}, got {args.airframe!r}")
     base = VehicleConfig(seed=args.seed, rate_noise=0.02,
                          plant=dataclasses.replace(VehicleConfig().plant, seed=args.seed))
-    vehicle = SimVehicle.hovering(PROFILES[args.airframe].apply(base), (0.0, 0.0, -5.0))
+    flown = PROFILES[args.airframe].apply(base)
+    vehicle = SimVehicle.hovering(flown, (0.0, 0.0, -5.0))
     # The configuration's thrust_at_full is the service's belief; the fit measures the truth.
-    core = FlightCore(dataclasses.replace(config.core, plan_deadline=None))
+    core = FlightCore(fast_time_core(config, flown))
     excitation = fly_in_fast_time(core, vehicle, config.thrust_at_full, settings)
     say(f"flew {vehicle.sim_time:.1f} s in fast time ({args.airframe}, seed {args.seed}, gyro noise 0.02 rad/s)")
     return excitation

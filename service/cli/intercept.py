@@ -7,8 +7,8 @@ import math
 import sys
 from dataclasses import replace
 
-from .common import (CliError, add_fast_time_arguments, add_service_arguments, parse_vector, positive, positive_int,
-                     run_service, service_config, setup_logging)
+from .common import (CliError, add_fast_time_arguments, add_service_arguments, fast_time_core, parse_vector,
+                     positive, positive_int, run_service, service_config, setup_logging)
 
 
 def add_parser(sub) -> None:
@@ -76,7 +76,7 @@ def _fast_time(args, config, start, say, records: dict) -> list[dict]:
     vehicle_cfg = replace(vehicle_cfg, ball=replace(vehicle_cfg.ball, throws=args.throws, seed=args.seed))
     vehicle = SimVehicle.hovering(vehicle_cfg, pos_ned=tuple(start))
 
-    core_config = replace(config.core, plan_deadline=None)  # no wall clock: reproducible for a seed
+    core_config = fast_time_core(config, vehicle_cfg)
 
     def runner():
         core = FlightCore(core_config, config.geofence())

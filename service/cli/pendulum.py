@@ -9,8 +9,8 @@ import sys
 import time
 from dataclasses import replace
 
-from .common import (CliError, add_fast_time_arguments, add_service_arguments, finite, output_file, parse_vector,
-                     positive, positive_int, run_service, service_config, setup_logging)
+from .common import (CliError, add_fast_time_arguments, add_service_arguments, fast_time_core, finite, output_file,
+                     parse_vector, positive, positive_int, run_service, service_config, setup_logging)
 
 
 def add_parser(sub) -> None:
@@ -151,7 +151,7 @@ def _fast_time(args, config, settings, start, duration, runner_for):
                           pendulum=replace(vehicle_cfg.pendulum, present=True, seed=args.seed, length=args.length,
                                            base_offset=args.base_offset))
     vehicle = SimVehicle.hovering(vehicle_cfg, pos_ned=tuple(start))
-    core = FlightCore(replace(config.core, plan_deadline=None), config.geofence())  # no wall clock: reproducible
+    core = FlightCore(fast_time_core(config, vehicle_cfg), config.geofence())
     core.set_target(ned_to_zup(start))
     runner = runner_for(core)
     started = time.monotonic()

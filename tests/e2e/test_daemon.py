@@ -388,6 +388,54 @@ async def test_a_thrust_at_full_the_autopilots_hover_thrust_disagrees_with_is_wa
     assert warned and "thrust_at_full = 24.53" in warned[0], warned
 
 
+@pytest.mark.parametrize("airmode, auto, planned", [(2, True, "split"), (0, False, "split"), (1, True, "split")])
+async def test_jerk_bound_auto_keeps_the_configured_mode_beside_a_mixer_that_raises_the_thrust(
+        tmp_path, caplog, airmode, auto, planned):
+    """``[planner] jerk_bound = "auto"`` reads MC_AIRMODE: under 1 and 2 the mixer raises the
+    thrust in a braking at the least thrust, so the core keeps ``split``; and a mode the service
+    file names (``auto`` off) is never replaced."""
+    from service.harness import running_sitl
+
+    with running_sitl(plant={"airmode": airmode}) as process:
+        service = _service(process, tmp_path, jerk_bound_auto=auto)
+        await service.start()
+        try:
+            await service.wait_vehicle()
+            with caplog.at_level(logging.INFO, logger="skylap.daemon"):
+                await service.read_autopilot_params()
+        finally:
+            await service.stop()
+    assert service.core.config.planner.jerk_bound.value == planned
+    assert service.core.generator.settings.jerk_bound.value == planned
+    said = [r.getMessage() for r in caplog.records if "jerk_bound auto" in r.getMessage()]
+    assert said == ([f"jerk_bound auto: MC_AIRMODE = {airmode}, planning with split"] if auto else []), said
+
+
+@pytest.mark.long(14)
+async def test_jerk_bound_auto_flies_peak_beside_px4s_default_mixer(tmp_path, caplog):
+    """Beside MC_AIRMODE 0 (PX4's default: the mixer never raises the thrust) the daemon plans
+    with ``peak``, the fastest proven mode, and flies the goto test's move as well."""
+    from service.harness import running_sitl
+
+    with running_sitl(plant={"airmode": 0}) as process:
+        service = _service(process, tmp_path, jerk_bound_auto=True)
+        await service.start()
+        try:
+            with caplog.at_level(logging.INFO, logger="skylap.daemon"):
+                takeoff = await fly_waypoints(service, [(0, 0, -5)], FlySettings(hold=1.0, land=False))
+            assert takeoff["reached"]
+            summary = await fly_waypoints(service, [(10, 0, -8)], FlySettings(hold=5.0, land=False))
+            flown = service.core.generator.settings.jerk_bound.value
+        finally:
+            await service.stop()
+    assert any(r.getMessage() == "jerk_bound auto: MC_AIRMODE = 0, planning with peak" for r in caplog.records)
+    assert flown == "peak"
+    assert summary["reached"], summary
+    assert summary["final_pos_error_m"] < 0.1 and summary["final_speed_mps"] < 0.1
+    assert summary["flight_time_s"] <= 1.25 * summary["first_plan_duration_s"], summary
+    assert summary["hold"]["rms_speed_mps"] < 0.05 and summary["hold"]["rms_rates_radps"] < 1.5
+
+
 async def test_a_vehicle_announcing_another_autopilot_than_configured_is_not_flown(tmp_path):
     from service.harness import running_sitl
 

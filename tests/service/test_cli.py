@@ -268,12 +268,48 @@ def test_the_executable_exits_cleanly_while_zenoh_is_busy_on_another_thread():
         assert json.loads(r.stdout.strip().splitlines()[-1])["feasible"] is True
 
 
+def test_jerk_bound_auto_flies_peak_in_fast_time_only_beside_a_px4_mixer_that_never_raises_the_thrust():
+    """The fast-time commands fly the core the daemon would fly beside their SITL: ``peak`` under
+    MC_AIRMODE 0 (PX4's default), the configured ``split`` under 1 and 2 and beside ArduPilot,
+    which reports no airmode; and always without a wall clock."""
+    from dataclasses import replace
+
+    from service.cli.common import fast_time_core
+    from service.config import service_config
+    from service.daemon import ServiceConfig
+    from service.planning.decoupling import JerkBound
+    from sitl.vehicle import VehicleConfig
+
+    auto = service_config(None, {})
+
+    def flown(config, airmode, autopilot="px4"):
+        vehicle = VehicleConfig(autopilot=autopilot, plant=replace(VehicleConfig().plant, airmode=airmode))
+        core = fast_time_core(config, vehicle)
+        assert core.plan_deadline is None and core.limits == config.core.limits
+        return core.planner.jerk_bound
+
+    assert flown(auto, 0) is JerkBound.PEAK
+    assert flown(auto, 1) is flown(auto, 2) is flown(auto, 0, "ardupilot") is JerkBound.SPLIT
+    assert flown(ServiceConfig(), 0) is JerkBound.SPLIT  # a mode the configuration names is kept
+    assert auto.core_beside(None) is auto.core
+
+
 def test_the_planner_table_chooses_the_daemons_jerk_bound(tmp_path):
     from service.config import service_config
     from service.planning.decoupling import JerkBound
 
-    assert service_config(None, {}).core.planner.jerk_bound is JerkBound.SPLIT
+    from service.config import ConfigError
+
+    default = service_config(None, {})
+    assert default.jerk_bound_auto and default.core.planner.jerk_bound is JerkBound.SPLIT
     chosen = tmp_path / "service.toml"
     chosen.write_text('[planner]\njerk_bound = "tight"\n')
-    assert service_config(str(chosen), {}).core.planner.jerk_bound is JerkBound.TIGHT
+    named = service_config(str(chosen), {})
+    assert not named.jerk_bound_auto and named.core.planner.jerk_bound is JerkBound.TIGHT
+    chosen.write_text('[planner]\njerk_bound = "auto"\neps = 0.002\n')
+    auto = service_config(str(chosen), {})
+    assert auto.jerk_bound_auto and auto.core.planner.jerk_bound is JerkBound.SPLIT and auto.core.planner.eps == 0.002
+    chosen.write_text('[planner]\njerk_bound = "fastest"\n')
+    with pytest.raises(ConfigError, match=r"\[planner\].*fastest"):
+        service_config(str(chosen), {})
 

@@ -219,11 +219,12 @@ def test_parameters_home_and_sensor_health_like_px4(sitl):
     conn.mav.param_request_list_send(1, 1)
     values = {}
     deadline = time.time() + 3
-    while len(values) < 8 and time.time() < deadline:
+    while len(values) < 9 and time.time() < deadline:
         msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
         if msg is not None:
             values[msg.param_id] = (msg.param_value, msg.param_count)
-    assert values["COM_OF_LOSS_T"] == (pytest.approx(1.0), 8)
+    assert values["COM_OF_LOSS_T"] == (pytest.approx(1.0), 9)
+    assert values["MC_AIRMODE"][0] == 2  # the SITL's mixer keeps the torques by raising the thrust
     assert values["MPC_THR_HOVER"][0] == pytest.approx(HOVER, rel=1e-6)
     gains = [values[name][0] for name in ("MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P")]
     assert gains == pytest.approx([6.5, 6.5, 2.8])
