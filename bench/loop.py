@@ -21,12 +21,15 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
+from service.config import AUTO  # noqa: E402
 from service.core import CoreConfig  # noqa: E402
 from service.daemon import Service, ServiceConfig  # noqa: E402
 from service.fly import FlySettings, fly_waypoints  # noqa: E402
 from service.harness import running_sitl  # noqa: E402
 from service.loop import run as run_loop  # noqa: E402
+from service.planning.decoupling import JerkBound  # noqa: E402
 from service.realtime import request_realtime  # noqa: E402
+from sitl.plant import PlantConfig  # noqa: E402
 
 TARGETS = {"period_jitter_p99_ms": 2.0, "compute_p50_ms": 0.25, "compute_p99_ms": 1.5,
            "missed_pct": 0.5, "arrival_ratio": 1.15}
@@ -40,8 +43,10 @@ def targets(load: int) -> dict[str, float]:
 
 async def flight(connect: str, rate_hz: float, hold: float, jerk_bound: str) -> dict:
     defaults = CoreConfig()
-    core = replace(defaults, planner=replace(defaults.planner, jerk_bound=jerk_bound))
-    service = Service(ServiceConfig(connect=connect, rate_hz=rate_hz, zenoh=False, log_dir=None, core=core))
+    auto = jerk_bound == AUTO
+    core = defaults if auto else replace(defaults, planner=replace(defaults.planner, jerk_bound=jerk_bound))
+    service = Service(ServiceConfig(connect=connect, rate_hz=rate_hz, zenoh=False, log_dir=None, core=core,
+                                    jerk_bound_auto=auto))
     await service.start()
     try:
         await service.wait_vehicle(timeout=30)
@@ -55,6 +60,7 @@ async def flight(connect: str, rate_hz: float, hold: float, jerk_bound: str) -> 
             "hold_rms_speed_mps": goto.get("hold", {}).get("rms_speed_mps", float("nan")),
             "hold_rms_rates_radps": goto.get("hold", {}).get("rms_rates_radps", float("nan")),
             "failsafes": service.counters.get("failsafe_episodes", 0),
+            "jerk_bound": service.core.config.planner.jerk_bound.value,
             "handed_back": service.handed_back}
 
 
@@ -65,9 +71,10 @@ def main() -> None:
     parser.add_argument("--load", type=int, default=0, help="busy processes beside the flight")
     parser.add_argument("--realtime", action="store_true")
     parser.add_argument("--runs", type=int, default=1)
-    parser.add_argument("--jerk-bound", default=CoreConfig().planner.jerk_bound.value,
-                        choices=("tight", "paper", "verified", "split", "capped"),
-                        help="the planner's jerk bound (default: the daemon's)")
+    parser.add_argument("--jerk-bound", default=AUTO, choices=(AUTO, *(mode.value for mode in JerkBound)),
+                        help="the planner's jerk bound (default: a service file's, auto: by the SITL's mixer)")
+    parser.add_argument("--airmode", type=int, choices=(0, 1, 2), default=PlantConfig().airmode,
+                        help="the SITL's mixer, PX4's MC_AIRMODE (default: the SITL's)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     if args.realtime:
@@ -77,9 +84,9 @@ def main() -> None:
     results = []
     try:
         for run in range(args.runs):
-            print(f"run {run + 1}/{args.runs}: {args.rate:.0f} Hz, load {args.load}, {args.jerk_bound}: take-off, "
-                  f"10 m north + 3 m up, {args.hold:.0f} s hold", file=sys.stderr)
-            with running_sitl() as sitl:
+            print(f"run {run + 1}/{args.runs}: {args.rate:.0f} Hz, load {args.load}, {args.jerk_bound}, airmode "
+                  f"{args.airmode}: take-off, 10 m north + 3 m up, {args.hold:.0f} s hold", file=sys.stderr)
+            with running_sitl(plant={"airmode": args.airmode}) as sitl:
                 results.append(run_loop(flight(sitl.connect, args.rate, args.hold, args.jerk_bound)))
     finally:
         for proc in busy:
@@ -97,6 +104,7 @@ def main() -> None:
         target = targets(args.load).get(key)
         ratio = f"   /target {median[key] / target:.2f}" if target else ""
         print(f"  {key:22s} {median[key]:9.3f}{ratio}")
+    print(f"  planned with {', '.join(sorted({r['jerk_bound'] for r in results}))}")
     print(f"  reached {median['reached']}/{args.runs}; ticks {median['ticks']:.0f}, "
           f"missed deadlines {median['missed_deadlines']:.0f}")
     for r in results:

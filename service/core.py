@@ -487,6 +487,13 @@ class FlightCore:
         return RateThrustCommand(rates, thrust)
 
 
+def prepare(config: CoreConfig) -> None:
+    """Measure now what a core of ``config`` plans with (its stopping distances, 40 ms), so that
+    :meth:`FlightCore.use_planner` does not stall the daemon's loop when it switches to it."""
+    if config.max_speed is not None:
+        _stopping_distances(config.limits, config.planner, config.max_speed)
+
+
 @functools.lru_cache(maxsize=8)
 def _stopping_distances(limits: VehicleLimits, planner: PlannerSettings,
                         max_speed: float) -> StoppingDistances:

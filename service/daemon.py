@@ -30,7 +30,7 @@ from protocol.signing import Policy, SigningSetup
 
 from .control.position import heading_of
 from .control.setpoint import SetpointKind, SetpointSettings
-from .core import CoreConfig, CoreMode, Estimate, FlightCore, Geofence, GeofenceError, Output
+from .core import CoreConfig, CoreMode, Estimate, FlightCore, Geofence, GeofenceError, Output, prepare
 from .counters import Counters
 from .estimates import ESTIMATE_MESSAGES, EstimateAssembler
 from .fasttime import Controller, PendulumConsumer, SightingConsumer
@@ -212,6 +212,8 @@ class Service:
         self.config = cfg = config or ServiceConfig()
         self.counters = Counters()
         self.core = FlightCore(cfg.core, cfg.geofence())
+        if cfg.jerk_bound_auto:
+            prepare(cfg.core_beside(0))  # the planner it may switch to at engage, off the loop
         self.controller: Controller = self.core
         self.codec = Codec(cfg.system_id, cfg.component_id, cfg.signing_setup())
         self.setpoint = cfg.setpoint_settings()
