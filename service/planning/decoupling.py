@@ -250,16 +250,21 @@ def rate_factor(ratio, reach):
     """max over t in [0, ``reach``] of sqrt(G(t)), G(t) = ((1 + r t)^2 + t^2) / (1 + t^2)^2 with
     r = ``ratio``: the body rate times F / ||j_h|| at most, where |j_z| <= r ||j_h|| and ||f_h||
     <= reach F (module docstring, "the joint bound"). G peaks where :func:`_rate_slope` changes
-    sign, once in (0, 1); bisected to 2^-50, which moves the peak value by about 2^-100."""
-    lo, hi = 0.0, 1.0
+    sign, once in (0, 1). That cubic is convex for t >= 0, so Newton's method from t = 1 falls
+    monotonically to its root, to rounding, in a few steps (50 bisections took ten times as
+    long, most of ``peak``'s candidate bounds); an error e in the root moves the peak by e^2."""
+    root = 0.0
     if ratio > 0.0:
-        for _ in range(50):
-            mid = 0.5 * (lo + hi)
-            if _rate_slope(mid, ratio) < 0.0:
-                lo = mid
-            else:
-                hi = mid
-    t = min(reach, lo)
+        root, cubic = 1.0, 1.0 + ratio * ratio
+        for _ in range(64):
+            value = _rate_slope(root, ratio)
+            if not value > 0.0:
+                break
+            step = value / ((3.0 * cubic * root + 6.0 * ratio) * root + 1.0 - ratio * ratio)
+            if not root - step < root:
+                break
+            root -= step
+    t = min(reach, root)
     return np.sqrt(((1.0 + ratio * t) ** 2 + t * t)) / (1.0 + t * t)
 
 
