@@ -67,7 +67,7 @@ The plan's own cap ("peak" and "verified"). The horizontal axes' plans do not de
 vertical jerk (the initial ramp aside, below), so they can be solved first, and their peak
 P = sqrt(max_t x''(t)^2 + max_t y''(t)^2) bounds ||f_h|| over the whole plan (an axis at rest
 after its plan ends has x'' = 0). P is a cap that holds by construction, whatever the boxes
-allow, so the vertical axis may use the largest J_z either bound proves with H = max(P, P_floor)
+allow, so the vertical axis may use the largest J_z either bound proves with H = P
 (:func:`vertical_jerk`):
 
     J_z = (omega_xy_max - sqrt(2) J_h / F) / c(H),  or  J_z = r u where sqrt(G(H / F)) =
@@ -76,8 +76,10 @@ allow, so the vertical axis may use the largest J_z either bound proves with H =
 at least the allocation's own J_z, since P <= H and the share's budget is at most what is left
 beside J_h. A vertical move from a hover, whose horizontal plans stay near zero, so gets the
 smallest cap's vertical jerk without a box restricted to it, and a gust that moves the horizontal
-acceleration moves J_z continuously instead of from one cap to the next. P_floor
-(:data:`PEAK_FLOOR`) keeps J_z finite. One case is left alone: where the vertical axis alone sets
+acceleration moves J_z continuously instead of from one cap to the next. As P falls to zero J_z
+grows without bound (with no horizontal thrust a vertical jerk turns nothing), so it stops at the
+motors' ``thrust_rate_max`` (below) or, where that is unbounded, at :data:`JERK_CEILING`, a step
+of the thrust to the 1-D solver. One case is left alone: where the vertical axis alone sets
 the initial ramp's duration dT (below), a larger J_z would shorten it and move the horizontal
 bounds the peak came from, so that plan keeps the allocation's J_z.
 
@@ -206,27 +208,32 @@ def _turning_factor(cap, floor):
     return cap / (cap * cap + floor * floor) if cap < floor else 0.5 / floor
 
 
-#: [m/s^2] the least horizontal thrust peak a split allocation's vertical jerk is raised for
-#: (module docstring, "the plan's own cap"): the smallest cap of ``capped``
-PEAK_FLOOR = 0.05
+#: [m/s^3] the most a vertical jerk is raised to where the plan's horizontal thrust peak falls
+#: to zero (module docstring, "the plan's own cap"): to the 1-D solver, a step of the thrust
+#: (20 m/s^2 in 20 us); the motors' own limit is ``thrust_rate_max``
+JERK_CEILING = 1e6
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def vertical_jerk(g, omega_xy_max, thrust_rate_max, zdd_min, horizontal_jerk, peak):
     """The largest J_z the split or the joint bound proves beside |j_x|, |j_y| <=
     ``horizontal_jerk`` where ||f_h|| never exceeds ``peak`` (inf: anything), within the thrust
-    rate (module docstring, "the plan's own cap"); the joint one only where it peaks at the cap."""
+    rate and :data:`JERK_CEILING` (module docstring, "the plan's own cap"); the joint one only
+    where it peaks at the cap. With no horizontal thrust at all, J_z turns nothing."""
     floor = zdd_min + g
-    cap = max(peak, PEAK_FLOOR)
-    vertical = max(omega_xy_max - np.sqrt(2.0) * horizontal_jerk / floor, 0.0) / _turning_factor(cap, floor)
-    reach, horizontal = cap / floor, np.sqrt(2.0) * horizontal_jerk
+    rate_room = np.sqrt(max(thrust_rate_max * thrust_rate_max - 2.0 * horizontal_jerk * horizontal_jerk, 0.0))
+    ceiling = min(rate_room, JERK_CEILING)
+    if peak <= 0.0:
+        return ceiling
+    left = max(omega_xy_max - np.sqrt(2.0) * horizontal_jerk / floor, 0.0)  # the split bound's share
+    vertical = left / _turning_factor(peak, floor) if left > 0.0 else 0.0  # inf where c(H) underflows
+    reach, horizontal = peak / floor, np.sqrt(2.0) * horizontal_jerk
     room = (omega_xy_max * floor / horizontal) * (1.0 + reach * reach) if horizontal > 0.0 else np.inf
-    if room > reach and np.isfinite(room):
+    if vertical < ceiling and reach > 0.0 and room > reach and np.isfinite(room):
         ratio = (np.sqrt(room * room - reach * reach) - 1.0) / reach
         if _rate_slope(reach, ratio) <= 0.0:  # G still rises at the cap, so peaks there
             vertical = max(vertical, ratio * horizontal)
-    rate_room = np.sqrt(max(thrust_rate_max * thrust_rate_max - 2.0 * horizontal_jerk * horizontal_jerk, 0.0))
-    return min(vertical, rate_room)
+    return min(vertical, ceiling)
 
 
 @dataclass(frozen=True)

@@ -423,14 +423,29 @@ def _optimize_alpha(a_max, g, omega, thrust_rate_max, zdd_min, rel, vel, acc, je
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _verified_duration(a_max, g, a_min, omega, thrust_rate_max, alpha_x, alpha_z, zdd_min, initial, jerks,
+                       table, dur, jrk, tf):
+    """The duration of the plan of these parameters and jerks from ``initial`` (position
+    relative to the target, velocity, acceleration as columns), if the rigorous verifier's closed
+    forms (:func:`.inputs._verify_pieces`, :func:`.inputs.violations`) prove it feasible; inf if
+    they do not, or no plan exists."""
+    if _durations(a_max, g, alpha_x, alpha_z, zdd_min, initial[:, 0], initial[:, 1], initial[:, 2], jerks,
+                  table, dur, jrk, tf) != 0:
+        return np.inf
+    if violations(_verify_pieces(initial, dur, jrk, g), a_min, a_max, omega, thrust_rate_max, RTOL, END_TOL) != 0:
+        return np.inf
+    return tf.max()
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def _raise(a_max, g, a_min, omega, thrust_rate_max, rel, vel, acc, eps, optimize_alpha, zs, bases, bounds,
            order, progress, evaluations, max_evaluations, one, best, best_jerks):
     """``verified``'s bisections (:meth:`Generator._raise_jerk`) over the candidates of
     :func:`_candidates` (``bases``: their unscaled jerks), from ``progress`` = [position in
     ``order``, bisection step, k_ok, k_bad], which is updated in place; ``best`` = [duration,
     alpha_x, alpha_z, zdd_min, candidate index] and ``best_jerks`` likewise, the index -1 until a
-    candidate beats the plan it starts from. Each plan is judged by the rigorous verifier's
-    closed forms (:func:`.inputs._verify_pieces`, :func:`.inputs.violations`). Without
+    candidate beats the plan it starts from. Each plan is judged by the rigorous verifier
+    (:func:`_verified_duration`). Without
     ``optimize_alpha`` the plans keep the best plan's alpha. With ``one``, returns after one
     bisection step, so the caller can check its deadline. Returns the evaluations."""
     table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
@@ -451,18 +466,19 @@ def _raise(a_max, g, a_min, omega, thrust_rate_max, rel, vel, acc, eps, optimize
         for m in range(3):
             jerks[m] = bases[i, m] * k
         slot[0], slot[1], slot[2], slot[3] = np.inf, best[1], best[2], 0.0
+        found = True
         if optimize_alpha:  # then the plan of the alpha it found, for the verifier
             evaluations += _optimize_alpha(a_max, g, omega, thrust_rate_max, zs[i], rel, vel, acc, jerks, False, eps,
                                            slot, unused, 0.0)
-            built = np.isfinite(slot[0]) and _durations(a_max, g, slot[1], slot[2], zs[i], rel, vel, acc, jerks,
-                                                        table, dur, jrk, tf) == 0
+            found = np.isfinite(slot[0])
         else:
-            built = _durations(a_max, g, slot[1], slot[2], zs[i], rel, vel, acc, jerks, table, dur, jrk, tf) == 0
             evaluations += 1
-            if built:
-                slot[0] = tf.max()
-        if built and violations(_verify_pieces(initial, dur, jrk, g), a_min, a_max, omega, thrust_rate_max,
-                                RTOL, END_TOL) == 0:
+        proven = np.inf
+        if found:
+            proven = _verified_duration(a_max, g, a_min, omega, thrust_rate_max, slot[1], slot[2], zs[i], initial,
+                                        jerks, table, dur, jrk, tf)
+        if np.isfinite(proven):
+            slot[0] = proven
             progress[2] = k
             if slot[0] < best[0]:
                 best[0], best[1], best[2], best[3], best[4] = slot[0], slot[1], slot[2], zs[i], i
@@ -616,14 +632,35 @@ class Generator:
         else:
             jerks = np.full(3, self._base_jerk(params.zdd_min))
         yaws = list(dict.fromkeys(yaws))
+        kept = self._verified_warm_start(initial, target, warm_start) if warm else None
         durations, frames, used = _first_pass(
             lim.a_max, lim.g, lim.omega_xy_max, lim.thrust_rate_max, np.asarray(initial.pos, dtype=float), target,
             np.asarray(initial.vel, dtype=float), np.asarray(initial.acc, dtype=float),
             np.array(yaws, dtype=float), params.alpha_x, params.alpha_z, params.zdd_min, jerks, raised)
         order = np.argsort(durations, kind="stable")
         fastest = int(order[0])
-        return (_Candidate(yaws[fastest], params, used[fastest], float(durations[fastest]), 1, raised),
-                [(yaws[k], frames[k]) for k in order])
+        best = _Candidate(yaws[fastest], params, used[fastest], float(durations[fastest]), 1, raised)
+        if kept is not None and kept.duration < best.duration:
+            best = replace(kept, evaluations=2)
+        return best, [(yaws[k], frames[k]) for k in order]
+
+    def _verified_warm_start(self, initial, target, warm_start: Plan) -> "_Candidate | None":
+        """``verified``'s warm start: the previous plan's parameters and raised jerks, in its
+        frame, if the rigorous verifier proves their plan from this state feasible too. Their
+        proof was for another state, so each tick proves them again (one plan and its check);
+        kept, they carry a refinement from tick to tick, the anytime search of one tick starting
+        where the last left off instead of from the equal bound."""
+        lim = self.limits
+        if self.settings.jerk_bound is not JerkBound.VERIFIED or warm_start.jerk_bound is not JerkBound.VERIFIED \
+                or warm_start.limits is not lim:
+            return None
+        rel, vel, acc = self._frame_problem(initial, target, warm_start.frame_yaw)
+        p, jerks = warm_start.params, np.array(warm_start.jerk_bounds, dtype=float)
+        table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
+        duration = _verified_duration(lim.a_max, lim.g, lim.a_min, lim.omega_xy_max, lim.thrust_rate_max,
+                                      p.alpha_x, p.alpha_z, p.zdd_min, np.column_stack((rel, vel, acc)), jerks,
+                                      table, dur, jrk, tf)
+        return _Candidate(warm_start.frame_yaw, p, jerks, duration, 1) if np.isfinite(duration) else None
 
     def _optimize(self, yaw: float, frame: np.ndarray, best: "_Candidate", budget: "_Budget") -> "_Candidate":
         """Sec. 6's search in the planning frame of ``yaw`` (``frame``: the problem in it), compiled

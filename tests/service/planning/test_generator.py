@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from service.planning.decoupling import (CAPPED_ALLOCATIONS, PEAK_FLOOR, DecouplingParams, InitialStateError,
+from service.planning.decoupling import (CAPPED_ALLOCATIONS, JERK_CEILING, DecouplingParams, InitialStateError,
                                          VehicleLimits, alpha_z_floor, jerk_allocations, jerk_limit, split_jerks,
                                          steady_bounds, vertical_jerk)
 from service.planning.generator import (Generator, InitialState, PlannerSettings, _allocation_arrays, _candidates,
@@ -228,9 +228,9 @@ def test_the_least_peak_is_the_double_integrators():
 def test_every_horizontal_axis_peaks_at_least_at_its_least_peak(state, mode):
     """What ``peak``'s lower bounds rest on: an axis plan that ends within T peaks at no less
     than the double integrator needs to end within T. A plan shorter than a microsecond, or
-    whose peak is below :data:`PEAK_FLOOR` (where the bound is not used), ends at rest only to
-    the solver's tolerance and may fall short of it; pruning on it would cost optimality there,
-    never feasibility."""
+    whose peak is below a micrometre per second squared, ends at rest only to the solver's
+    tolerance and may fall short of it; pruning on it would cost optimality there, never
+    feasibility."""
     assume(has_vertical_margin(state))
     p = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode)).plan(state, np.zeros(3))
     for i in (0, 1):
@@ -238,7 +238,7 @@ def test_every_horizontal_axis_peaks_at_least_at_its_least_peak(state, mode):
             continue
         acc = p.initial[i, 2] + np.concatenate([[0.0], np.cumsum(p.piece_jerks[i] * p.durations[i])])
         least = _least_peak(p.initial[i, 0], p.initial[i, 1], 20.0, p.durations[i].sum() * (1 + 1e-9))
-        assert max(np.abs(acc).max(), PEAK_FLOOR) >= least * (1 - 1e-9)
+        assert max(np.abs(acc).max(), 1e-6) >= least * (1 - 1e-9)
 
 
 @settings(max_examples=100, deadline=None)
@@ -283,15 +283,15 @@ def test_every_plan_from_random_states_is_feasible_and_ends_at_rest(state, mode,
 
 
 @settings(max_examples=150, deadline=None)
-@given(state=initial_states(), before=initial_states(), mode=st.sampled_from(["tight", "split", "capped", "peak"]),
-       budget=st.sampled_from([1, 60, None]))
+@given(state=initial_states(), before=initial_states(),
+       mode=st.sampled_from(["tight", "split", "capped", "peak", "verified"]), budget=st.sampled_from([1, 60, None]))
 def test_a_warm_start_from_another_state_keeps_only_jerks_proven_whatever_the_state(state, before, mode, budget):
     """The warm start's parameters start the search; its jerks too where every allocation of the
     mode is proven from zdd_min alone (``split``'s and ``peak``'s, uncapped; a ``peak``
     allocation's vertical jerk from the uncapped split proof, then raised to this plan's own
     horizontal peak), and ``capped``'s from the equal bound, since a cap's proof needs the initial
-    horizontal acceleration within it. With one evaluation the plan is that first one. Every plan
-    passes the verifier."""
+    horizontal acceleration within it; ``verified``'s where the verifier proves them again (the
+    next test). With one evaluation the plan is that first one. Every plan passes the verifier."""
     assume(has_vertical_margin(state) and has_vertical_margin(before))
     gen = Generator(VehicleLimits(), PlannerSettings(jerk_bound=mode))
     warm = gen.plan(before, np.array([3.0, -2.0, 1.0]))
@@ -299,7 +299,7 @@ def test_a_warm_start_from_another_state_keeps_only_jerks_proven_whatever_the_st
     p = gen.plan(state, np.zeros(3), warm_start=warm, max_evaluations=budget)
     verdict = verify(p)
     assert verdict.feasible, verdict.reasons
-    if budget == 1:
+    if budget == 1 and mode != "verified":
         lim, zdd_min = gen.limits, warm.params.zdd_min
         kept = warm.jerk_bounds.copy() if mode != "capped" else np.full(3, gen._base_jerk(zdd_min))
         assert p.params == warm.params and p.vertical_raised == (mode == "peak" and warm.vertical_raised)
@@ -308,6 +308,30 @@ def test_a_warm_start_from_another_state_keeps_only_jerks_proven_whatever_the_st
             assert p.jerk_bounds[2] >= uncapped
             kept[2] = p.jerk_bounds[2]
         np.testing.assert_array_equal(p.jerk_bounds, kept)
+
+
+def test_a_verified_warm_start_keeps_its_raised_jerks_where_the_verifier_proves_them_again():
+    """``verified`` carries its refinement from tick to tick: 0.1 s along its plan of 5 m across
+    5 m up (horizontal jerks raised to 37 m/s^3, 3.5x the equal bound), the first plan of the
+    replan is the rest of the same plan, with its jerks. From a hover, to 1 m across 1 m up, the
+    verifier refuses those jerks, and the replan starts from the equal bound."""
+    gen = Generator(VehicleLimits(), PlannerSettings(jerk_bound="verified"))
+    target = np.array([5.0, 0.0, 5.0])
+    warm = gen.plan(InitialState(np.zeros(3)), target)
+    equal = np.full(3, gen._base_jerk(warm.params.zdd_min))
+    assert warm.jerk_bounds[0] > 3 * equal[0]
+    pos, vel, acc, _ = (x[0] for x in warm.sample(0.1))
+    along = InitialState(pos, vel, acc)
+    assert gen._verified_warm_start(along, target, warm) is not None
+    p = gen.plan(along, target, warm_start=warm, max_evaluations=1)
+    np.testing.assert_array_equal(p.jerk_bounds, warm.jerk_bounds)
+    assert p.params == warm.params and p.duration == pytest.approx(warm.duration - 0.1, abs=1e-9)
+    assert verify(p).feasible
+    hover, elsewhere = InitialState(np.zeros(3)), np.array([1.0, 0.0, 1.0])
+    assert gen._verified_warm_start(hover, elsewhere, warm) is None
+    p = gen.plan(hover, elsewhere, warm_start=warm, max_evaluations=1)
+    np.testing.assert_array_equal(p.jerk_bounds, equal)
+    assert verify(p).feasible
 
 
 @settings(max_examples=100, deadline=None)
@@ -382,10 +406,26 @@ def test_the_vertical_jerk_of_the_plans_own_cap_keeps_the_rates_within_their_lim
     assert np.linalg.norm(j) <= rate_max * (1 + 1e-12)
 
 
+def test_with_no_horizontal_thrust_the_vertical_jerk_is_the_motors_alone():
+    """decoupling's "plan's own cap" at a peak of zero: the vertical jerk turns nothing, so the
+    thrust rate bounds it, or JERK_CEILING where that is unbounded; as the peak grows from zero
+    the jerk falls from there, continuously."""
+    g, omega, zdd_min, J_h = 9.81, 10.0, -5.0, 20.0
+    assert vertical_jerk(g, omega, math.inf, zdd_min, J_h, 0.0) == JERK_CEILING
+    assert vertical_jerk(g, omega, 300.0, zdd_min, J_h, 0.0) == pytest.approx(math.sqrt(300.0 ** 2 - 2 * J_h ** 2))
+    peaks = (5e-324, 1e-12, 1e-6, 1e-4, 1e-3, 0.05, 1.0)
+    jerks = [vertical_jerk(g, omega, math.inf, zdd_min, J_h, p) for p in peaks]
+    assert jerks[:3] == [JERK_CEILING] * 3 and jerks == sorted(jerks, reverse=True) and jerks[-1] < 200.0
+    floor = zdd_min + g  # near zero the split bound's (omega - sqrt(2) J_h / F) / c(H), or a little more
+    split = (omega - math.sqrt(2) * J_h / floor) * (1e-6 + floor ** 2) / 1e-3
+    assert split <= vertical_jerk(g, omega, math.inf, zdd_min, J_h, 1e-3) <= split * (1 + 1e-6)
+
+
 @pytest.mark.parametrize("lean", [0.0, 0.2, 0.5, 1.5])
 def test_peak_frees_the_vertical_jerk_of_a_climb_from_any_near_hover(lean):
-    """Issue 11: a climb from a hover whose horizontal plans stay small gets, under ``peak``, the
-    vertical jerk of a small cap without its box (2 m up from rest: 0.960 s, ``split`` 1.161 s),
+    """Issue 11: a climb from a hover, whose horizontal plans stay at zero, gets under ``peak``
+    a vertical jerk that turns nothing, so only the ceiling bounds it (2 m up from rest: 0.920 s,
+    ``capped``'s smallest cap 0.959 s, ``split`` 1.161 s),
     and where the initial horizontal acceleration is beyond a cap of ``capped``, the vertical jerk
     follows it instead of falling to the next cap's (2 m up leaning at 0.2, 0.5, 1.5 m/s^2:
     1.002, 1.046, 1.139 s, against ``capped``'s 1.019, 1.089, 1.192 s)."""
