@@ -688,6 +688,8 @@ class Generator:
         candidate is tried in the order of its lower bound at the largest k, and skipped when that
         bound cannot beat the best so far. Compiled (:func:`_raise`); with a deadline, the clock is
         read after each bisection step."""
+        if budget.spent(best.evaluations):
+            return best
         lim, s = self.limits, self.settings
         rel, vel, acc = self._frame_problem(initial, target, best.frame_yaw)
         grid = self._zdd_min_grid(float(acc[2])) if s.optimize == "full" else np.array([best.params.zdd_min])
@@ -727,8 +729,13 @@ def _allocation_arrays(mode: JerkBound) -> tuple[np.ndarray, np.ndarray]:
 
 
 def warm_up() -> None:
-    """Load the compiled solver (from numba's on-disk cache) before anything is timed."""
-    Generator().plan(InitialState(np.zeros(3)), np.array([1.0, 0.0, 0.0]))
+    """Load the compiled search of every mode, from scratch and warm started (from numba's
+    on-disk cache, tens of ms a kernel), before anything is timed: a daemon that switches its
+    mode at engage must not load one inside a tick."""
+    hover, target = InitialState(np.zeros(3)), np.array([1.0, 0.0, 1.0])
+    for mode in JerkBound:
+        generator = Generator(settings=PlannerSettings(jerk_bound=mode))
+        generator.plan(hover, target, warm_start=generator.plan(hover, target))
 
 
 @dataclass(frozen=True)
