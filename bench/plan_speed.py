@@ -25,6 +25,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from service.core import CoreConfig  # noqa: E402
 from service.planning.axis import AccelBound, AxisProblem, solve  # noqa: E402
 from service.planning.decoupling import DecouplingParams, JerkBound, VehicleLimits  # noqa: E402
 from service.planning.generator import (Generator, InitialState, PlannerSettings, plan_batch,  # noqa: E402
@@ -32,7 +33,8 @@ from service.planning.generator import (Generator, InitialState, PlannerSettings
 from service.planning.intercept import InterceptionError, plan_interception  # noqa: E402
 
 
-#: the jerk modes the daemon plans with (README, "Which jerk mode the daemon plans with")
+#: the modes proven by a bound the daemon plans with or from (README, "Which jerk mode the daemon
+#: plans with"); its third, ``verified``, is timed within the daemon's budget
 DAEMON_MODES = (JerkBound.SPLIT, JerkBound.PEAK)
 
 
@@ -127,6 +129,9 @@ def main() -> None:
     for mode in DAEMON_MODES:  # from scratch as the full plan above, one mode after the other
         gen = Generator(limits, PlannerSettings(jerk_bound=mode))
         res[f"plan_full_{mode.value}_us"] = timed(lambda s: gen.plan(s, target), states[: max(args.n // 4, 50)])
+    verified, budget = Generator(limits, PlannerSettings(jerk_bound=JerkBound.VERIFIED)), CoreConfig().plan_evaluations
+    res["plan_verified_budget_us"] = timed(lambda s: verified.plan(s, target, max_evaluations=budget),
+                                           states[: max(args.n // 4, 50)])
     res["intercept_first_us"], res["intercept_replan_us"] = interception_calls(rng, limits, max(args.n // 20, 20))
     res["ruckig_1dof_us"] = ruckig_calls(states, 1)
     res["ruckig_3dof_us"] = ruckig_calls(states, 3)
@@ -142,8 +147,9 @@ def main() -> None:
         print(json.dumps(res))
         return
     for key in ("axis_solve_us", "ruckig_1dof_us", "plan_minimal_us", "ruckig_3dof_us", "plan_full_us",
-                *(f"plan_full_{mode.value}_us" for mode in DAEMON_MODES), "intercept_first_us", "intercept_replan_us"):
-        print(f"{key:19s} median {res[key]['median']:9.1f} us   p99 {res[key]['p99']:9.1f} us")
+                *(f"plan_full_{mode.value}_us" for mode in DAEMON_MODES), "plan_verified_budget_us",
+                "intercept_first_us", "intercept_replan_us"):
+        print(f"{key:23s} median {res[key]['median']:9.1f} us   p99 {res[key]['p99']:9.1f} us")
     print(f"batch_plans_per_s {res['batch_plans_per_s']:.0f} (minimal plans, compiled loop)")
     print(f"ratios: minimal/50us target = {res['plan_minimal_us']['median'] / 50:.2f}, "
           f"full/5ms target = {res['plan_full_us']['median'] / 5000:.2f}, "

@@ -107,19 +107,20 @@ class ServiceConfig:
     geofence_upper_ned: tuple[float, float, float] | None = None
     core: CoreConfig = field(default_factory=CoreConfig)
     #: ``[planner] jerk_bound = "auto"``, a service file's default: once the autopilot names its
-    #: mixer, ``peak`` beside one that never raises the thrust (PX4's MC_AIRMODE 0, its default),
+    #: mixer, ``verified`` beside one that never raises the thrust (PX4's MC_AIRMODE 0, its default),
     #: the core's own mode (``split``) beside any other or when it does not say
     jerk_bound_auto: bool = False
 
     def core_beside(self, airmode: float | None) -> CoreConfig:
         """The core's configuration beside a mixer of PX4's MC_AIRMODE ``airmode`` (None: not
-        known): ``peak`` under 0 if ``jerk_bound_auto``. ``peak`` is the fastest proven mode that
-        flies (README, "Which jerk mode the daemon plans with"), but its plans brake at the least
-        thrust, and a mixer that raises the thrust there to keep the torques (MC_AIRMODE 1 and 2,
-        ArduPilot's) slows those brakings: there ``split``'s climbs arrive sooner. A bytewise
-        INT32 0 is the float 0 too, so either encoding of the parameter reads the same."""
+        known): ``verified`` under 0 if ``jerk_bound_auto``. ``verified`` is the fastest proven
+        mode, an anytime refinement of ``peak`` within the tick's budget (README, "Which jerk mode
+        the daemon plans with"), but its plans, like ``peak``'s, brake at the least thrust, and a
+        mixer that raises the thrust there to keep the torques (MC_AIRMODE 1 and 2, ArduPilot's)
+        slows those brakings: there ``split``'s climbs arrive sooner. A bytewise INT32 0 is the
+        float 0 too, so either encoding of the parameter reads the same."""
         if self.jerk_bound_auto and airmode == 0:
-            return replace(self.core, planner=replace(self.core.planner, jerk_bound=JerkBound.PEAK))
+            return replace(self.core, planner=replace(self.core.planner, jerk_bound=JerkBound.VERIFIED))
         return self.core
 
     def __post_init__(self) -> None:
@@ -213,7 +214,7 @@ class Service:
         self.counters = Counters()
         self.core = FlightCore(cfg.core, cfg.geofence())
         if cfg.jerk_bound_auto:
-            prepare(cfg.core_beside(0))  # the planner it may switch to at engage, off the loop
+            prepare(cfg.core_beside(0))  # the planner it may switch to at engage (1 s), off the loop
         self.controller: Controller = self.core
         self.codec = Codec(cfg.system_id, cfg.component_id, cfg.signing_setup())
         self.setpoint = cfg.setpoint_settings()

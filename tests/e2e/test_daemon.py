@@ -412,9 +412,9 @@ async def test_jerk_bound_auto_keeps_the_configured_mode_beside_a_mixer_that_rai
 
 
 @pytest.mark.long(14)
-async def test_jerk_bound_auto_flies_peak_beside_px4s_default_mixer(tmp_path, caplog):
+async def test_jerk_bound_auto_flies_verified_beside_px4s_default_mixer(tmp_path, caplog):
     """Beside MC_AIRMODE 0 (PX4's default: the mixer never raises the thrust) the daemon plans
-    with ``peak``, the fastest proven mode, and flies the goto test's move as well."""
+    with ``verified``, the fastest proven mode, and flies the goto test's move as well."""
     from service.harness import running_sitl
 
     with running_sitl(plant={"airmode": 0}) as process:
@@ -428,8 +428,8 @@ async def test_jerk_bound_auto_flies_peak_beside_px4s_default_mixer(tmp_path, ca
             flown = service.core.generator.settings.jerk_bound.value
         finally:
             await service.stop()
-    assert any(r.getMessage() == "jerk_bound auto: MC_AIRMODE = 0, planning with peak" for r in caplog.records)
-    assert flown == "peak"
+    assert any(r.getMessage() == "jerk_bound auto: MC_AIRMODE = 0, planning with verified" for r in caplog.records)
+    assert flown == "verified"
     assert summary["reached"], summary
     assert summary["final_pos_error_m"] < 0.1 and summary["final_speed_mps"] < 0.1
     assert summary["flight_time_s"] <= 1.25 * summary["first_plan_duration_s"], summary

@@ -40,7 +40,8 @@ def test_plan_capped_within_the_motors_thrust_rate():
 
 
 def test_plan_peak_and_split():
-    """2 m up: 0.960 s with ``peak``, 1.161 s with ``split``; both feasible."""
+    """2 m up: 0.920 s with ``peak`` (its vertical jerk unbounded where nothing moves across),
+    1.161 s with ``split``; both feasible."""
     durations = []
     for mode in ("peak", "split"):
         r = run("plan", "--to", "0,0,-2", "--jerk-bound", mode, "--json")
@@ -48,7 +49,7 @@ def test_plan_peak_and_split():
         out = json.loads(r.stdout.strip().splitlines()[-1])
         assert out["feasible"] is True
         durations.append(out["duration"])
-    assert durations[0] == pytest.approx(0.960, abs=0.002) and durations[1] == pytest.approx(1.161, abs=0.002)
+    assert durations[0] == pytest.approx(0.920, abs=0.002) and durations[1] == pytest.approx(1.161, abs=0.002)
 
 
 def test_thesis_example_from_the_cli():
@@ -268,8 +269,8 @@ def test_the_executable_exits_cleanly_while_zenoh_is_busy_on_another_thread():
         assert json.loads(r.stdout.strip().splitlines()[-1])["feasible"] is True
 
 
-def test_jerk_bound_auto_flies_peak_in_fast_time_only_beside_a_px4_mixer_that_never_raises_the_thrust():
-    """The fast-time commands fly the core the daemon would fly beside their SITL: ``peak`` under
+def test_jerk_bound_auto_flies_verified_in_fast_time_only_beside_a_px4_mixer_that_never_raises_the_thrust():
+    """The fast-time commands fly the core the daemon would fly beside their SITL: ``verified`` under
     MC_AIRMODE 0 (PX4's default), the configured ``split`` under 1 and 2 and beside ArduPilot,
     which reports no airmode; and always without a wall clock."""
     from dataclasses import replace
@@ -288,7 +289,7 @@ def test_jerk_bound_auto_flies_peak_in_fast_time_only_beside_a_px4_mixer_that_ne
         assert core.plan_deadline is None and core.limits == config.core.limits
         return core.planner.jerk_bound
 
-    assert flown(auto, 0) is JerkBound.PEAK
+    assert flown(auto, 0) is JerkBound.VERIFIED
     assert flown(auto, 1) is flown(auto, 2) is flown(auto, 0, "ardupilot") is JerkBound.SPLIT
     assert flown(ServiceConfig(), 0) is JerkBound.SPLIT  # a mode the configuration names is kept
     assert auto.core_beside(None) is auto.core
