@@ -167,6 +167,27 @@ def test_a_climb_brakes_as_planned_with_px4s_default_mixer(seed):
     assert f.arrival_ratio <= 1.1, f
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_beside_px4s_default_mixer_the_daemons_verified_flies_the_goto_and_the_climb_sooner_than_split(seed):
+    """What ``[planner] jerk_bound = "auto"`` flies beside MC_AIRMODE 0 (``verified``), against
+    ``split``: the goto within 1.25x its first plan as the default law, holding as still, and
+    both moves sooner (4 m up 1.56-1.66 s against 1.66-1.73 s; against its shorter first plan,
+    1.10-1.11x)."""
+    from service.daemon import ServiceConfig
+
+    auto = dataclasses.replace(ServiceConfig(jerk_bound_auto=True).core_beside(AIRMODE_DISABLED), plan_deadline=None)
+    assert auto.planner.jerk_bound.value == "verified"
+    flown = {}
+    for name, config in (("auto", auto), ("split", CoreConfig(plan_deadline=None))):
+        goto = fly_goto(FlightCore(config), _vehicle(seed, airmode=AIRMODE_DISABLED), TARGET_NED, hold=3.0)
+        assert goto.arrival <= 1.25 * goto.first_plan, (name, goto)
+        assert goto.max_error < 0.1 and goto.rms_speed < 0.02, (name, goto)
+        climb = fly_goto(FlightCore(config), _vehicle(seed, airmode=AIRMODE_DISABLED), (0.0, 0.0, -9.0),
+                         duration=5.0, hold=1.0)
+        flown[name] = (goto.arrival, climb.arrival)
+    assert flown["auto"][0] < flown["split"][0] and flown["auto"][1] < flown["split"][1], flown
+
+
 def test_a_move_the_speed_limit_does_not_bind_is_planned_to_the_target_itself():
     """10 m north and 3 m up peaks at 9 m/s. The look-ahead point, shared by direction, would
     have cut the vertical part at 2.3 m, and the first plan would not have been the move's."""
