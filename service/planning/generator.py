@@ -423,15 +423,15 @@ def _optimize_alpha(a_max, g, omega, thrust_rate_max, zdd_min, rel, vel, acc, je
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _verified_duration(a_max, g, a_min, omega, thrust_rate_max, alpha_x, alpha_z, zdd_min, initial, jerks,
+def _verified_duration(a_max, g, a_min, omega, thrust_rate_max, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks,
                        table, dur, jrk, tf):
-    """The duration of the plan of these parameters and jerks from ``initial`` (position
-    relative to the target, velocity, acceleration as columns), if the rigorous verifier's closed
+    """The duration of the plan of these parameters and jerks, if the rigorous verifier's closed
     forms (:func:`.inputs._verify_pieces`, :func:`.inputs.violations`) prove it feasible; inf if
     they do not, or no plan exists."""
-    if _durations(a_max, g, alpha_x, alpha_z, zdd_min, initial[:, 0], initial[:, 1], initial[:, 2], jerks,
-                  table, dur, jrk, tf) != 0:
+    if _durations(a_max, g, alpha_x, alpha_z, zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf) != 0:
         return np.inf
+    initial = np.empty((3, 3))
+    initial[:, 0], initial[:, 1], initial[:, 2] = rel, vel, acc
     if violations(_verify_pieces(initial, dur, jrk, g), a_min, a_max, omega, thrust_rate_max, RTOL, END_TOL) != 0:
         return np.inf
     return tf.max()
@@ -449,8 +449,6 @@ def _raise(a_max, g, a_min, omega, thrust_rate_max, rel, vel, acc, eps, optimize
     ``optimize_alpha`` the plans keep the best plan's alpha. With ``one``, returns after one
     bisection step, so the caller can check its deadline. Returns the evaluations."""
     table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
-    initial = np.empty((3, 3))
-    initial[:, 0], initial[:, 1], initial[:, 2] = rel, vel, acc
     slot, jerks, unused = np.empty(4), np.empty(3), np.empty(3)
     while progress[0] < order.size:
         if evaluations >= max_evaluations:
@@ -475,8 +473,8 @@ def _raise(a_max, g, a_min, omega, thrust_rate_max, rel, vel, acc, eps, optimize
             evaluations += 1
         proven = np.inf
         if found:
-            proven = _verified_duration(a_max, g, a_min, omega, thrust_rate_max, slot[1], slot[2], zs[i], initial,
-                                        jerks, table, dur, jrk, tf)
+            proven = _verified_duration(a_max, g, a_min, omega, thrust_rate_max, slot[1], slot[2], zs[i], rel, vel,
+                                        acc, jerks, table, dur, jrk, tf)
         if np.isfinite(proven):
             slot[0] = proven
             progress[2] = k
@@ -658,8 +656,7 @@ class Generator:
         p, jerks = warm_start.params, np.array(warm_start.jerk_bounds, dtype=float)
         table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
         duration = _verified_duration(lim.a_max, lim.g, lim.a_min, lim.omega_xy_max, lim.thrust_rate_max,
-                                      p.alpha_x, p.alpha_z, p.zdd_min, np.column_stack((rel, vel, acc)), jerks,
-                                      table, dur, jrk, tf)
+                                      p.alpha_x, p.alpha_z, p.zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf)
         return _Candidate(warm_start.frame_yaw, p, jerks, duration, 1) if np.isfinite(duration) else None
 
     def _optimize(self, yaw: float, frame: np.ndarray, best: "_Candidate", budget: "_Budget") -> "_Candidate":
