@@ -38,8 +38,8 @@ from .flightlog import FlightLog, LogLimits
 from .link import MavlinkLink, is_autopilot_heartbeat
 from .loop import LoopStats, fixed_rate
 from .monitoring import Monitoring
-from .planning.decoupling import JerkBound
 from .offboard import OffboardSession, OffboardSettings, Phase, Request, VehicleView
+from .planning.decoupling import JerkBound
 from .reporting import Schedule, csv_row, plan_message, state_message, status_message
 
 log = logging.getLogger("skylap.daemon")

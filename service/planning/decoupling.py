@@ -74,9 +74,9 @@ allow, so the vertical axis may use the largest J_z either bound proves with H =
     omega_xy_max F / u, when G still rises at H / F (so peaks there),
 
 at least the allocation's own J_z, since P <= H and the share's budget is at most what is left
-beside J_h. A vertical move from a hover, whose horizontal plans stay near zero, so gets the
-smallest cap's vertical jerk without a box restricted to it, and a gust that moves the horizontal
-acceleration moves J_z continuously instead of from one cap to the next. As P falls to zero J_z
+beside J_h. A vertical move from a hover, whose horizontal plans stay at zero, so changes its
+thrust as fast as the motors allow without a box restricted to it, and a gust that moves the
+horizontal acceleration moves J_z continuously instead of from one cap to the next. As P falls to zero J_z
 grows without bound (with no horizontal thrust a vertical jerk turns nothing), so it stops at the
 motors' ``thrust_rate_max`` (below) or, where that is unbounded, at :data:`JERK_CEILING`, a step
 of the thrust to the 1-D solver. One case is left alone: where the vertical axis alone sets

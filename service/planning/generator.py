@@ -23,7 +23,8 @@ Beyond the thesis:
 * ``JerkBound.VERIFIED`` searches ``capped``'s allocations as ``PEAK`` does its own, then raises
   each of ``split``'s at every zdd_min by bisection on a scale factor, re-optimising alpha at
   each step, for as long as the rigorous verifier of :mod:`.inputs` proves the plan feasible
-  (issue 11: "verified searching zdd_min and J together").
+  (issue 11: "verified searching zdd_min and J together"); a warm start keeps its raised jerks
+  where the verifier proves them again, so the anytime search goes on from tick to tick.
 """
 
 from __future__ import annotations
@@ -445,9 +446,9 @@ def _raise(a_max, g, a_min, omega, thrust_rate_max, rel, vel, acc, eps, optimize
     ``order``, bisection step, k_ok, k_bad], which is updated in place; ``best`` = [duration,
     alpha_x, alpha_z, zdd_min, candidate index] and ``best_jerks`` likewise, the index -1 until a
     candidate beats the plan it starts from. Each plan is judged by the rigorous verifier
-    (:func:`_verified_duration`). Without
-    ``optimize_alpha`` the plans keep the best plan's alpha. With ``one``, returns after one
-    bisection step, so the caller can check its deadline. Returns the evaluations."""
+    (:func:`_verified_duration`). Without ``optimize_alpha`` the plans keep the best plan's alpha.
+    With ``one``, returns after one bisection step, so the caller can check its deadline. Returns
+    the evaluations."""
     table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
     slot, jerks, unused = np.empty(4), np.empty(3), np.empty(3)
     while progress[0] < order.size:
@@ -611,8 +612,9 @@ class Generator:
         best, prunes the search's candidates from the start. A vertical jerk raised to the warm
         start's own horizontal peak restarts from the uncapped split proof and is raised to this
         plan's peak. ``capped``'s proofs need the initial horizontal acceleration within a cap,
-        and ``verified``'s jerks were proven for another state, so theirs start from the equal
-        bound."""
+        so theirs start from the equal bound; so do ``verified``'s, whose raised jerks were proven
+        for another state, unless the verifier proves them again from this one
+        (:meth:`_verified_warm_start`)."""
         s, lim = self.settings, self.limits
         z0 = float(initial.acc[2])
         params = DecouplingParams(s.alpha_x, s.alpha_z, self._default_zdd_min(z0))
@@ -639,7 +641,7 @@ class Generator:
         fastest = int(order[0])
         best = _Candidate(yaws[fastest], params, used[fastest], float(durations[fastest]), 1, raised)
         if kept is not None and kept.duration < best.duration:
-            best = replace(kept, evaluations=2)
+            best = kept
         return best, [(yaws[k], frames[k]) for k in order]
 
     def _verified_warm_start(self, initial, target, warm_start: Plan) -> "_Candidate | None":
@@ -657,7 +659,8 @@ class Generator:
         table, dur, jrk, tf = np.empty((3, 6)), np.empty((3, 7)), np.empty((3, 7)), np.empty(3)
         duration = _verified_duration(lim.a_max, lim.g, lim.a_min, lim.omega_xy_max, lim.thrust_rate_max,
                                       p.alpha_x, p.alpha_z, p.zdd_min, rel, vel, acc, jerks, table, dur, jrk, tf)
-        return _Candidate(warm_start.frame_yaw, p, jerks, duration, 1) if np.isfinite(duration) else None
+        evaluations = 2  # the first pass's and this one
+        return _Candidate(warm_start.frame_yaw, p, jerks, duration, evaluations) if np.isfinite(duration) else None
 
     def _optimize(self, yaw: float, frame: np.ndarray, best: "_Candidate", budget: "_Budget") -> "_Candidate":
         """Sec. 6's search in the planning frame of ``yaw`` (``frame``: the problem in it), compiled
