@@ -728,12 +728,12 @@ def _allocation_arrays(mode: JerkBound) -> tuple[np.ndarray, np.ndarray]:
     return shares, caps
 
 
-def warm_up() -> None:
-    """Load the compiled search of every mode, from scratch and warm started (from numba's
+def warm_up(modes: tuple[JerkBound, ...] = tuple(JerkBound)) -> None:
+    """Load the compiled search of ``modes``, from scratch and warm started (from numba's
     on-disk cache, tens of ms a kernel), before anything is timed: a daemon that switches its
-    mode at engage must not load one inside a tick."""
+    mode at engage must not load one inside a tick, so it loads them all."""
     hover, target = InitialState(np.zeros(3)), np.array([1.0, 0.0, 1.0])
-    for mode in JerkBound:
+    for mode in modes:
         generator = Generator(settings=PlannerSettings(jerk_bound=mode))
         generator.plan(hover, target, warm_start=generator.plan(hover, target))
 
