@@ -129,6 +129,7 @@ def _intercept_from_args(args):
 def _plan_from_args(args):
     from service.planning.decoupling import VehicleLimits
     from service.planning.generator import Generator, InitialState, PlannerSettings, warm_up
+    from service.planning.jit import aot_active
 
     limits = VehicleLimits(a_min=args.a_min, a_max=args.a_max, omega_xy_max=args.omega_max,
                            thrust_rate_max=args.thrust_rate_max)
@@ -143,7 +144,8 @@ def _plan_from_args(args):
         raise CliError(f"--to {args.to} is where the vehicle already rests (--from {args.start}): "
                        "nothing to plan")
     deadline = None if args.deadline_ms is None else args.deadline_ms / 1000.0
-    warm_up((settings.jerk_bound,))  # the plan's compute time without the kernels' loading
+    if not aot_active():  # the plan's compute time without the JIT kernels' loading
+        warm_up((settings.jerk_bound,))
     return Generator(limits, settings).plan(initial, target, deadline_s=deadline)
 
 
