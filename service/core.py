@@ -488,8 +488,9 @@ class FlightCore:
 
 
 def prepare(config: CoreConfig) -> None:
-    """Measure now what a core of ``config`` plans with (its stopping distances, 40 ms), so that
-    :meth:`FlightCore.use_planner` does not stall the daemon's loop when it switches to it."""
+    """Measure now what a core of ``config`` plans with (its stopping distances: 40 ms with
+    ``peak``, 1.1 s with ``verified``), so that :meth:`FlightCore.use_planner` does not stall the
+    daemon's loop when it switches to it."""
     if config.max_speed is not None:
         _stopping_distances(config.limits, config.planner, config.max_speed)
 

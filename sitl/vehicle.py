@@ -299,11 +299,12 @@ class SimVehicle:
         name -> (value, type)."""
         cfg, real, integer = self.config, mavlink.MAV_PARAM_TYPE_REAL32, mavlink.MAV_PARAM_TYPE_INT32
         autopilot = self.commander.autopilot
-        own = {"COM_OBL_RC_ACT": (0, integer),  # offboard loss: position hold, as PX4's default
-               "MAV_SYS_ID": (cfg.system_id, integer), "SYS_FAILURE_EN": (1, integer),
-               "MC_AIRMODE": (cfg.plant.airmode, integer)}  # the mixer's, [plant] airmode
         if cfg.autopilot == "ardupilot":
             own = {"GUID_OPTIONS": (self.guid_options, integer), "SYSID_THISMAV": (cfg.system_id, integer)}
+        else:
+            own = {"COM_OBL_RC_ACT": (0, integer),  # offboard loss: position hold, as PX4's default
+                   "MAV_SYS_ID": (cfg.system_id, integer), "SYS_FAILURE_EN": (1, integer),
+                   autopilot.airmode_param: (cfg.plant.airmode, integer)}  # the mixer's, [plant] airmode
         return {autopilot.loss_timeout_param: (self.commander.offboard_loss_timeout, real),
                 autopilot.hover_thrust_param: (GRAVITY / cfg.thrust_at_full, real),
                 **{name: (float(gain), real)

@@ -133,7 +133,9 @@ def fast_time_core(config, vehicle):
     PX4's reports), with no wall clock, so a seed's flight is reproducible."""
     from dataclasses import replace
 
-    airmode = vehicle.plant.airmode if vehicle.autopilot == "px4" else None
+    from protocol.autopilots import AUTOPILOTS
+
+    airmode = vehicle.plant.airmode if AUTOPILOTS[vehicle.autopilot].airmode_param else None
     return replace(config.core_beside(airmode), plan_deadline=None)
 
 
