@@ -1,6 +1,6 @@
 """Issue 11's flight check: the jerk modes flown by ``FlightCore`` in fast time against the SITL,
-from a hover at 5 m, under each of the SITL's mixers (``[plant] airmode``: 2, the SITL's default,
-keeps the torques by raising the thrust; 0 is PX4's own default). Prints, per move and mode, the
+from a hover at 5 m, under each of the SITL's mixers (``[plant] airmode``: 2 keeps the torques by
+raising the thrust; 0, PX4's own default and the SITL's, never does). Prints, per move and mode, the
 arrival (within 0.1 m and 0.1 m/s) and its ratio to the first plan on each seed, and the worst
 hold RMS speed. Fast time: about 10 s on two cores.
 

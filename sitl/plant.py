@@ -36,9 +36,9 @@ class PlantConfig:
     rate_tau: float = 0.02  #: closed rate-loop time constant [s]
     motor_tau: float = 0.025  #: motor thrust lag [s]; 0 disables
     #: PX4's MC_AIRMODE for the mixer (:func:`sitl.ratecontrol.mix_torques`): 0, PX4's own
-    #: default, never raises the thrust to make room for the torques; 2, this SITL's default
-    #: (README, "The SITL's mixer"), keeps every torque by raising it
-    airmode: int = 2
+    #: default and this SITL's, never raises the thrust to make room for the torques; 2 keeps
+    #: every torque by raising it (README, "The SITL's mixer")
+    airmode: int = 0
     rotor_drag: float = 0.3  #: k_r [1/s]; 0 disables
     body_drag: float = 0.01  #: c_b [kg/m]; 0 disables
     wind: tuple[float, float, float] = (0.5, 0.0, 0.0)  #: constant wind, NED [m/s]

@@ -41,7 +41,8 @@ def run(args) -> int:
 
     print("skylap demo: starting the SITL (skylap sitl) in its own process")
     with running_sitl() as sitl:
-        summary = run_service(ServiceConfig(connect=sitl.connect, zenoh=False), body)
+        # a service file's defaults, the planner chosen by the SITL's mixer ([planner] jerk_bound = "auto")
+        summary = run_service(ServiceConfig(connect=sitl.connect, zenoh=False, jerk_bound_auto=True), body)
     if summary is None:
         return 130
     plot_flight(np.array(track), plans, args.plot)

@@ -413,11 +413,12 @@ async def test_jerk_bound_auto_keeps_the_configured_mode_beside_a_mixer_that_rai
 
 @pytest.mark.long(14)
 async def test_jerk_bound_auto_flies_verified_beside_px4s_default_mixer(tmp_path, caplog):
-    """Beside MC_AIRMODE 0 (PX4's default: the mixer never raises the thrust) the daemon plans
-    with ``verified``, the fastest proven mode, and flies the goto test's move as well."""
+    """Beside MC_AIRMODE 0 (PX4's default and the SITL's: the mixer never raises the thrust) the
+    daemon plans with ``verified``, the fastest proven mode, and flies the goto test's move as
+    well: the defaults on both sides."""
     from service.harness import running_sitl
 
-    with running_sitl(plant={"airmode": 0}) as process:
+    with running_sitl() as process:
         service = _service(process, tmp_path, jerk_bound_auto=True)
         await service.start()
         try:

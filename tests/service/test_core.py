@@ -159,9 +159,10 @@ def test_the_speed_limit_bounds_long_moves_which_still_arrive(target_ned):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_a_climb_brakes_as_planned_with_px4s_default_mixer(seed):
-    """4 m up arrives within 1.1x its first plan with PX4's default MC_AIRMODE 0. With the
-    SITL's default mixer, which raises the thrust at low thrust to keep the roll and pitch
-    torques (airmode 2), the braking slipped on one seed of these three (0.93, 1.21, 0.94x)."""
+    """4 m up arrives within 1.1x its first plan with PX4's default MC_AIRMODE 0. With a mixer
+    which raises the thrust at low thrust to keep the roll and pitch torques (airmode 2, the
+    SITL's default until 2026-12-25), the braking slipped on one seed of these three (0.93,
+    1.21, 0.94x)."""
     f = fly_goto(FlightCore(CoreConfig(plan_deadline=None)), _vehicle(seed, airmode=AIRMODE_DISABLED),
                  (0.0, 0.0, -9.0), duration=5.0, hold=1.0)
     assert f.arrival_ratio <= 1.1, f

@@ -224,7 +224,7 @@ def test_parameters_home_and_sensor_health_like_px4(sitl):
         if msg is not None:
             values[msg.param_id] = (msg.param_value, msg.param_count)
     assert values["COM_OF_LOSS_T"] == (pytest.approx(1.0), 9)
-    assert values["MC_AIRMODE"][0] == 2  # the SITL's mixer keeps the torques by raising the thrust
+    assert values["MC_AIRMODE"][0] == 0  # PX4's default mixer: the thrust is never raised for the torques
     assert values["MPC_THR_HOVER"][0] == pytest.approx(HOVER, rel=1e-6)
     gains = [values[name][0] for name in ("MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P")]
     assert gains == pytest.approx([6.5, 6.5, 2.8])
