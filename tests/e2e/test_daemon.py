@@ -370,20 +370,27 @@ async def test_an_autopilot_at_another_address_than_the_configured_one_is_not_bo
     assert bound is None and service.counters["unexpected_autopilot_address"] >= 2
 
 
+async def _read_autopilot_params(process, tmp_path, caplog, level, **options):
+    """A service against ``process`` that reads the autopilot's parameters, logging at ``level``
+    into ``caplog``, then stops; the service, for what it chose."""
+    service = _service(process, tmp_path, **options)
+    await service.start()
+    try:
+        await service.wait_vehicle()
+        with caplog.at_level(level, logger="skylap.daemon"):
+            await service.read_autopilot_params()
+    finally:
+        await service.stop()
+    return service
+
+
 async def test_a_thrust_at_full_the_autopilots_hover_thrust_disagrees_with_is_warned(tmp_path, caplog):
     """The SITL hovers at MPC_THR_HOVER = g / 24.5 (the heavy airframe's thrust); a daemon left
     at the default thrust_at_full 20 would send every thrust 22 % high."""
     from service.harness import running_sitl
 
     with running_sitl(airframe="heavy") as process:
-        service = _service(process, tmp_path)
-        await service.start()
-        try:
-            await service.wait_vehicle()
-            with caplog.at_level(logging.WARNING, logger="skylap.daemon"):
-                await service.read_autopilot_params()
-        finally:
-            await service.stop()
+        await _read_autopilot_params(process, tmp_path, caplog, logging.WARNING)
     warned = [r.getMessage() for r in caplog.records if "MPC_THR_HOVER" in r.getMessage()]
     assert warned and "thrust_at_full = 24.53" in warned[0], warned
 
@@ -397,14 +404,7 @@ async def test_jerk_bound_auto_keeps_the_configured_mode_beside_a_mixer_that_rai
     from service.harness import running_sitl
 
     with running_sitl(plant={"airmode": airmode}) as process:
-        service = _service(process, tmp_path, jerk_bound_auto=auto)
-        await service.start()
-        try:
-            await service.wait_vehicle()
-            with caplog.at_level(logging.INFO, logger="skylap.daemon"):
-                await service.read_autopilot_params()
-        finally:
-            await service.stop()
+        service = await _read_autopilot_params(process, tmp_path, caplog, logging.INFO, jerk_bound_auto=auto)
     assert service.core.config.planner.jerk_bound.value == planned
     assert service.core.generator.settings.jerk_bound.value == planned
     said = [r.getMessage() for r in caplog.records if "jerk_bound auto" in r.getMessage()]

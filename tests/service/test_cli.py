@@ -296,10 +296,8 @@ def test_jerk_bound_auto_flies_verified_in_fast_time_only_beside_a_px4_mixer_tha
 
 
 def test_the_planner_table_chooses_the_daemons_jerk_bound(tmp_path):
-    from service.config import service_config
+    from service.config import ConfigError, service_config
     from service.planning.decoupling import JerkBound
-
-    from service.config import ConfigError
 
     default = service_config(None, {})
     assert default.jerk_bound_auto and default.core.planner.jerk_bound is JerkBound.SPLIT
